@@ -1,0 +1,4 @@
+"""Benchmarks: each prints a table and writes JSON under bench/results/.
+
+Not built yet (the performance issue).
+"""

@@ -1,0 +1,282 @@
+"""Typed, frozen model configuration.
+
+Every knob of the three stages is a field here, so an ablation is a config, not a code change.
+Named configs (``tiny``, ``openvla-7b``, the ablation and allocation variants) live in the
+top-level ``configs`` package; this module only defines the types, their validation, and
+``override`` for ``key.path=value`` edits from the command line.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+ATTENTION_MODES = ("catten", "causal", "bidirectional")
+DTYPES = ("float32", "bfloat16", "float16")
+ATTENTION_IMPLS = ("xla", "cudnn")
+TOKENIZERS = ("byte", "sentencepiece")
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+SIGLIP_MEAN = (0.5, 0.5, 0.5)
+SIGLIP_STD = (0.5, 0.5, 0.5)
+
+
+class ConfigError(ValueError):
+    """A config field holds a value of the wrong form; the message names the field."""
+
+
+def _require(cond: bool, field_name: str, expected: str, got: Any) -> None:
+    if not cond:
+        raise ConfigError(f"config field '{field_name}' must be {expected}; got {got!r}")
+
+
+def _positive_int(obj: Any, prefix: str, *names: str) -> None:
+    for n in names:
+        v = getattr(obj, n)
+        _require(isinstance(v, int) and not isinstance(v, bool) and v > 0, f"{prefix}{n}", "a positive int", v)
+
+
+@dataclass(frozen=True)
+class VisionTowerConfig:
+    """One ViT tower, timm-shaped (DINOv2-reg4 or SigLIP style)."""
+
+    name: str
+    width: int
+    depth: int
+    num_heads: int
+    mlp_dim: int
+    patch_size: int = 14
+    class_token: bool = False
+    num_reg_tokens: int = 0
+    layer_scale: bool = False
+    mean: tuple[float, float, float] = SIGLIP_MEAN
+    std: tuple[float, float, float] = SIGLIP_STD
+    # Features are the output of block ``depth + feature_block`` (-2: the second-to-last block).
+    # Blocks after it are never built or computed.
+    feature_block: int = -2
+    ln_eps: float = 1e-6
+
+    def __post_init__(self):
+        p = f"{self.name}."
+        _positive_int(self, p, "width", "depth", "num_heads", "mlp_dim", "patch_size")
+        _require(self.width % self.num_heads == 0, p + "num_heads", f"a divisor of width={self.width}", self.num_heads)
+        _require(isinstance(self.num_reg_tokens, int) and self.num_reg_tokens >= 0, p + "num_reg_tokens", "an int >= 0", self.num_reg_tokens)
+        _require(-self.depth <= self.feature_block < 0, p + "feature_block", f"a negative block index in [-{self.depth}, -1]", self.feature_block)
+        _require(len(self.mean) == 3 and len(self.std) == 3, p + "mean/std", "3-tuples", (self.mean, self.std))
+
+    @property
+    def num_prefix_tokens(self) -> int:
+        return int(self.class_token) + self.num_reg_tokens
+
+    @property
+    def blocks_used(self) -> int:
+        """Blocks that are built and run: through the feature block, no further."""
+        return self.depth + self.feature_block + 1
+
+
+@dataclass(frozen=True)
+class LLMConfig:
+    """Llama-2 decoder shape."""
+
+    width: int
+    depth: int
+    num_heads: int
+    mlp_dim: int
+    vocab_size: int
+    rope_theta: float = 10000.0
+    rms_eps: float = 1e-5
+    bos_id: int = 1  # Llama's and the byte tokenizer's BOS
+    eos_id: int = 2  # the stop token's embedding is EOS's
+    # Prompt tokens are padded (on the left) to this fixed bucket, so one compile serves every instruction.
+    max_prompt_tokens: int = 64
+
+    def __post_init__(self):
+        _positive_int(self, "llm.", "width", "depth", "num_heads", "mlp_dim", "vocab_size", "max_prompt_tokens")
+        for n in ("bos_id", "eos_id"):
+            v = getattr(self, n)
+            _require(isinstance(v, int) and 0 <= v < self.vocab_size, f"llm.{n}", f"a token id in [0, {self.vocab_size})", v)
+        _require(self.width % self.num_heads == 0, "llm.num_heads", f"a divisor of llm.width={self.width}", self.num_heads)
+        _require((self.width // self.num_heads) % 2 == 0, "llm.num_heads", "such that the head dim is even (RoPE)", self.num_heads)
+
+    @property
+    def head_dim(self) -> int:
+        return self.width // self.num_heads
+
+
+@dataclass(frozen=True)
+class EFAConfig:
+    """Stage 1: Encoder-FiLM aggregation routing."""
+
+    use_agg_tokens: bool = True  # Step 1; off: patch tokens go straight through
+    num_agg_tokens: int = 64  # per tower, shared across the images of a sample
+    encoder_film: bool = True  # FiLM-wrap every tower block (part of Step 1)
+    use_gate: bool = True  # Step 2; off: equal weights for the two towers
+    gate_hidden: int = 1024
+    projector_hidden: int | None = None  # per-tower projector hidden width; None: the LLM width
+
+    def __post_init__(self):
+        _positive_int(self, "efa.", "num_agg_tokens", "gate_hidden")
+        _require(self.projector_hidden is None or (isinstance(self.projector_hidden, int) and self.projector_hidden > 0),
+                 "efa.projector_hidden", "None or a positive int", self.projector_hidden)
+
+
+@dataclass(frozen=True)
+class LFPConfig:
+    """Stage 2: LLM-FiLM pruning routing, with the shifted-cosine keep schedule."""
+
+    use_lfp: bool = True
+    task_guided: bool = True  # off: the router sees no FiLM ("Pruning" vs "TG-Pruning")
+    eta: float = 0.5  # r_l = 0.5 cos(pi l / (L-1)) + eta
+    prune_threshold: float = 0.85  # a layer prunes only if r_l <= this
+    floor: float = 0.15  # r_l is clamped from below to this
+    film_hidden: int = 2048
+
+    def __post_init__(self):
+        _positive_int(self, "lfp.", "film_hidden")
+        _require(0.0 < self.floor <= self.prune_threshold <= 1.0, "lfp.floor/lfp.prune_threshold",
+                 "0 < floor <= prune_threshold <= 1", (self.floor, self.prune_threshold))
+
+
+@dataclass(frozen=True)
+class ActionConfig:
+    """Stage 3 read-out: parallel decoding of a K x D chunk through an L1 regression head."""
+
+    chunk: int = 8  # K
+    dim: int = 7  # D
+    head_hidden: int | None = None  # None: the LLM width
+    head_blocks: int = 2
+    # Hidden state read at action position + offset. The released PyTorch code reads one position
+    # earlier (-1); imported checkpoints need that. Configs trained from scratch use 0.
+    readout_offset: int = 0
+    use_proprio: bool = True
+    proprio_dim: int = 8
+
+    def __post_init__(self):
+        _positive_int(self, "action.", "chunk", "dim", "head_blocks", "proprio_dim")
+        _require(self.readout_offset in (0, -1), "action.readout_offset", "0 or -1", self.readout_offset)
+        _require(self.head_hidden is None or (isinstance(self.head_hidden, int) and self.head_hidden > 0),
+                 "action.head_hidden", "None or a positive int", self.head_hidden)
+
+    @property
+    def num_tokens(self) -> int:
+        return self.chunk * self.dim
+
+
+@dataclass(frozen=True)
+class CogVLAConfig:
+    name: str
+    dino: VisionTowerConfig
+    siglip: VisionTowerConfig
+    llm: LLMConfig
+    efa: EFAConfig = field(default_factory=EFAConfig)
+    lfp: LFPConfig = field(default_factory=LFPConfig)
+    action: ActionConfig = field(default_factory=ActionConfig)
+    num_images: int = 2  # third-person and wrist by default
+    image_size: int = 224
+    attention: str = "catten"  # catten | causal | bidirectional
+    # The OFT-like dense model: both towers' patch features concatenated through one fused
+    # projector, every patch token, no aggregation, no pruning, bidirectional attention.
+    dense_baseline: bool = False
+    tokenizer: str = "byte"  # byte | sentencepiece (loaded from a checkpoint directory)
+    dtype: str = "float32"  # compute dtype
+    param_dtype: str = "float32"
+    remat: bool = False  # rematerialise each transformer layer (LLM and towers)
+    attention_impl: str = "xla"  # xla | cudnn (jax.nn.dot_product_attention)
+
+    def __post_init__(self):
+        _positive_int(self, "", "num_images", "image_size")
+        _require(self.attention in ATTENTION_MODES, "attention", f"one of {ATTENTION_MODES}", self.attention)
+        _require(self.dtype in DTYPES, "dtype", f"one of {DTYPES}", self.dtype)
+        _require(self.param_dtype in DTYPES, "param_dtype", f"one of {DTYPES}", self.param_dtype)
+        _require(self.attention_impl in ATTENTION_IMPLS, "attention_impl", f"one of {ATTENTION_IMPLS}", self.attention_impl)
+        _require(self.tokenizer in TOKENIZERS, "tokenizer", f"one of {TOKENIZERS}", self.tokenizer)
+        for tower in (self.dino, self.siglip):
+            _require(self.image_size % tower.patch_size == 0, "image_size",
+                     f"a multiple of {tower.name}.patch_size={tower.patch_size}", self.image_size)
+        _require(self.dino.patch_size == self.siglip.patch_size, "siglip.patch_size",
+                 f"equal to dino.patch_size={self.dino.patch_size} (patch features are fused per patch)", self.siglip.patch_size)
+        if self.dense_baseline:
+            clashes = [n for n, bad in (("efa.use_agg_tokens", self.efa.use_agg_tokens), ("efa.encoder_film", self.efa.encoder_film),
+                                        ("efa.use_gate", self.efa.use_gate), ("lfp.use_lfp", self.lfp.use_lfp),
+                                        ("attention!='bidirectional'", self.attention != "bidirectional")) if bad]
+            _require(not clashes, "dense_baseline", "used with the dense settings (see configs.dense_variant); these clash: "
+                     + ", ".join(clashes), True)
+
+    # ---- derived shapes (static Python ints) ----
+    @property
+    def num_patches(self) -> int:
+        return (self.image_size // self.dino.patch_size) ** 2
+
+    @property
+    def tokens_per_image(self) -> int:
+        if self.efa.use_agg_tokens and not self.dense_baseline:
+            return self.efa.num_agg_tokens
+        return self.num_patches
+
+    @property
+    def num_visual_tokens(self) -> int:
+        """N_v: visual tokens entering the LLM."""
+        return self.num_images * self.tokens_per_image
+
+
+# ------------------------------------------------------------------ overrides
+
+def _coerce(value: Any, current: Any, path: str) -> Any:
+    if not isinstance(value, str):
+        return value
+    s = value.strip()
+    if isinstance(current, bool):
+        if s.lower() in ("1", "true", "yes", "on"):
+            return True
+        if s.lower() in ("0", "false", "no", "off"):
+            return False
+        raise ConfigError(f"override '{path}' must be a bool (true/false); got {value!r}")
+    if isinstance(current, int) or (current is None and s.lstrip("-").isdigit()):
+        try:
+            return int(s)
+        except ValueError:
+            raise ConfigError(f"override '{path}' must be an int; got {value!r}") from None
+    if isinstance(current, float):
+        try:
+            return float(s)
+        except ValueError:
+            raise ConfigError(f"override '{path}' must be a float; got {value!r}") from None
+    if isinstance(current, tuple):
+        try:
+            return tuple(float(x) for x in s.strip("()").split(","))
+        except ValueError:
+            raise ConfigError(f"override '{path}' must be a comma-separated tuple of numbers; got {value!r}") from None
+    if current is None and s.lower() == "none":
+        return None
+    return s
+
+
+def override(cfg: Any, updates: Mapping[str, Any]) -> Any:
+    """Return a copy of ``cfg`` with ``{"lfp.eta": 0.3, "num_images": "3"}``-style edits applied.
+
+    String values are coerced to the type of the field they replace; unknown paths raise
+    ``ConfigError`` naming the path and the fields that exist.
+    """
+    for path, value in updates.items():
+        cfg = _override_one(cfg, path.split("."), value, path)
+    return cfg
+
+
+def _override_one(obj: Any, parts: list[str], value: Any, path: str) -> Any:
+    names = [f.name for f in dataclasses.fields(obj)]
+    head = parts[0]
+    if head not in names:
+        raise ConfigError(f"unknown config field '{path}': '{head}' is not one of {names}")
+    current = getattr(obj, head)
+    if len(parts) == 1:
+        if dataclasses.is_dataclass(current):
+            raise ConfigError(f"config field '{path}' is a section; set one of its fields, e.g. '{path}.{dataclasses.fields(current)[0].name}=...'")
+        return dataclasses.replace(obj, **{head: _coerce(value, current, path)})
+    if not dataclasses.is_dataclass(current):
+        raise ConfigError(f"config field '{'.'.join(path.split('.')[:len(path.split('.')) - len(parts) + 1])}' has no sub-fields")
+    return dataclasses.replace(obj, **{head: _override_one(current, parts[1:], value, path)})
+
+
+def to_dict(cfg: Any) -> dict:
+    return dataclasses.asdict(cfg)

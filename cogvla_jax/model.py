@@ -1,0 +1,175 @@
+"""CogVLA assembled: Stage 1 (towers + EFA), Stage 2 (Llama with LFP), Stage 3 (CAtten + heads).
+
+Data flow for one batch (shapes for openvla-7b, N=2 images):
+
+  prompt tokens --embed--> t = mean instruction embedding (B, 4096)
+  images (B,2,224,224,3) --DINOv2 / SigLIP with aggregation tokens + Encoder-FiLM(t)--> 64 tokens
+      per image per tower --per-tower projector--> gate alpha(t) mixes them --> visual (B,128,4096)
+  sequence [BOS, visual, proprio, prompt, K*D zero action embeddings, stop] --Llama with LFP
+      routers in the pruning layers, CAtten mask--> hidden (B, S, 4096)
+  hidden at the action positions (+ read-out offset) (B, K, D*4096) --L1 head--> actions (B, K, D)
+
+The functional API below (``init_params``, ``make_apply``, ``make_loss``, ``param_shapes``) is
+what the trainer, the evaluator and the CLI use; every entry point checks its inputs before jit.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import efa
+from .catten import SeqLayout
+from .common import dtype_of, masked_mean
+from .config import CogVLAConfig
+from .heads import ActionHead, ProprioProjector
+from .lfp import schedule_for
+from .llama import Llama
+from .types import Actions, Observation, check_actions, check_observation
+from .vision import VisionTower
+
+
+def seq_layout(cfg: CogVLAConfig) -> SeqLayout:
+    return SeqLayout(num_visual=cfg.num_visual_tokens, num_proprio=int(cfg.action.use_proprio),
+                     num_prompt=cfg.llm.max_prompt_tokens, num_action=cfg.action.num_tokens)
+
+
+class CogVLA(nn.Module):
+    cfg: CogVLAConfig
+
+    def setup(self):
+        cfg = self.cfg
+        dt, pdt = dtype_of(cfg.dtype), dtype_of(cfg.param_dtype)
+        dense_model = cfg.dense_baseline
+        agg = cfg.efa.num_agg_tokens if (cfg.efa.use_agg_tokens and not dense_model) else 0
+        film = cfg.efa.encoder_film and not dense_model
+        tower = functools.partial(VisionTower, num_agg=agg, film=film, dtype=dt, param_dtype=pdt,
+                                  impl=cfg.attention_impl, remat=cfg.remat)
+        self.dino = tower(cfg.dino)
+        self.siglip = tower(cfg.siglip)
+        w = cfg.llm.width
+        if dense_model:
+            self.projector = efa.FusedProjector(cfg.dino.width + cfg.siglip.width, w, dt, pdt)
+        else:
+            hidden = cfg.efa.projector_hidden or w
+            self.projector_dino = efa.Projector(hidden, w, dt, pdt)
+            self.projector_siglip = efa.Projector(hidden, w, dt, pdt)
+            if cfg.efa.use_gate:
+                self.gate = efa.Gate(cfg.efa.gate_hidden, dt, pdt)
+        self.llm = Llama(cfg.llm, cfg.lfp, schedule_for(cfg), cfg.attention, seq_layout(cfg), dt, pdt,
+                         cfg.attention_impl, cfg.remat)
+        if cfg.action.use_proprio:
+            self.proprio_projector = ProprioProjector(w, dt, pdt)
+        self.action_head = ActionHead(cfg.action.head_hidden or w, cfg.action.dim, cfg.action.head_blocks, dt, pdt)
+
+    def _pixels(self, images, tower_cfg):
+        x = images.astype(jnp.float32) / 255.0
+        x = (x - jnp.asarray(tower_cfg.mean)) / jnp.asarray(tower_cfg.std)
+        return x.reshape((-1,) + images.shape[2:])
+
+    def encode_images(self, images, t):
+        """Stage 1: images (B, N, H, W, 3) uint8, t (B, W_llm) -> visual tokens (B, N_v, W_llm)."""
+        cfg = self.cfg
+        b, n = images.shape[:2]
+        t_img = jnp.repeat(t, n, axis=0)  # one t per image, images of a sample share it
+        dino = self.dino(self._pixels(images, cfg.dino), t_img)
+        siglip = self.siglip(self._pixels(images, cfg.siglip), t_img)
+        if cfg.dense_baseline:
+            tokens = self.projector(jnp.concatenate([dino, siglip], axis=-1))
+        else:
+            pd, ps = self.projector_dino(dino), self.projector_siglip(siglip)
+            if cfg.efa.use_gate:
+                alpha = self.gate(t)
+            else:
+                alpha = jnp.full((b, 2), 0.5, jnp.float32)
+            tokens = efa.mix(jnp.repeat(alpha, n, axis=0), ps, pd)
+        return tokens.reshape(b, n * tokens.shape[1], tokens.shape[2])
+
+    def __call__(self, obs: Observation):
+        """-> normalized action chunk (B, K, D), float32."""
+        cfg = self.cfg
+        b = obs.images.shape[0]
+        dt = dtype_of(cfg.dtype)
+        prompt = self.llm.embed(obs.prompt_tokens)
+        t = masked_mean(prompt, obs.prompt_mask).astype(dt)
+        visual = self.encode_images(obs.images, t).astype(dt)
+
+        special = self.llm.embed(jnp.array([[cfg.llm.bos_id, cfg.llm.eos_id]], jnp.int32))
+        special = jnp.broadcast_to(special, (b, 2, special.shape[-1]))
+        parts = [special[:, :1], visual]
+        if cfg.action.use_proprio:
+            parts.append(self.proprio_projector(obs.proprio).astype(dt))
+        parts += [prompt, jnp.zeros((b, cfg.action.num_tokens, cfg.llm.width), dt), special[:, 1:]]
+        x = jnp.concatenate(parts, axis=1)
+
+        layout = seq_layout(cfg)
+        valid = jnp.ones((b, layout.length), bool)
+        valid = valid.at[:, layout.span("prompt")].set(obs.prompt_mask)
+        h = self.llm(x, valid, obs.prompt_mask)
+
+        a0 = layout.start("action") + cfg.action.readout_offset
+        k, d = cfg.action.chunk, cfg.action.dim
+        hid = h[:, a0: a0 + k * d].reshape(b, k, d * cfg.llm.width)
+        return self.action_head(hid).astype(jnp.float32)
+
+
+# ----------------------------------------------------------------------------- functional API
+
+def dummy_observation(cfg: CogVLAConfig, batch: int = 1) -> Observation:
+    t = cfg.llm.max_prompt_tokens
+    mask = np.zeros((batch, t), bool)
+    mask[:, -1] = True
+    return Observation(
+        images=np.zeros((batch, cfg.num_images, cfg.image_size, cfg.image_size, 3), np.uint8),
+        prompt_tokens=np.zeros((batch, t), np.int32), prompt_mask=mask,
+        proprio=np.zeros((batch, cfg.action.proprio_dim), np.float32))
+
+
+def param_shapes(cfg: CogVLAConfig):
+    """Parameter ShapeDtypeStructs via jax.eval_shape: nothing is allocated."""
+    model = CogVLA(cfg)
+    return jax.eval_shape(lambda: model.init(jax.random.PRNGKey(0), dummy_observation(cfg)))["params"]
+
+
+def init_params(cfg: CogVLAConfig, rng):
+    model = CogVLA(cfg)
+    return jax.jit(model.init)(rng, dummy_observation(cfg))["params"]
+
+
+def make_apply(cfg: CogVLAConfig):
+    """-> apply(params, obs) -> (B, K, D) normalized actions. Checks ``obs`` before the jitted call;
+    one compile per batch size (prompts live in a fixed bucket)."""
+    model = CogVLA(cfg)
+    fwd = jax.jit(lambda params, obs: model.apply({"params": params}, obs))
+
+    def apply(params, obs: Observation):
+        check_observation(obs, cfg)
+        return fwd(params, obs)
+
+    apply.jitted = fwd
+    return apply
+
+
+def l1_loss(pred, target):
+    return jnp.mean(jnp.abs(pred.astype(jnp.float32) - target.astype(jnp.float32)))
+
+
+def make_loss(cfg: CogVLAConfig):
+    """-> loss(params, obs, actions) -> scalar L1 on normalized actions (not jitted: jit or grad it)."""
+    model = CogVLA(cfg)
+
+    def loss(params, obs: Observation, actions):
+        a = actions.values if isinstance(actions, Actions) else actions
+        return l1_loss(model.apply({"params": params}, obs), a)
+
+    def checked(params, obs, actions):
+        check_observation(obs, cfg)
+        check_actions(actions, cfg)
+        return loss(params, obs, actions)
+
+    checked.unchecked = loss
+    return checked

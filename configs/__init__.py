@@ -1,0 +1,154 @@
+"""Named configs: one registry behind every command (``--config NAME``).
+
+Base configs:
+  tiny               a few layers and small widths; a CPU forward takes well under a second
+  openvla-7b         full size: DINOv2 ViT-L/14-reg4 + SigLIP so400m/14 + Llama-2-7B (alias cogvla-7b)
+  dense-openvla-7b   the OFT-like dense baseline at full size (alias dense-tiny for tiny)
+
+Every base has the ablation and allocation variants, named ``<base>-<variant>``:
+  no-stage1 (no aggregation tokens, no Encoder-FiLM, no gate), no-stage2 (no LFP),
+  no-agg, no-film, no-gate, no-lfp, untargeted-pruning (LFP without FiLM),
+  causal, bidirectional, dense, aloha (K=25, D=14, 3 cameras, 14-D proprio),
+  1img / 3img, and the sparsity allocations alloc1x8, alloc8x1, alloc2x4, alloc4x2, alloc2x2,
+  alloc4x4 (Stage-1 factor s1 x Stage-2 factor s2; the paper's Tables 5 and 9).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+from cogvla_jax.config import (IMAGENET_MEAN, IMAGENET_STD, ActionConfig, CogVLAConfig, ConfigError, EFAConfig,
+                               LFPConfig, LLMConfig, VisionTowerConfig, override)
+from cogvla_jax.lfp import mean_keep_fraction, schedule_for, solve_eta
+from cogvla_jax.tokenizer import ByteTokenizer
+
+ALLOCATIONS = ((1, 8), (8, 1), (2, 4), (4, 2), (2, 2), (4, 4))
+
+
+# ----------------------------------------------------------------------------- bases
+
+def _dino(width, depth, heads, mlp) -> VisionTowerConfig:
+    return VisionTowerConfig(name="dino", width=width, depth=depth, num_heads=heads, mlp_dim=mlp, class_token=True,
+                             num_reg_tokens=4, layer_scale=True, mean=IMAGENET_MEAN, std=IMAGENET_STD)
+
+
+def _siglip(width, depth, heads, mlp) -> VisionTowerConfig:
+    return VisionTowerConfig(name="siglip", width=width, depth=depth, num_heads=heads, mlp_dim=mlp)
+
+
+def openvla_7b() -> CogVLAConfig:
+    return CogVLAConfig(
+        name="openvla-7b",
+        dino=_dino(1024, 24, 16, 4096),
+        siglip=_siglip(1152, 27, 16, 4304),
+        llm=LLMConfig(width=4096, depth=32, num_heads=32, mlp_dim=11008, vocab_size=32000, max_prompt_tokens=64),
+        efa=EFAConfig(num_agg_tokens=64, gate_hidden=1024),
+        lfp=LFPConfig(eta=0.5, film_hidden=2048),
+        action=ActionConfig(chunk=8, dim=7, proprio_dim=8),
+        image_size=224, tokenizer="sentencepiece", dtype="bfloat16", param_dtype="bfloat16")
+
+
+def tiny() -> CogVLAConfig:
+    return CogVLAConfig(
+        name="tiny",
+        dino=_dino(48, 3, 3, 96),
+        siglip=_siglip(64, 3, 4, 128),
+        llm=LLMConfig(width=64, depth=4, num_heads=2, mlp_dim=128, vocab_size=ByteTokenizer.vocab_size, max_prompt_tokens=128),
+        efa=EFAConfig(num_agg_tokens=4, gate_hidden=32),
+        lfp=LFPConfig(eta=0.5, film_hidden=32),
+        action=ActionConfig(chunk=8, dim=7, proprio_dim=8),
+        image_size=56, tokenizer="byte")
+
+
+BASES: dict[str, Callable[[], CogVLAConfig]] = {"openvla-7b": openvla_7b, "tiny": tiny}
+ALIASES = {"cogvla-7b": "openvla-7b", "dense-openvla-7b": "openvla-7b-dense", "dense-tiny": "tiny-dense"}
+
+
+# ----------------------------------------------------------------------------- variants
+
+def dense_variant(cfg: CogVLAConfig) -> CogVLAConfig:
+    """The OFT-like dense baseline: fused projector over both towers' patch features, all patch
+    tokens, no aggregation, no FiLM, no gate, no pruning, bidirectional attention."""
+    return dataclasses.replace(
+        cfg, dense_baseline=True, attention="bidirectional",
+        efa=dataclasses.replace(cfg.efa, use_agg_tokens=False, encoder_film=False, use_gate=False),
+        lfp=dataclasses.replace(cfg.lfp, use_lfp=False))
+
+
+def allocation(cfg: CogVLAConfig, s1: int, s2: int) -> CogVLAConfig:
+    """Stage-1 factor s1: num_agg_tokens = patches / s1 per tower (256/s1 at 224 px).
+    Stage-2 factor s2: eta solved so that the mean kept fraction over all layers is 1/s2
+    (s2 = 1: no pruning). Where 1/s2 is below what the 0.15 floor allows (s2 = 8), the floor drops
+    to the paper's clamp of 0.05."""
+    if cfg.num_patches % s1:
+        raise ConfigError(f"allocation s1={s1} must divide the {cfg.num_patches} patches per image")
+    cfg = dataclasses.replace(cfg, efa=dataclasses.replace(cfg.efa, use_agg_tokens=True, num_agg_tokens=cfg.num_patches // s1))
+    if s2 == 1:
+        return dataclasses.replace(cfg, lfp=dataclasses.replace(cfg.lfp, use_lfp=False))
+    lfp = dataclasses.replace(cfg.lfp, use_lfp=True)
+    target = 1.0 / s2
+    n_v, depth = cfg.num_visual_tokens, cfg.llm.depth
+    try:
+        eta = solve_eta(depth, n_v, target, lfp)
+    except ConfigError:
+        lfp = dataclasses.replace(lfp, floor=0.05)
+        eta = solve_eta(depth, n_v, target, lfp)
+    return dataclasses.replace(cfg, lfp=dataclasses.replace(lfp, eta=eta))
+
+
+def _efa(**kw):
+    return lambda c: dataclasses.replace(c, efa=dataclasses.replace(c.efa, **kw))
+
+
+def _lfp(**kw):
+    return lambda c: dataclasses.replace(c, lfp=dataclasses.replace(c.lfp, **kw))
+
+
+def _aloha(c: CogVLAConfig) -> CogVLAConfig:
+    return dataclasses.replace(c, num_images=3, action=dataclasses.replace(c.action, chunk=25, dim=14, proprio_dim=14))
+
+
+VARIANTS: dict[str, Callable[[CogVLAConfig], CogVLAConfig]] = {
+    "no-stage1": lambda c: _efa(use_agg_tokens=False, encoder_film=False, use_gate=False)(c),
+    "no-stage2": _lfp(use_lfp=False),
+    "no-agg": _efa(use_agg_tokens=False),
+    "no-film": _efa(encoder_film=False),
+    "no-gate": _efa(use_gate=False),
+    "no-lfp": _lfp(use_lfp=False),
+    "untargeted-pruning": _lfp(task_guided=False),
+    "causal": lambda c: dataclasses.replace(c, attention="causal"),
+    "bidirectional": lambda c: dataclasses.replace(c, attention="bidirectional"),
+    "dense": dense_variant,
+    "aloha": _aloha,
+    "1img": lambda c: dataclasses.replace(c, num_images=1),
+    "3img": lambda c: dataclasses.replace(c, num_images=3),
+    **{f"alloc{s1}x{s2}": (lambda s1, s2: lambda c: allocation(c, s1, s2))(s1, s2) for s1, s2 in ALLOCATIONS},
+}
+
+
+def names() -> list[str]:
+    out = list(BASES) + [f"{b}-{v}" for b in BASES for v in VARIANTS] + list(ALIASES)
+    return sorted(out)
+
+
+def get(name: str, overrides: dict | None = None) -> CogVLAConfig:
+    """The named config, with optional ``{"lfp.eta": "0.3"}`` overrides applied last."""
+    full = ALIASES.get(name, name)
+    if full in BASES:
+        cfg = BASES[full]()
+    else:
+        base = next((b for b in BASES if full.startswith(b + "-") and full[len(b) + 1:] in VARIANTS), None)
+        if base is None:
+            raise ConfigError(f"unknown config name {name!r}; known: {', '.join(names())}")
+        cfg = VARIANTS[full[len(base) + 1:]](BASES[base]())
+    cfg = dataclasses.replace(cfg, name=name)
+    return override(cfg, overrides) if overrides else cfg
+
+
+def summary(cfg: CogVLAConfig) -> dict:
+    """Schedule facts shown by ``cogvla info``."""
+    counts = schedule_for(cfg)
+    return {"kept_per_layer": [cfg.num_visual_tokens if k is None else k for k in counts],
+            "pruning_layers": [i for i, k in enumerate(counts) if k is not None],
+            "mean_keep_fraction": mean_keep_fraction(counts, cfg.num_visual_tokens)}

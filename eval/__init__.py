@@ -1,0 +1,4 @@
+"""Batched closed-loop evaluation, reports and ablation grids.
+
+Not built yet (the evaluation issue).
+"""

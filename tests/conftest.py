@@ -1,0 +1,92 @@
+"""Shared fixtures. JAX compilation dominates the suite's time, so compiled functions and
+initialized parameters are built once per session and shared."""
+
+from __future__ import annotations
+
+import functools
+import os
+import shutil
+
+# Without a GPU, compile with LLVM's cheapest settings: XLA:CPU compilation is most of this suite's
+# time and the tiny models run in milliseconds either way. Both sides of every comparison compile
+# under the same flags.
+if shutil.which("nvidia-smi") is None and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+
+import jax
+import numpy as np
+import pytest
+
+import configs
+from cogvla_jax.model import init_params, make_apply, param_shapes
+from cogvla_jax.tokenizer import ByteTokenizer, tokenize_instructions
+from cogvla_jax.types import Observation
+
+INSTRUCTIONS = ["put the black bowl on the plate", "open the top drawer and put the bowl inside",
+                "turn on the stove", "pick up the alphabet soup and place it in the basket"]
+
+
+def _has_gpu() -> bool:
+    try:
+        return any(d.platform == "gpu" for d in jax.devices())
+    except RuntimeError:
+        return False
+
+
+def pytest_collection_modifyitems(config, items):
+    if _has_gpu():
+        return
+    skip = pytest.mark.skip(reason="GPU-only test: no NVIDIA GPU visible to JAX on this machine")
+    for item in items:
+        if "gpu" in item.keywords:
+            item.add_marker(skip)
+
+
+def pytest_terminal_summary(terminalreporter):
+    gpu_skips = [r for r in terminalreporter.stats.get("skipped", []) if "GPU-only" in str(r.longrepr)]
+    if gpu_skips:
+        terminalreporter.write_sep("!", f"{len(gpu_skips)} GPU-only tests SKIPPED: no GPU here; run `make test` on a GPU machine",
+                                   yellow=True, bold=True)
+
+
+def _restrict(params, shapes):
+    """``params`` cut down to the tree of ``shapes`` if every leaf is there with its shape, else None."""
+    if isinstance(shapes, dict):
+        if not isinstance(params, dict) or not set(shapes) <= set(params):
+            return None
+        out = {k: _restrict(params[k], v) for k, v in shapes.items()}
+        return None if any(v is None for v in out.values()) else out
+    return params if getattr(params, "shape", None) == shapes.shape else None
+
+
+@functools.cache
+def _params(name: str):
+    cfg = configs.get(name)
+    if name != "tiny":
+        # Initializing compiles one random op per parameter, which costs XLA:CPU ~20 s per config.
+        # Ablations that only remove modules reuse the tiny parameters, cut down to their tree.
+        reused = _restrict(_params("tiny"), param_shapes(cfg))
+        if reused is not None:
+            return reused
+    return init_params(cfg, jax.random.PRNGKey(0))
+
+
+@functools.cache
+def model_bundle(name: str):
+    """(config, params, apply) for a named config; built once per session."""
+    return configs.get(name), _params(name), make_apply(configs.get(name))
+
+
+def make_obs(cfg, batch: int = 2, seed: int = 0, instructions=None) -> Observation:
+    rng = np.random.default_rng(seed)
+    instructions = instructions or [INSTRUCTIONS[(seed + i) % len(INSTRUCTIONS)] for i in range(batch)]
+    tokens, mask = tokenize_instructions(ByteTokenizer(), instructions, cfg.llm.max_prompt_tokens)
+    return Observation(
+        images=rng.integers(0, 256, (batch, cfg.num_images, cfg.image_size, cfg.image_size, 3), dtype=np.uint8),
+        prompt_tokens=tokens, prompt_mask=mask,
+        proprio=rng.normal(size=(batch, cfg.action.proprio_dim)).astype(np.float32))
+
+
+@pytest.fixture(scope="session")
+def tiny():
+    return model_bundle("tiny")

@@ -1,0 +1,135 @@
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import configs
+from cogvla_jax.catten import build_mask
+from cogvla_jax.config import ConfigError, LFPConfig
+from cogvla_jax.lfp import keep_counts, mean_keep_fraction, solve_eta
+from cogvla_jax.llama import DecoderLayer
+from cogvla_jax.model import make_loss, seq_layout
+
+from conftest import make_obs, model_bundle
+
+EXPECTED_128 = [None] * 8 + [108, 103, 97, 92, 86, 80, 73, 67, 60, 54, 47, 41, 35, 30, 24, 19] + [19] * 8
+
+
+def test_kept_counts_full_schedule():
+    assert list(keep_counts(32, 128, LFPConfig(eta=0.5))) == EXPECTED_128
+
+
+def test_openvla_7b_config_uses_that_schedule():
+    r = configs.summary(configs.get("openvla-7b"))
+    assert r["kept_per_layer"] == [128 if k is None else k for k in EXPECTED_128]
+    assert r["pruning_layers"] == list(range(8, 32))
+
+
+def test_no_lfp_means_no_pruning():
+    assert keep_counts(32, 128, LFPConfig(use_lfp=False)) == (None,) * 32
+
+
+@pytest.mark.parametrize("s1,s2", configs.ALLOCATIONS)
+def test_allocation_configs(s1, s2):
+    cfg = configs.get(f"openvla-7b-alloc{s1}x{s2}")
+    assert cfg.efa.num_agg_tokens == 256 // s1
+    assert cfg.num_visual_tokens == 2 * 256 // s1
+    counts = keep_counts(32, cfg.num_visual_tokens, cfg.lfp)
+    frac = mean_keep_fraction(counts, cfg.num_visual_tokens)
+    # Integer kept counts: within one token per layer on average of the target 1/s2.
+    assert abs(frac - 1 / s2) <= 1.0 / cfg.num_visual_tokens + 1e-9, (frac, 1 / s2)
+
+
+def test_solve_eta_is_monotone_and_reports_unreachable_targets():
+    lfp = LFPConfig()
+    etas = [solve_eta(32, 128, t, lfp) for t in (0.25, 0.5, 0.75)]
+    assert etas == sorted(etas)
+    with pytest.raises(ConfigError, match="lfp.floor"):
+        solve_eta(32, 128, 0.1, lfp)
+
+
+# ----------------------------------------------------------------------------- pruned layer
+
+
+def _layer_setup(task_guided=True, k=3, seed=0):
+    cfg = configs.get("tiny")
+    cfg = dataclasses.replace(cfg, lfp=dataclasses.replace(cfg.lfp, task_guided=task_guided))
+    layout = seq_layout(cfg)
+    layer = DecoderLayer(cfg.llm, cfg.lfp, k, cfg.attention, layout, jnp.float32, jnp.float32, "xla")
+    rng = np.random.default_rng(seed)
+    b, s, w = 2, layout.length, cfg.llm.width
+    x = jnp.asarray(rng.normal(size=(b, s, w)).astype(np.float32))
+    obs = make_obs(cfg, batch=b, seed=seed)
+    valid = np.ones((b, s), bool)
+    valid[:, layout.span("prompt")] = obs.prompt_mask
+    valid = jnp.asarray(valid)
+    pm = jnp.asarray(obs.prompt_mask)
+    positions = jnp.cumsum(valid, axis=1) - 1
+    mask = build_mask(layout.group_ids(), valid, cfg.attention)
+    params = jax.jit(layer.init)(jax.random.PRNGKey(seed), x, valid, positions, mask, pm)
+    return cfg, layout, layer, params, x, valid, positions, mask, pm
+
+
+@pytest.mark.parametrize("task_guided", [True, False])
+def test_pruned_layer_equals_dense_masked_reference(task_guided):
+    cfg, layout, layer, params, x, valid, positions, mask, pm = _layer_setup(task_guided)
+    out = jax.jit(layer.apply)(params, x, valid, positions, mask, pm)
+
+    # Reference: the same layer run densely over the whole sequence, with an attention mask that
+    # keeps exactly the selected visual tokens (plus every non-visual token), RoPE positions
+    # counted over the kept tokens, and identity for the pruned ones.
+    h = jax.jit(lambda p, x: layer.apply(p, x, method=lambda m, x: m.input_layernorm(x)))(params, x)
+    hv, s_vis, s_other = jax.jit(lambda p, h, pm: layer.apply(p, h, pm, method=DecoderLayer.route))(params, h, pm)
+    vs = layout.span("visual")
+    sel = np.sort(np.argsort(-np.asarray(s_vis), axis=1)[:, : layer.keep], axis=1)
+    keep = np.ones(x.shape[:2], bool)
+    keep[:, vs] = False
+    for b in range(x.shape[0]):
+        keep[b, vs.start + sel[b]] = True
+    keep = jnp.asarray(keep)
+    pos_ref = jnp.cumsum(keep & valid, axis=1) - 1
+    mask_ref = build_mask(layout.group_ids(), valid & keep, cfg.attention)
+    h_ref = h.at[:, vs].set(hv)
+    scale_ref = jnp.concatenate([s_other[:, : vs.start], s_vis, s_other[:, vs.start:]], axis=1)
+    ref = jax.jit(lambda *a: layer.apply(*a, method=DecoderLayer.block))(params, x, h_ref, pos_ref, mask_ref, scale_ref)
+    ref = jnp.where(keep[..., None], ref, x)
+
+    np.testing.assert_allclose(np.asarray(out), np.asarray(ref), rtol=1e-5, atol=1e-5)
+    # Pruned visual tokens are untouched; kept ones changed.
+    pruned = ~np.asarray(keep)
+    np.testing.assert_array_equal(np.asarray(out)[pruned], np.asarray(x)[pruned])
+    assert not np.allclose(np.asarray(out)[np.asarray(keep)], np.asarray(x)[np.asarray(keep)])
+
+
+@pytest.fixture(scope="module")
+def grad_case(tiny):
+    cfg, params, _ = tiny
+    obs = make_obs(cfg, batch=2, seed=3)
+    target = np.random.default_rng(0).uniform(-1, 1, (2, cfg.action.chunk, cfg.action.dim)).astype(np.float32)
+    grads = jax.jit(jax.grad(make_loss(cfg).unchecked))(params, obs, target)
+    return params, obs, target, grads
+
+
+def test_router_parameters_receive_gradients(tiny, grad_case):
+    cfg = tiny[0]
+    grads = grad_case[3]
+    routers = {f"layers_{i}": grads["llm"][f"layers_{i}"]["router"] for i in configs.summary(cfg)["pruning_layers"]}
+    assert routers, "tiny config has no pruning layers"
+    for layer_name, g in routers.items():
+        for path, leaf in jax.tree_util.tree_flatten_with_path(g)[0]:
+            name = layer_name + "/" + "/".join(str(getattr(p, "key", p)) for p in path)
+            assert np.isfinite(np.asarray(leaf)).all(), name
+            assert float(jnp.abs(leaf).max()) > 0, f"zero gradient at {name}"
+
+
+def test_remat_gives_the_same_gradients(grad_case):
+    params, obs, target, grads = grad_case
+    remat = configs.get("tiny", {"remat": "true"})
+    grads_remat = jax.jit(jax.grad(make_loss(remat).unchecked))(params, obs, target)
+    flat, _ = jax.tree_util.tree_flatten_with_path(grads)
+    other = jax.tree_util.tree_leaves(grads_remat)
+    assert len(flat) == len(other)
+    for (path, a), b in zip(flat, other):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-4, atol=1e-7, err_msg=jax.tree_util.keystr(path))
