@@ -173,12 +173,20 @@ def run_forward(cfg: CogVLAConfig, seed: int = 0, repeats: int = 5) -> dict:
     from .tokenizer import ByteTokenizer, tokenize_instructions
     from .types import Observation
 
-    if cfg.tokenizer != "byte":
-        raise NotImplementedError(f"--forward builds prompts with the byte tokenizer; config '{cfg.name}' uses "
-                                  f"'{cfg.tokenizer}', which needs a checkpoint's tokenizer.model")
     rng = np.random.default_rng(seed)
     params = init_params(cfg, jax.random.PRNGKey(seed))
-    tokens, mask = tokenize_instructions(ByteTokenizer(), ["put the black bowl on the plate"], cfg.llm.max_prompt_tokens)
+    instruction = "put the black bowl on the plate"
+    if cfg.tokenizer == "byte":
+        tokens, mask = tokenize_instructions(ByteTokenizer(), [instruction], cfg.llm.max_prompt_tokens)
+        prompt = "byte-tokenized"
+    else:
+        # A SentencePiece vocabulary comes with a checkpoint; with random weights, random ids of a
+        # typical LIBERO prompt length (about 35 Llama tokens) exercise the same computation.
+        n = min(35, cfg.llm.max_prompt_tokens)
+        tokens = np.zeros((1, cfg.llm.max_prompt_tokens), np.int32)
+        tokens[0, -n:] = rng.integers(3, cfg.llm.vocab_size, n)
+        mask = tokens > 0
+        prompt = f"{n} random token ids"
     obs = Observation(
         images=rng.integers(0, 256, (1, cfg.num_images, cfg.image_size, cfg.image_size, 3), dtype=np.uint8),
         prompt_tokens=tokens, prompt_mask=mask, proprio=rng.normal(size=(1, cfg.action.proprio_dim)).astype(np.float32))
@@ -191,6 +199,6 @@ def run_forward(cfg: CogVLAConfig, seed: int = 0, repeats: int = 5) -> dict:
         t0 = time.perf_counter()
         jax.block_until_ready(apply(params, obs))
         times.append(time.perf_counter() - t0)
-    return {"device": str(jax.devices()[0].device_kind), "compile_and_first_s": first,
+    return {"device": str(jax.devices()[0].device_kind), "prompt": prompt, "compile_and_first_s": first,
             "latency_ms_median": 1e3 * float(np.median(times)), "action_chunk_shape": list(actions.shape),
             "first_action": [round(float(v), 4) for v in actions[0, 0]]}

@@ -58,11 +58,12 @@ class Mlp(nn.Module):
 
 
 class LayerScale(nn.Module):
+    param_dtype: object
     init_value: float = 1e-5
 
     @nn.compact
     def __call__(self, x):
-        g = self.param("gamma", nn.initializers.constant(self.init_value), (x.shape[-1],), jnp.float32)
+        g = self.param("gamma", nn.initializers.constant(self.init_value), (x.shape[-1],), self.param_dtype)
         return x * g.astype(x.dtype)
 
 
@@ -78,11 +79,11 @@ class ViTBlock(nn.Module):
         c = self.cfg
         ln = lambda name: nn.LayerNorm(c.ln_eps, dtype=self.dtype, param_dtype=self.param_dtype, name=name)
         a = ViTAttention(c.width, c.num_heads, self.dtype, self.param_dtype, self.impl, name="attn")(ln("norm1")(x))
-        x = x + (LayerScale(name="ls1")(a) if c.layer_scale else a)
+        x = x + (LayerScale(self.param_dtype, name="ls1")(a) if c.layer_scale else a)
         if self.film:
             x = EncoderFiLM(c.width, self.dtype, self.param_dtype, name="film")(x, t)
         m = Mlp(c.mlp_dim, c.width, self.dtype, self.param_dtype, name="mlp")(ln("norm2")(x))
-        return x + (LayerScale(name="ls2")(m) if c.layer_scale else m)
+        return x + (LayerScale(self.param_dtype, name="ls2")(m) if c.layer_scale else m)
 
 
 class VisionTower(nn.Module):
