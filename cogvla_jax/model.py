@@ -15,6 +15,7 @@ what the trainer, the evaluator and the CLI use; every entry point checks its in
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import flax.linen as nn
@@ -28,9 +29,9 @@ from .common import dtype_of, masked_mean
 from .config import CogVLAConfig
 from .heads import ActionHead, ProprioProjector
 from .lfp import schedule_for
-from .llama import Llama
+from .llama import DecoderLayer, Llama
 from .types import Actions, Observation, check_actions, check_observation
-from .vision import VisionTower
+from .vision import ViTBlock, VisionTower
 
 
 def seq_layout(cfg: CogVLAConfig) -> SeqLayout:
@@ -135,9 +136,61 @@ def param_shapes(cfg: CogVLAConfig):
     return jax.eval_shape(lambda: model.init(jax.random.PRNGKey(0), dummy_observation(cfg)))["params"]
 
 
-def init_params(cfg: CogVLAConfig, rng):
-    model = CogVLA(cfg)
-    return jax.jit(model.init)(rng, dummy_observation(cfg))["params"]
+BLOCKWISE_INIT_MIN_BLOCKS = 16
+
+
+def init_params(cfg: CogVLAConfig, rng, blockwise: bool | None = None):
+    """Random parameters from the modules' own initializers.
+
+    XLA compiles one random-number kernel per parameter, which at full size (1402 parameters) takes
+    minutes. For deep configs (``blockwise``; default: more than 16 blocks and layers in all) the
+    repeated units, the ViT blocks and the decoder layers, are initialized by one compiled function
+    each, called once per block with its own key, and the rest comes from a shell model with one
+    block per tower and one decoder layer. Either way the result has exactly the tree of
+    ``param_shapes(cfg)`` (checked).
+    """
+    if blockwise is None:
+        blockwise = cfg.llm.depth + cfg.dino.blocks_used + cfg.siglip.blocks_used > BLOCKWISE_INIT_MIN_BLOCKS
+    if not blockwise:
+        return jax.jit(CogVLA(cfg).init)(rng, dummy_observation(cfg))["params"]
+    dt, pdt = dtype_of(cfg.dtype), dtype_of(cfg.param_dtype)
+    shell_cfg = dataclasses.replace(
+        cfg, dino=dataclasses.replace(cfg.dino, depth=-cfg.dino.feature_block),
+        siglip=dataclasses.replace(cfg.siglip, depth=-cfg.siglip.feature_block),
+        llm=dataclasses.replace(cfg.llm, depth=1))
+    k_shell, k_dino, k_siglip, k_llm = jax.random.split(rng, 4)
+    params = dict(jax.jit(CogVLA(shell_cfg).init)(k_shell, dummy_observation(shell_cfg))["params"])
+
+    film = cfg.efa.encoder_film and not cfg.dense_baseline
+    t = jnp.zeros((1, cfg.llm.width), dt) if film else None
+    for name, tower, key in (("dino", cfg.dino, k_dino), ("siglip", cfg.siglip, k_siglip)):
+        block = ViTBlock(tower, film, dt, pdt, cfg.attention_impl)
+        init = jax.jit(lambda k, block=block: block.init(k, jnp.zeros((1, 1, tower.width), dt), t)["params"])
+        sub = {k: v for k, v in params[name].items() if not k.startswith("blocks_")}
+        sub.update({f"blocks_{i}": init(jax.random.fold_in(key, i)) for i in range(tower.blocks_used)})
+        params[name] = sub
+
+    layout = seq_layout(cfg)
+    s = layout.length
+    x = jnp.zeros((1, s, cfg.llm.width), dt)
+    valid = jnp.ones((1, s), bool)
+    args = (x, valid, jnp.arange(s)[None], jnp.ones((1, s, s), bool), jnp.ones((1, cfg.llm.max_prompt_tokens), bool))
+    inits = {}
+    llm = {k: v for k, v in params["llm"].items() if not k.startswith("layers_")}
+    for i, keep in enumerate(schedule_for(cfg)):
+        kind = keep is not None  # a pruning layer's parameters do not depend on its k
+        if kind not in inits:
+            layer = DecoderLayer(cfg.llm, cfg.lfp, keep, cfg.attention, layout, dt, pdt, cfg.attention_impl)
+            inits[kind] = jax.jit(lambda k, layer=layer: layer.init(k, *args)["params"])
+        llm[f"layers_{i}"] = inits[kind](jax.random.fold_in(k_llm, i))
+    params["llm"] = llm
+
+    expected = jax.tree_util.tree_map(lambda a: (a.shape, a.dtype), param_shapes(cfg))
+    got = jax.tree_util.tree_map(lambda a: (a.shape, a.dtype), params)
+    if got != expected:
+        raise AssertionError("init_params built a parameter tree that differs from the model's; "
+                             "a module's constructor arguments here have drifted from model.py")
+    return params
 
 
 def make_apply(cfg: CogVLAConfig):

@@ -119,3 +119,21 @@ def test_empty_or_overlong_instruction_and_unknown_config():
         tokenize_instructions(tok, ["a" * 200], 128)
     with pytest.raises(ConfigError, match="unknown config name 'tiny-huge'"):
         configs.get("tiny-huge")
+
+
+def test_blockwise_init_matches_the_model_tree_and_initializers(tiny):
+    # Deep configs initialize block by block (one compile per repeated unit); check that path on tiny.
+    cfg, mono, _ = tiny
+    from cogvla_jax.model import init_params
+
+    block = init_params(cfg, jax.random.PRNGKey(1), blockwise=True)
+    assert jax.tree_util.tree_structure(block) == jax.tree_util.tree_structure(mono)
+    for (path, a), b in zip(jax.tree_util.tree_flatten_with_path(mono)[0], jax.tree_util.tree_leaves(block)):
+        name = jax.tree_util.keystr(path)
+        a, b = np.asarray(a), np.asarray(b)
+        assert a.shape == b.shape and a.dtype == b.dtype, name
+        if a.std() == 0:  # constant initializers (zeros, ones, LayerScale) agree exactly
+            np.testing.assert_array_equal(a, b, err_msg=name)
+        else:  # random ones: same distribution (sample std within 5 sigma), different draws
+            assert not np.array_equal(a, b), name
+            assert abs(b.std() / a.std() - 1) < 5 / np.sqrt(2 * a.size) + 0.02, name
