@@ -24,6 +24,21 @@ def dense(features: int, name: str, dtype, param_dtype, use_bias: bool = True) -
 gelu = functools.partial(jax.nn.gelu, approximate=False)
 
 
+class GeluMLP(nn.Module):
+    """Linear (``fc1``), exact GELU, Linear (``fc2``): the tower MLPs, the per-tower projectors,
+    the FiLM MLPs, the gate and the proprio projector all have this shape and these names."""
+
+    hidden: int
+    out: int
+    dtype: object
+    param_dtype: object
+
+    @nn.compact
+    def __call__(self, x):
+        x = gelu(dense(self.hidden, "fc1", self.dtype, self.param_dtype)(x))
+        return dense(self.out, "fc2", self.dtype, self.param_dtype)(x)
+
+
 def attention(q, k, v, mask, impl: str):
     """Multi-head attention on (B, S, H, Dh) inputs; ``mask`` is (B, S, S) bool or None."""
     if mask is not None:

@@ -21,7 +21,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from .common import dense, gelu
+from .common import GeluMLP, dense, gelu
 
 
 class EncoderFiLM(nn.Module):
@@ -38,18 +38,8 @@ class EncoderFiLM(nn.Module):
         return x * (1 + gamma[:, None, :]) + beta[:, None, :]
 
 
-class Projector(nn.Module):
-    """Per-tower projector: Linear, GELU, Linear to the LLM width."""
-
-    hidden: int
-    out: int
-    dtype: object
-    param_dtype: object
-
-    @nn.compact
-    def __call__(self, x):
-        x = gelu(dense(self.hidden, "fc1", self.dtype, self.param_dtype)(x))
-        return dense(self.out, "fc2", self.dtype, self.param_dtype)(x)
+# Per-tower projector: Linear, GELU, Linear to the LLM width.
+Projector = GeluMLP
 
 
 class FusedProjector(nn.Module):
@@ -67,18 +57,12 @@ class FusedProjector(nn.Module):
         return dense(self.out, "fc3", self.dtype, self.param_dtype)(x)
 
 
-class Gate(nn.Module):
-    """Instruction-conditioned routing weights over the two towers: (B, 2), rows sum to 1.
-    Column 0 weighs SigLIP, column 1 DINOv2."""
+class Gate(GeluMLP):
+    """Instruction-conditioned routing weights over the two towers: softmax(fc2(GELU(fc1(t)))),
+    (B, 2), rows sum to 1. Column 0 weighs SigLIP, column 1 DINOv2. Build with ``out=2``."""
 
-    hidden: int
-    dtype: object
-    param_dtype: object
-
-    @nn.compact
     def __call__(self, t):
-        z = gelu(dense(self.hidden, "fc1", self.dtype, self.param_dtype)(t))
-        return jax.nn.softmax(dense(2, "fc2", self.dtype, self.param_dtype)(z).astype(jnp.float32), axis=-1)
+        return jax.nn.softmax(super().__call__(t).astype(jnp.float32), axis=-1)
 
 
 def mix(alpha, siglip_tokens, dino_tokens):

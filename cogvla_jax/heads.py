@@ -5,7 +5,7 @@ from __future__ import annotations
 import flax.linen as nn
 import jax
 
-from .common import dense, gelu
+from .common import GeluMLP, dense
 
 
 class MLPResNetBlock(nn.Module):
@@ -39,14 +39,8 @@ class ActionHead(nn.Module):
         return dense(self.action_dim, "fc2", self.dtype, self.param_dtype)(ln("layer_norm2")(x))
 
 
-class ProprioProjector(nn.Module):
-    """Normalized proprio (B, P) -> one LLM token (B, 1, W): Linear, GELU, Linear."""
+class ProprioProjector(GeluMLP):
+    """Normalized proprio (B, P) -> one LLM token (B, 1, W): Linear, GELU, Linear (hidden = out = W)."""
 
-    width: int
-    dtype: object
-    param_dtype: object
-
-    @nn.compact
     def __call__(self, proprio):
-        x = gelu(dense(self.width, "fc1", self.dtype, self.param_dtype)(proprio.astype(self.dtype)))
-        return dense(self.width, "fc2", self.dtype, self.param_dtype)(x)[:, None, :]
+        return super().__call__(proprio.astype(self.dtype))[:, None, :]

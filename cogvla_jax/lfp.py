@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 
 from .catten import build_mask
-from .common import dense, gelu, masked_mean
+from .common import GeluMLP, dense, masked_mean
 from .config import CogVLAConfig, ConfigError, LFPConfig
 
 
@@ -92,18 +92,6 @@ def solve_eta(num_layers: int, num_visual: int, target: float, lfp: LFPConfig) -
 
 # ----------------------------------------------------------------------------- router
 
-class FiLMMLP(nn.Module):
-    hidden: int
-    out: int
-    dtype: object
-    param_dtype: object
-
-    @nn.compact
-    def __call__(self, t):
-        t = gelu(dense(self.hidden, "fc1", self.dtype, self.param_dtype)(t))
-        return dense(self.out, "fc2", self.dtype, self.param_dtype)(t)
-
-
 class LFPRouter(nn.Module):
     width: int
     film_hidden: int
@@ -117,8 +105,8 @@ class LFPRouter(nn.Module):
         hv = h[:, vs]
         if self.task_guided:
             t = masked_mean(h[:, layout.span("prompt")], prompt_mask).astype(self.dtype)
-            gamma = FiLMMLP(self.film_hidden, self.width, self.dtype, self.param_dtype, name="film_gamma")(t)
-            beta = FiLMMLP(self.film_hidden, self.width, self.dtype, self.param_dtype, name="film_beta")(t)
+            gamma = GeluMLP(self.film_hidden, self.width, self.dtype, self.param_dtype, name="film_gamma")(t)
+            beta = GeluMLP(self.film_hidden, self.width, self.dtype, self.param_dtype, name="film_beta")(t)
             hv = hv * (1 + gamma[:, None, :]) + beta[:, None, :]
         score = dense(2, "score", self.dtype, self.param_dtype)
         keep = lambda z: jax.nn.softmax(score(z).astype(jnp.float32), axis=-1)[..., 1]

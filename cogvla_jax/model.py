@@ -60,11 +60,11 @@ class CogVLA(nn.Module):
             self.projector_dino = efa.Projector(hidden, w, dt, pdt)
             self.projector_siglip = efa.Projector(hidden, w, dt, pdt)
             if cfg.efa.use_gate:
-                self.gate = efa.Gate(cfg.efa.gate_hidden, dt, pdt)
+                self.gate = efa.Gate(cfg.efa.gate_hidden, 2, dt, pdt)
         self.llm = Llama(cfg.llm, cfg.lfp, schedule_for(cfg), cfg.attention, seq_layout(cfg), dt, pdt,
                          cfg.attention_impl, cfg.remat)
         if cfg.action.use_proprio:
-            self.proprio_projector = ProprioProjector(w, dt, pdt)
+            self.proprio_projector = ProprioProjector(w, w, dt, pdt)
         self.action_head = ActionHead(cfg.action.head_hidden or w, cfg.action.dim, cfg.action.head_blocks, dt, pdt)
 
     def _pixels(self, images, tower_cfg):

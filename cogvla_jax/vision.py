@@ -11,7 +11,7 @@ from __future__ import annotations
 import flax.linen as nn
 import jax.numpy as jnp
 
-from .common import INIT_STD, attention, dense, gelu
+from .common import INIT_STD, GeluMLP, attention, dense
 from .config import VisionTowerConfig
 from .efa import EncoderFiLM
 
@@ -45,18 +45,6 @@ class ViTAttention(nn.Module):
         return dense(self.width, "proj", self.dtype, self.param_dtype)(out.reshape(b, s, self.width))
 
 
-class Mlp(nn.Module):
-    hidden: int
-    out: int
-    dtype: object
-    param_dtype: object
-
-    @nn.compact
-    def __call__(self, x):
-        x = gelu(dense(self.hidden, "fc1", self.dtype, self.param_dtype)(x))
-        return dense(self.out, "fc2", self.dtype, self.param_dtype)(x)
-
-
 class LayerScale(nn.Module):
     param_dtype: object
     init_value: float = 1e-5
@@ -82,7 +70,7 @@ class ViTBlock(nn.Module):
         x = x + (LayerScale(self.param_dtype, name="ls1")(a) if c.layer_scale else a)
         if self.film:
             x = EncoderFiLM(c.width, self.dtype, self.param_dtype, name="film")(x, t)
-        m = Mlp(c.mlp_dim, c.width, self.dtype, self.param_dtype, name="mlp")(ln("norm2")(x))
+        m = GeluMLP(c.mlp_dim, c.width, self.dtype, self.param_dtype, name="mlp")(ln("norm2")(x))
         return x + (LayerScale(self.param_dtype, name="ls2")(m) if c.layer_scale else m)
 
 

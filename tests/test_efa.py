@@ -60,7 +60,7 @@ def test_zeroed_film_parameters_make_encoder_film_the_identity():
 
 def test_gate_weights_and_equal_weight_ablation():
     cfg, params, _ = model_bundle("tiny")
-    gate = Gate(cfg.efa.gate_hidden, jnp.float32, jnp.float32)
+    gate = Gate(cfg.efa.gate_hidden, 2, jnp.float32, jnp.float32)
     t = jnp.asarray(np.random.default_rng(0).normal(size=(4, cfg.llm.width)), jnp.float32)
     alpha = np.asarray(gate.apply({"params": params["gate"]}, t))
     assert alpha.shape == (4, 2)

@@ -2,7 +2,9 @@
 forward and of the parameter init, and optionally a timed forward.
 
   python tools/compile_probe.py --config openvla-7b --stage forward   # compile the forward (no allocation)
-  python tools/compile_probe.py --config openvla-7b --stage init      # compile the init (no allocation)
+  python tools/compile_probe.py --config openvla-7b --stage init      # compile a monolithic jit(init) (no allocation)
+  python tools/compile_probe.py --config tiny --set llm.depth=32 --set dino.depth=24 --set siglip.depth=27 \
+      --stage init-blockwise                                           # init_params block by block (allocates)
   python tools/compile_probe.py --config openvla-7b --stage run       # init, compile, time 20 calls
 
 Prints one line per step as it finishes, so a run killed by a timeout still says how far it got.
@@ -22,7 +24,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--config", default="openvla-7b")
-    p.add_argument("--stage", choices=["forward", "init", "run"], required=True)
+    p.add_argument("--stage", choices=["forward", "init", "init-blockwise", "run"], required=True)
     p.add_argument("--set", action="append", default=[])
     p.add_argument("--iters", type=int, default=20)
     a = p.parse_args()
@@ -55,6 +57,10 @@ def main() -> None:
         init = jax.jit(model.init)
         lowered = step("lower_init", lambda: init.lower(jax.random.PRNGKey(0), obs))
         step("compile_init", lowered.compile)
+    elif a.stage == "init-blockwise":
+        from cogvla_jax.model import init_params
+
+        step("init_params_blockwise", lambda: jax.block_until_ready(init_params(cfg, jax.random.PRNGKey(0), blockwise=True)))
     else:
         from cogvla_jax.model import init_params
 
