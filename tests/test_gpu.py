@@ -6,6 +6,7 @@ import pytest
 
 import configs
 from cogvla_jax.model import init_params, make_apply
+from cogvla_jax.types import Observation
 
 from conftest import make_obs, model_bundle
 
@@ -24,7 +25,10 @@ def test_full_size_forward_runs_in_bf16():
     cfg = configs.get("openvla-7b")
     params = init_params(cfg, jax.random.PRNGKey(0))
     rng = np.random.default_rng(0)
-    obs = make_obs(configs.get("tiny", {"image_size": "224", "llm.max_prompt_tokens": "64"}), batch=1)
-    obs = obs.replace(prompt_tokens=np.where(obs.prompt_mask, rng.integers(3, 32000, obs.prompt_mask.shape), 0).astype(np.int32))
+    t, n = cfg.llm.max_prompt_tokens, 35  # random ids of a typical LIBERO prompt length
+    tokens = np.zeros((1, t), np.int32)
+    tokens[0, -n:] = rng.integers(3, cfg.llm.vocab_size, n)
+    obs = Observation(images=rng.integers(0, 256, (1, 2, 224, 224, 3), dtype=np.uint8), prompt_tokens=tokens,
+                      prompt_mask=tokens > 0, proprio=rng.normal(size=(1, 8)).astype(np.float32))
     out = np.asarray(make_apply(cfg)(params, obs))
     assert out.shape == (1, 8, 7) and np.isfinite(out).all()
