@@ -14,7 +14,7 @@ from .catten import SeqLayout
 from .common import dtype_of
 from .config import CogVLAConfig
 from .flops import breakdown, flops_per_sample
-from .lfp import mean_keep_fraction, schedule_for
+from .lfp import schedule_summary
 from .llama import Llama
 from .model import param_shapes, seq_layout
 from .vision import VisionTower
@@ -92,7 +92,6 @@ def reference_counts(cfg: CogVLAConfig) -> dict[str, int]:
 def report(cfg: CogVLAConfig) -> dict:
     counts = param_counts(param_shapes(cfg))
     refs = reference_counts(cfg)
-    keep = schedule_for(cfg)
     nv = cfg.num_visual_tokens
     layout = seq_layout(cfg)
     fl = breakdown(cfg)
@@ -104,9 +103,7 @@ def report(cfg: CogVLAConfig) -> dict:
         "params_reference": refs,
         "visual_tokens_llm": nv,
         "visual_tokens_per_image": cfg.tokens_per_image,
-        "kept_per_layer": [nv if k is None else k for k in keep],
-        "pruning_layers": [i for i, k in enumerate(keep) if k is not None],
-        "mean_keep_fraction": mean_keep_fraction(keep, nv),
+        **schedule_summary(cfg),
         "lfp_eta": cfg.lfp.eta if cfg.lfp.use_lfp else None,
         "sequence_length": layout.length,
         "sequence_groups": dict(zip(("bos", "visual", "proprio", "prompt", "action", "stop"), layout.sizes)),

@@ -56,6 +56,14 @@ def schedule_for(cfg: CogVLAConfig) -> tuple[int | None, ...]:
     return keep_counts(cfg.llm.depth, cfg.num_visual_tokens, cfg.lfp)
 
 
+def schedule_summary(cfg: CogVLAConfig) -> dict:
+    """Kept visual tokens per layer (dense layers keep all), the pruning layers, the mean kept fraction."""
+    counts, nv = schedule_for(cfg), cfg.num_visual_tokens
+    return {"kept_per_layer": [nv if k is None else k for k in counts],
+            "pruning_layers": [i for i, k in enumerate(counts) if k is not None],
+            "mean_keep_fraction": mean_keep_fraction(counts, nv)}
+
+
 def mean_keep_fraction(counts, num_visual: int) -> float:
     """Mean over all layers of the kept visual fraction (dense layers count as 1)."""
     return sum(num_visual if k is None else k for k in counts) / (len(counts) * num_visual)

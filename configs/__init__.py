@@ -20,7 +20,7 @@ from typing import Callable
 
 from cogvla_jax.config import (IMAGENET_MEAN, IMAGENET_STD, ActionConfig, CogVLAConfig, ConfigError, EFAConfig,
                                LFPConfig, LLMConfig, VisionTowerConfig, override)
-from cogvla_jax.lfp import mean_keep_fraction, schedule_for, solve_eta
+from cogvla_jax.lfp import solve_eta
 from cogvla_jax.tokenizer import ByteTokenizer
 
 ALLOCATIONS = ((1, 8), (8, 1), (2, 4), (4, 2), (2, 2), (4, 4))
@@ -145,10 +145,3 @@ def get(name: str, overrides: dict | None = None) -> CogVLAConfig:
     cfg = dataclasses.replace(cfg, name=name)
     return override(cfg, overrides) if overrides else cfg
 
-
-def summary(cfg: CogVLAConfig) -> dict:
-    """Schedule facts shown by ``cogvla info``."""
-    counts = schedule_for(cfg)
-    return {"kept_per_layer": [cfg.num_visual_tokens if k is None else k for k in counts],
-            "pruning_layers": [i for i, k in enumerate(counts) if k is not None],
-            "mean_keep_fraction": mean_keep_fraction(counts, cfg.num_visual_tokens)}

@@ -8,7 +8,7 @@ import pytest
 import configs
 from cogvla_jax.catten import build_mask
 from cogvla_jax.config import ConfigError, LFPConfig
-from cogvla_jax.lfp import keep_counts, mean_keep_fraction, solve_eta
+from cogvla_jax.lfp import keep_counts, mean_keep_fraction, schedule_summary, solve_eta
 from cogvla_jax.llama import DecoderLayer
 from cogvla_jax.model import make_loss, seq_layout
 
@@ -22,7 +22,7 @@ def test_kept_counts_full_schedule():
 
 
 def test_openvla_7b_config_uses_that_schedule():
-    r = configs.summary(configs.get("openvla-7b"))
+    r = schedule_summary(configs.get("openvla-7b"))
     assert r["kept_per_layer"] == [128 if k is None else k for k in EXPECTED_128]
     assert r["pruning_layers"] == list(range(8, 32))
 
@@ -115,7 +115,7 @@ def grad_case(tiny):
 def test_router_parameters_receive_gradients(tiny, grad_case):
     cfg = tiny[0]
     grads = grad_case[3]
-    routers = {f"layers_{i}": grads["llm"][f"layers_{i}"]["router"] for i in configs.summary(cfg)["pruning_layers"]}
+    routers = {f"layers_{i}": grads["llm"][f"layers_{i}"]["router"] for i in schedule_summary(cfg)["pruning_layers"]}
     assert routers, "tiny config has no pruning layers"
     for layer_name, g in routers.items():
         for path, leaf in jax.tree_util.tree_flatten_with_path(g)[0]:
