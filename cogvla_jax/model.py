@@ -165,7 +165,8 @@ def init_params(cfg: CogVLAConfig, rng, blockwise: bool | None = None):
     t = jnp.zeros((1, cfg.llm.width), dt) if film else None
     for name, tower, key in (("dino", cfg.dino, k_dino), ("siglip", cfg.siglip, k_siglip)):
         block = ViTBlock(tower, film, dt, pdt, cfg.attention_impl)
-        init = jax.jit(lambda k, block=block: block.init(k, jnp.zeros((1, 1, tower.width), dt), t)["params"])
+        x_block = jnp.zeros((1, 1, tower.width), dt)
+        init = jax.jit(lambda k, block=block, x_block=x_block: block.init(k, x_block, t)["params"])
         sub = {k: v for k, v in params[name].items() if not k.startswith("blocks_")}
         sub.update({f"blocks_{i}": init(jax.random.fold_in(key, i)) for i in range(tower.blocks_used)})
         params[name] = sub
