@@ -166,27 +166,20 @@ def run_forward(cfg: CogVLAConfig, seed: int = 0, repeats: int = 5) -> dict:
     """Initialize random parameters, run the jitted forward on a random batch of one, and time it."""
     import time
 
-    from .model import init_params, make_apply
-    from .tokenizer import ByteTokenizer, tokenize_instructions
-    from .types import Observation
+    import dataclasses
 
-    rng = np.random.default_rng(seed)
+    from .model import init_params, make_apply, random_observation
+    from .tokenizer import ByteTokenizer, tokenize_instructions
+
     params = init_params(cfg, jax.random.PRNGKey(seed))
-    instruction = "put the black bowl on the plate"
+    obs = random_observation(cfg, batch=1, seed=seed)
     if cfg.tokenizer == "byte":
-        tokens, mask = tokenize_instructions(ByteTokenizer(), [instruction], cfg.llm.max_prompt_tokens)
+        tokens, mask = tokenize_instructions(ByteTokenizer(), ["put the black bowl on the plate"], cfg.llm.max_prompt_tokens)
+        obs = dataclasses.replace(obs, prompt_tokens=tokens, prompt_mask=mask)
         prompt = "byte-tokenized"
     else:
-        # A SentencePiece vocabulary comes with a checkpoint; with random weights, random ids of a
-        # typical LIBERO prompt length (about 35 Llama tokens) exercise the same computation.
-        n = min(35, cfg.llm.max_prompt_tokens)
-        tokens = np.zeros((1, cfg.llm.max_prompt_tokens), np.int32)
-        tokens[0, -n:] = rng.integers(3, cfg.llm.vocab_size, n)
-        mask = tokens > 0
-        prompt = f"{n} random token ids"
-    obs = Observation(
-        images=rng.integers(0, 256, (1, cfg.num_images, cfg.image_size, cfg.image_size, 3), dtype=np.uint8),
-        prompt_tokens=tokens, prompt_mask=mask, proprio=rng.normal(size=(1, cfg.action.proprio_dim)).astype(np.float32))
+        # A SentencePiece vocabulary comes with a checkpoint; random ids exercise the same computation.
+        prompt = f"{int(obs.prompt_mask.sum())} random token ids"
     apply = make_apply(cfg)
     t0 = time.perf_counter()
     actions = jax.block_until_ready(apply(params, obs))

@@ -130,6 +130,22 @@ def dummy_observation(cfg: CogVLAConfig, batch: int = 1) -> Observation:
         proprio=np.zeros((batch, cfg.action.proprio_dim), np.float32))
 
 
+def random_observation(cfg: CogVLAConfig, batch: int = 1, seed: int = 0, prompt_tokens: int = 35) -> Observation:
+    """Random images and proprio, and ``prompt_tokens`` random ids right-aligned in the prompt bucket
+    (35: a typical LIBERO prompt in Llama tokens). For timing and smoke runs with random weights,
+    where no tokenizer is at hand; never zeros, which can run faster than real data."""
+    rng = np.random.default_rng(seed)
+    t = cfg.llm.max_prompt_tokens
+    n = min(prompt_tokens, t)
+    mask = np.zeros((batch, t), bool)
+    mask[:, t - n:] = True
+    tokens = np.where(mask, rng.integers(0, cfg.llm.vocab_size, (batch, t)), 0).astype(np.int32)
+    return Observation(
+        images=rng.integers(0, 256, (batch, cfg.num_images, cfg.image_size, cfg.image_size, 3), dtype=np.uint8),
+        prompt_tokens=tokens, prompt_mask=mask,
+        proprio=rng.normal(size=(batch, cfg.action.proprio_dim)).astype(np.float32))
+
+
 def param_shapes(cfg: CogVLAConfig):
     """Parameter ShapeDtypeStructs via jax.eval_shape: nothing is allocated."""
     model = CogVLA(cfg)

@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 
 import configs
-from cogvla_jax.model import init_params, make_apply
-from cogvla_jax.types import Observation
+from cogvla_jax.model import init_params, make_apply, random_observation
 
 from conftest import make_obs, model_bundle
 
@@ -24,11 +23,5 @@ def test_cudnn_attention_matches_xla():
 def test_full_size_forward_runs_in_bf16():
     cfg = configs.get("openvla-7b")
     params = init_params(cfg, jax.random.PRNGKey(0))
-    rng = np.random.default_rng(0)
-    t, n = cfg.llm.max_prompt_tokens, 35  # random ids of a typical LIBERO prompt length
-    tokens = np.zeros((1, t), np.int32)
-    tokens[0, -n:] = rng.integers(3, cfg.llm.vocab_size, n)
-    obs = Observation(images=rng.integers(0, 256, (1, 2, 224, 224, 3), dtype=np.uint8), prompt_tokens=tokens,
-                      prompt_mask=tokens > 0, proprio=rng.normal(size=(1, 8)).astype(np.float32))
-    out = np.asarray(make_apply(cfg)(params, obs))
+    out = np.asarray(make_apply(cfg)(params, random_observation(cfg, batch=1)))
     assert out.shape == (1, 8, 7) and np.isfinite(out).all()

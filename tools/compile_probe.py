@@ -33,7 +33,7 @@ def main() -> None:
     import numpy as np
 
     import configs
-    from cogvla_jax.model import CogVLA, dummy_observation, param_shapes
+    from cogvla_jax.model import CogVLA, dummy_observation, param_shapes, random_observation
 
     cfg = configs.get(a.config, dict(s.split("=", 1) for s in a.set))
     model = CogVLA(cfg)
@@ -65,6 +65,7 @@ def main() -> None:
         from cogvla_jax.model import init_params
 
         params = step("init_params", lambda: jax.block_until_ready(init_params(cfg, jax.random.PRNGKey(0))))
+        obs = random_observation(cfg, batch=1)  # time on random inputs, never on zeros
         step("compile_and_first_forward", lambda: jax.block_until_ready(fwd(params, obs)))
         times = []
         for _ in range(a.iters):
