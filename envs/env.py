@@ -1,0 +1,335 @@
+"""The batched environment: pure functions over a ``flax.struct`` State.
+
+    env = make_env("spatial")                       # one suite, all its 10 tasks mixable
+    state = env.reset(rng, task_ids, init_ids)      # (B,) int arrays
+    state = env.step(state, actions)                # (B, 7) float32, 20 Hz control
+    frames = env.render(state)                      # (B, 2, H, W, 3) uint8, agentview + wrist
+    env.success(state)                              # (B,) bool, this step's goals
+    actions, state = env.expert_action(state)       # scripted expert (its memory is in State)
+
+Physics runs on MJX-Warp (``impl="warp"``) on NVIDIA GPUs and MJX-JAX elsewhere; ``physics=``
+overrides. Images are rendered upright (row 0 is the top of the view), unlike LIBERO's raw
+frames, which OpenVLA flips. Inputs are checked before jit; bad ones raise EnvInputError.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from mujoco import mjx
+
+from envs import controller, experts, initstates, predicates
+from envs import tasks as tasks_lib
+from envs.scene import GRIPPER_OPEN, HOME_QPOS, Scene, build_scene
+
+CAMERAS = ("agentview", "wrist")
+CONTROL_HZ = 20
+MAX_QVEL = 1e3
+
+
+class EnvInputError(ValueError):
+    """A bad argument to the environment; the message names the field and the expected form."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    suite: str
+    resolution: int = 128          # square images, per camera
+    physics: str = "auto"          # auto | jax | warp
+    render: str = "auto"           # auto | warp | mujoco (C renderer over the batch, EGL)
+    substeps: int = 10             # physics steps per control step (timestep 0.005 s)
+    robot_xml: str | None = None   # replace our Panda with another file using the same names
+    robot_static_collisions: bool = True
+    contacts_per_env: int = 96     # MJX-Warp contact buffer, per environment
+    constraints_per_env: int = 600
+
+    def __post_init__(self):
+        if self.suite not in tasks_lib.SUITES:
+            raise EnvInputError(f"suite: unknown suite {self.suite!r}; expected one of {list(tasks_lib.SUITES)}")
+        if not isinstance(self.resolution, int) or self.resolution <= 0:
+            raise EnvInputError(f"resolution: expected a positive int (e.g. 128, 224, 256), got {self.resolution!r}")
+        if self.physics not in ("auto", "jax", "warp"):
+            raise EnvInputError(f"physics: expected 'auto', 'jax' or 'warp', got {self.physics!r}")
+        if self.render not in ("auto", "warp", "mujoco"):
+            raise EnvInputError(f"render: expected 'auto', 'warp' or 'mujoco', got {self.render!r}")
+        if not isinstance(self.substeps, int) or self.substeps <= 0:
+            raise EnvInputError(f"substeps: expected a positive int, got {self.substeps!r}")
+
+
+def has_nvidia_gpu() -> bool:
+    try:
+        return any(d.platform == "gpu" and "nvidia" in d.device_kind.lower() or d.platform == "cuda"
+                   for d in jax.devices())
+    except RuntimeError:
+        return False
+
+
+def warp_installed() -> bool:
+    import mujoco.mjx.warp as mjxw
+    return bool(mjxw.WARP_INSTALLED)
+
+
+def resolve_physics(choice: str) -> str:
+    if choice != "auto":
+        if choice == "warp" and not warp_installed():
+            raise EnvInputError("physics: 'warp' needs warp-lang (pip install 'mujoco-mjx[warp]')")
+        return choice
+    return "warp" if (has_nvidia_gpu() and warp_installed()) else "jax"
+
+
+def resolve_render(choice: str) -> str:
+    if choice != "auto":
+        return choice
+    return "warp" if warp_installed() else "mujoco"
+
+
+@struct.dataclass
+class State:
+    data: mjx.Data
+    task_id: jax.Array        # (B,) task index within the suite
+    init_id: jax.Array        # (B,) initial-state index
+    t: jax.Array              # (B,) control steps taken
+    q_cmd: jax.Array          # (B, 7) joint command the controller integrates
+    solved: jax.Array         # (B,) goals held at some step so far
+    diverged: jax.Array       # (B,) physics went NaN / blew up; the episode counts as failed
+    expert: experts.ExpertState
+
+
+class Env:
+    """One suite's environment. Build with ``make_env``; all methods are batched."""
+
+    def __init__(self, cfg: EnvConfig):
+        self.cfg = cfg
+        self.tasks = tasks_lib.suite_tasks(cfg.suite)
+        pairs = predicates.sensor_pairs_for(cfg.suite)
+        self.scene: Scene = build_scene(cfg.suite, tasks_lib.suite_instances(cfg.suite), pairs,
+                                        robot_xml=cfg.robot_xml,
+                                        robot_static_collisions=cfg.robot_static_collisions)
+        self.model = self.scene.model
+        self.physics = resolve_physics(cfg.physics)
+        self.render_backend = resolve_render(cfg.render)
+        self.mx = mjx.put_model(self.model, impl=self.physics)
+        self.goals = predicates.compile_goals(self.scene)
+        self.programs = experts.compile_programs(self.scene)
+        self.max_steps = tasks_lib.MAX_STEPS[cfg.suite]
+        m, sc = self.model, self.scene
+        self._lo = jnp.asarray(m.jnt_range[sc.arm_jnt_ids, 0], jnp.float32)
+        self._hi = jnp.asarray(m.jnt_range[sc.arm_jnt_ids, 1], jnp.float32)
+        self._home = jnp.asarray(HOME_QPOS, jnp.float32)
+        self._reset = jax.jit(self._reset_impl)
+        self._step = jax.jit(self._step_impl)
+        self._expert = jax.jit(self._expert_impl)
+        self._success = jax.jit(self._success_impl)
+        self._renderers: dict[int, object] = {}
+
+    # ----- initial states -----
+    @functools.cached_property
+    def init_states(self) -> initstates.InitStates:
+        return initstates.generate(self.scene)
+
+    @functools.cached_property
+    def _init_arrays(self):
+        s = self.init_states
+        return (jnp.asarray(s.qpos, jnp.float32), jnp.asarray(s.mocap_pos, jnp.float32),
+                jnp.asarray(s.mocap_quat, jnp.float32))
+
+    @functools.lru_cache(maxsize=8)
+    def _blank_data(self, batch: int):
+        kw = {}
+        if self.physics == "warp":
+            kw = dict(naconmax=batch * self.cfg.contacts_per_env, njmax=self.cfg.constraints_per_env)
+        return jax.jit(jax.vmap(lambda _: mjx.make_data(self.model, impl=self.physics, **kw)))(jnp.arange(batch))
+
+    # ----- checks before jit -----
+    def _check_ids(self, task_ids, init_ids):
+        task_ids = np.asarray(task_ids)
+        if task_ids.ndim != 1 or task_ids.size == 0 or not np.issubdtype(task_ids.dtype, np.integer):
+            raise EnvInputError(f"task_ids: expected a non-empty 1-D int array, got shape {task_ids.shape} "
+                                f"dtype {task_ids.dtype}")
+        if task_ids.min() < 0 or task_ids.max() >= len(self.tasks):
+            raise EnvInputError(f"task_ids: suite {self.cfg.suite!r} has tasks 0..{len(self.tasks) - 1}, "
+                                f"got values in [{task_ids.min()}, {task_ids.max()}]")
+        init_ids = np.asarray(init_ids)
+        if init_ids.shape != task_ids.shape or not np.issubdtype(init_ids.dtype, np.integer):
+            raise EnvInputError(f"init_ids: expected an int array of shape {task_ids.shape}, got shape "
+                                f"{init_ids.shape} dtype {init_ids.dtype}")
+        n = self.init_states.qpos.shape[1]
+        if init_ids.min() < 0 or init_ids.max() >= n:
+            raise EnvInputError(f"init_ids: each task has initial states 0..{n - 1}, got values in "
+                                f"[{init_ids.min()}, {init_ids.max()}]")
+        return jnp.asarray(task_ids, jnp.int32), jnp.asarray(init_ids, jnp.int32)
+
+    def check_action(self, state: State, action) -> jax.Array:
+        B = state.task_id.shape[0]
+        shape, dtype = getattr(action, "shape", None), getattr(action, "dtype", None)
+        if shape != (B, 7) or dtype is None or not jnp.issubdtype(dtype, jnp.floating):
+            raise EnvInputError(f"action: expected a float array of shape ({B}, 7) "
+                                f"[dpos(3), daxis-angle(3), gripper], got shape {shape} dtype {dtype}")
+        return jnp.asarray(action, jnp.float32)
+
+    # ----- API -----
+    def reset(self, rng, task_ids, init_ids=None) -> State:
+        """Episodes for the given tasks; ``init_ids=None`` draws initial states from ``rng``."""
+        if init_ids is None:
+            n = tasks_lib.NUM_INIT_STATES
+            init_ids = np.asarray(jax.random.randint(rng, (len(np.asarray(task_ids)),), 0, n))
+        task_ids, init_ids = self._check_ids(task_ids, init_ids)
+        _ = self._init_arrays
+        return self._reset(self._blank_data(int(task_ids.shape[0])), task_ids, init_ids)
+
+    def step(self, state: State, action) -> State:
+        return self._step(state, self.check_action(state, action))
+
+    def success(self, state: State) -> jax.Array:
+        return self._success(state)
+
+    def expert_action(self, state: State) -> tuple[jax.Array, State]:
+        """The scripted expert's (B, 7) action and the State carrying its advanced memory."""
+        return self._expert(state)
+
+    def proprio(self, state: State) -> jax.Array:
+        """(B, 8): eef position, eef axis-angle, the two finger joints (LIBERO's state)."""
+        return _proprio(self.scene, state.data)
+
+    def done(self, state: State) -> jax.Array:
+        return state.solved | state.diverged | (state.t >= self.max_steps)
+
+    def render(self, state: State) -> jax.Array:
+        """(B, 2, H, W, 3) uint8 frames from CAMERAS, upright."""
+        from envs import render as render_lib
+        B = int(state.task_id.shape[0])
+        if B not in self._renderers:
+            self._renderers[B] = render_lib.make_renderer(self, B)
+        return self._renderers[B](state.data)
+
+    def instructions(self, task_ids) -> list[str]:
+        return [self.tasks[int(i)].instruction for i in np.asarray(task_ids)]
+
+    # ----- jitted bodies -----
+    def _reset_impl(self, blank, task_ids, init_ids):
+        qpos0, mpos0, mquat0 = self._init_arrays
+        B = task_ids.shape[0]
+        qpos = qpos0[task_ids, init_ids]
+        ctrl = jnp.zeros((B, self.model.nu), jnp.float32)
+        ctrl = ctrl.at[:, self.scene.arm_act].set(self._home).at[:, self.scene.finger_act].set(GRIPPER_OPEN)
+        data = blank.replace(qpos=qpos, qvel=jnp.zeros_like(blank.qvel), ctrl=ctrl,
+                             mocap_pos=mpos0[task_ids, init_ids], mocap_quat=mquat0[task_ids, init_ids])
+        data = jax.vmap(mjx.forward, in_axes=(None, 0))(self.mx, data)
+        z = jnp.zeros((B,), bool)
+        return State(data=data, task_id=task_ids, init_id=init_ids, t=jnp.zeros((B,), jnp.int32),
+                     q_cmd=qpos[:, self.scene.arm_qpos_adr], solved=z, diverged=z,
+                     expert=experts.ExpertState.zeros(B))
+
+    def _step_impl(self, state: State, action):
+        sc, d = self.scene, state.data
+        q = d.qpos[:, sc.arm_qpos_adr]
+        jid = sc.arm_jnt_ids
+        q_cmd = jax.vmap(controller.arm_command, in_axes=(0, 0, 0, None, 0, 0, 0, None, None))(
+            action, q, state.q_cmd, self._home, d.xanchor[:, jid], d.xaxis[:, jid], d.site_xpos[:, sc.eef_site],
+            self._lo, self._hi)
+        fingers = controller.finger_command(action[:, 6])
+        ctrl = d.ctrl.at[:, sc.arm_act].set(q_cmd).at[:, sc.finger_act].set(fingers[:, None])
+        d = d.replace(ctrl=ctrl)
+        step = jax.vmap(mjx.step, in_axes=(None, 0))
+
+        def body(dd, _):
+            return step(self.mx, dd), None
+
+        d_new, _ = jax.lax.scan(body, d, None, length=self.cfg.substeps)
+        bad = ~(jnp.isfinite(d_new.qpos).all(-1) & jnp.isfinite(d_new.qvel).all(-1)
+                & (jnp.abs(d_new.qvel) < MAX_QVEL).all(-1))
+        diverged = state.diverged | bad
+        keep = diverged[:, None]
+        d_new = d_new.replace(qpos=jnp.where(keep, d.qpos, d_new.qpos),
+                              qvel=jnp.where(keep, jnp.zeros_like(d.qvel), d_new.qvel))
+        state = state.replace(data=d_new, q_cmd=jnp.where(keep, state.q_cmd, q_cmd), t=state.t + 1,
+                              diverged=diverged)
+        ok = self._success_impl(state)
+        return state.replace(solved=state.solved | (ok & ~diverged))
+
+    def _success_impl(self, state: State):
+        d = state.data
+        st = jax.vmap(functools.partial(predicates.goal_status, self.goals))(
+            state.task_id, d.xpos, d.xmat, d.qpos, d.sensordata)
+        return st.all(-1) & ~state.diverged
+
+    def _expert_impl(self, state: State):
+        d, sc = state.data, self.scene
+        view = dict(tcp=d.site_xpos[:, sc.eef_site], R=d.site_xmat[:, sc.eef_site].reshape(-1, 3, 3),
+                    xpos=d.xpos, xmat=d.xmat.reshape(d.xmat.shape[0], -1, 3, 3), site_xpos=d.site_xpos,
+                    site_xmat=d.site_xmat.reshape(d.site_xmat.shape[0], -1, 3, 3), qpos=d.qpos)
+        es = state.expert
+        act, prim, phase, timer = jax.vmap(functools.partial(experts.expert_step, self.programs))(
+            state.task_id, es.prim, es.phase, es.timer, view)
+        return act.astype(jnp.float32), state.replace(expert=experts.ExpertState(prim, phase, timer))
+
+
+def _quat_to_axis_angle(q):
+    w = jnp.clip(q[..., 0], -1.0, 1.0)
+    v = q[..., 1:]
+    s = jnp.sqrt(jnp.maximum(1.0 - w * w, 0.0))
+    angle = 2.0 * jnp.arccos(w)
+    return jnp.where(s[..., None] > 1e-6, v / jnp.maximum(s, 1e-6)[..., None] * angle[..., None], 0.0 * v)
+
+
+def _mat_to_quat(R):
+    """Rotation matrices (..., 3, 3) -> unit quaternions (w, x, y, z) with w >= 0."""
+    tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
+    w = jnp.sqrt(jnp.maximum(1.0 + tr, 1e-12)) / 2.0
+    x = jnp.copysign(jnp.sqrt(jnp.maximum(1.0 + R[..., 0, 0] - R[..., 1, 1] - R[..., 2, 2], 0.0)) / 2.0,
+                     R[..., 2, 1] - R[..., 1, 2])
+    y = jnp.copysign(jnp.sqrt(jnp.maximum(1.0 - R[..., 0, 0] + R[..., 1, 1] - R[..., 2, 2], 0.0)) / 2.0,
+                     R[..., 0, 2] - R[..., 2, 0])
+    z = jnp.copysign(jnp.sqrt(jnp.maximum(1.0 - R[..., 0, 0] - R[..., 1, 1] + R[..., 2, 2], 0.0)) / 2.0,
+                     R[..., 1, 0] - R[..., 0, 1])
+    q = jnp.stack([w, x, y, z], -1)
+    return q / jnp.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def _proprio(scene: Scene, d) -> jax.Array:
+    pos = d.site_xpos[:, scene.eef_site]
+    R = d.site_xmat[:, scene.eef_site].reshape(-1, 3, 3)
+    aa = _quat_to_axis_angle(_mat_to_quat(R))
+    return jnp.concatenate([pos, aa, d.qpos[:, scene.finger_qpos_adr]], -1).astype(jnp.float32)
+
+
+@functools.lru_cache(maxsize=None)
+def make_env(suite: str, **kw) -> Env:
+    """The (cached) environment of one suite; keyword arguments are EnvConfig fields."""
+    return Env(EnvConfig(suite=suite, **kw))
+
+
+def rollout_expert(env: Env, task_ids, init_ids, num_steps: int | None = None, wait_steps: int = tasks_lib.NUM_WAIT_STEPS):
+    """Run the expert closed-loop for a batch; returns the final State (``solved`` per episode)."""
+    state = env.reset(jax.random.PRNGKey(0), task_ids, init_ids)
+    T = env.max_steps if num_steps is None else num_steps
+    return _rollout_fn(env, T, wait_steps)(state)
+
+
+@functools.lru_cache(maxsize=None)
+def _rollout_fn(env: Env, T: int, wait_steps: int):
+    wait = jnp.array([0, 0, 0, 0, 0, 0, -1.0], jnp.float32)
+
+    def run(state):
+        def wait_body(s, _):
+            return env._step_impl(s, jnp.broadcast_to(wait, (s.t.shape[0], 7))), None
+
+        state, _ = jax.lax.scan(wait_body, state, None, length=wait_steps)
+        state = state.replace(t=jnp.zeros_like(state.t), solved=jnp.zeros_like(state.solved))
+
+        def body(s, _):
+            a, s = env._expert_impl(s)
+            return env._step_impl(s, a), None
+
+        state, _ = jax.lax.scan(body, state, None, length=T)
+        return state
+
+    return jax.jit(run)
+
+
+__all__ = ["CAMERAS", "CONTROL_HZ", "Env", "EnvConfig", "EnvInputError", "State", "make_env", "rollout_expert"]

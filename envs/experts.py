@@ -1,0 +1,257 @@
+"""Scripted experts: one jittable phase machine per task, over the same 7-D action interface.
+
+A task's program is up to MAX_PRIMS primitives (``tasks.Step``): pick_place, open, close,
+turn_on, push, close_door. Each primitive is a fixed list of phases; a phase has a target for the
+tool centre point (computed every step from the live state, so it follows objects as they move),
+a gripper command and a completion test. The memory is three integers per environment
+(primitive, phase, steps in phase), kept in ``State.expert``. A pick whose object slips out of
+the hand restarts from the approach.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from envs import tasks as tasks_lib
+from envs.objects import get as get_spec
+from envs.predicates import region_ref, tasks_lib_kind
+from envs.scene import TABLE_Z, Scene
+
+MAX_PRIMS = 3
+NONE, PICK_PLACE, OPEN, CLOSE, TURN_ON, PUSH, CLOSE_DOOR = range(7)
+KINDS = {"pick_place": PICK_PLACE, "open": OPEN, "close": CLOSE, "turn_on": TURN_ON, "push": PUSH,
+         "close_door": CLOSE_DOOR}
+NUM_PHASES = 10
+PHASE_TIMEOUT = 60
+FAST, SLOW = 0.025, 0.010
+OPEN_G, CLOSE_G = -1.0, 1.0
+
+
+@struct.dataclass
+class ExpertState:
+    prim: jax.Array    # (B,) int32
+    phase: jax.Array   # (B,) int32
+    timer: jax.Array   # (B,) int32
+
+    @classmethod
+    def zeros(cls, batch: int) -> "ExpertState":
+        z = jnp.zeros((batch,), jnp.int32)
+        return cls(z, z, z)
+
+
+@dataclasses.dataclass(frozen=True)
+class ProgramTable:
+    """Static (T, MAX_PRIMS, ...) arrays describing every task's program."""
+
+    kind: np.ndarray
+    obj: np.ndarray
+    grasp: np.ndarray       # (T, K, 3) grasp point in the object frame
+    grasp_yaw: np.ndarray
+    radius: np.ndarray      # object half extent in x (push standoff)
+    tgt: np.ndarray         # target body
+    tgt_local: np.ndarray   # (T, K, 3) target surface point in the target body frame
+    offset: np.ndarray      # (T, K, 2) xy offset in world axes
+    front: np.ndarray       # bool
+    site: np.ndarray        # handle / fin / door-edge site
+    fix: np.ndarray         # fixture body (for its axes)
+    qadr: np.ndarray        # joint qpos address
+    n_prims: np.ndarray     # (T,)
+
+
+def compile_programs(scene: Scene) -> ProgramTable:
+    tasks = tasks_lib.suite_tasks(scene.suite)
+    T, K = len(tasks), MAX_PRIMS
+    i32 = lambda *s: np.zeros((T, K, *s), np.int32)  # noqa: E731
+    f32 = lambda *s: np.zeros((T, K, *s), np.float32)  # noqa: E731
+    tab = dict(kind=i32(), obj=i32(), grasp=f32(3), grasp_yaw=f32(), radius=f32(), tgt=i32(), tgt_local=f32(3),
+               offset=f32(2), front=np.zeros((T, K), bool), site=i32(), fix=i32(), qadr=i32())
+    n_prims = np.zeros((T,), np.int32)
+    for t, task in enumerate(tasks):
+        if len(task.program) > K:
+            raise ValueError(f"{task.name}: more than {K} expert primitives")
+        n_prims[t] = len(task.program)
+        for k, st in enumerate(task.program):
+            tab["kind"][t, k] = KINDS[st.kind]
+            tab["offset"][t, k] = st.offset
+            tab["front"][t, k] = st.front
+            if st.kind in ("pick_place", "push"):
+                spec = get_spec(tasks_lib_kind(st.obj))
+                tab["obj"][t, k] = scene.body(st.obj)
+                tab["radius"][t, k] = spec.half_extents[0]
+                if spec.grasp is not None:
+                    tab["grasp"][t, k] = spec.grasp.pos
+                    tab["grasp_yaw"][t, k] = spec.grasp.yaw
+                if "/" in st.target:
+                    r = region_ref(task, st.target)
+                    inside = get_region_is_container(st.target)
+                    tab["tgt"][t, k] = scene.body(r.body)
+                    tab["tgt_local"][t, k] = (r.pos[0], r.pos[1], r.pos[2] + (-r.half[2] if inside else r.half[2]))
+                else:
+                    tab["tgt"][t, k] = scene.body(st.target)
+                    tab["tgt_local"][t, k] = (0.0, 0.0, get_spec(tasks_lib_kind(st.target)).half_extents[2])
+            else:
+                inst, _, joint = st.obj.partition("/")
+                j = get_spec(tasks_lib_kind(inst)).joints[joint]
+                tab["site"][t, k] = scene.site(f"{inst}/{j.handle_site}")
+                tab["fix"][t, k] = scene.body(inst)
+                tab["qadr"][t, k] = scene.joint_qpos_adr(f"{inst}/{j.joint}")
+    return ProgramTable(n_prims=n_prims, **tab)
+
+
+def get_region_is_container(ref: str) -> bool:
+    """In-regions (drawer interiors, basket, caddy, microwave) are filled from their floor."""
+    region = ref.partition("/")[2]
+    return region.endswith("contain_region") or region in (
+        "top_region", "middle_region", "bottom_region", "heating_region") and not ref.startswith("wine_rack")
+
+
+def _yaw_of(R):
+    return jnp.arctan2(R[1, 0], R[0, 0])
+
+
+def _nearest_mod_pi(target, current):
+    d = (target - current + jnp.pi / 2) % jnp.pi - jnp.pi / 2
+    return current + d
+
+
+def _rot_error(R_des, R):
+    """World-frame axis-angle of R_des R^T."""
+    E = R_des @ R.T
+    cos = jnp.clip((jnp.trace(E) - 1.0) / 2.0, -1.0, 1.0)
+    angle = jnp.arccos(cos)
+    v = jnp.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    s = jnp.sin(angle)
+    axis = v / jnp.where(s > 1e-4, 2.0 * s, 1.0)
+    return jnp.where(s > 1e-4, axis * angle, v / 2.0)
+
+
+def _down_frame(psi):
+    """Gripper pointing down with its finger-closing (site y) axis at world yaw psi."""
+    c, s = jnp.cos(psi), jnp.sin(psi)
+    return jnp.stack([jnp.array([-s, c, 0.0]), jnp.array([c, s, 0.0]), jnp.array([0.0, 0.0, -1.0])], axis=1)
+
+
+def _phases(k, p, view):
+    """(targets (P,3), grips (P,), speeds (P,), tols (P,), done (P,), yaw) for primitive kind k."""
+    tcp, xpos, xmat, site_xpos, qpos = view["tcp"], view["xpos"], view["xmat"], view["site_xpos"], view["qpos"]
+    up = jnp.array([0.0, 0.0, 1.0])
+
+    # --- pick_place ---
+    Ro = xmat[p["obj"]]
+    g = xpos[p["obj"]] + Ro @ p["grasp"]
+    Rt = xmat[p["tgt"]]
+    q = xpos[p["tgt"]] + Rt @ p["tgt_local"] + jnp.concatenate([p["offset"], jnp.zeros(1)])
+    held = tcp - xpos[p["obj"]]                      # TCP relative to the object's bottom centre
+    h_off = jnp.where(view["timer_phase"] >= 3, held[2], p["grasp"][2])
+    place = jnp.concatenate([q[:2] + held[:2], q[2:] + h_off + 0.012])
+    carry_z = jnp.maximum(TABLE_Z + 0.25, jnp.maximum(q[2], g[2] - p["grasp"][2]) + h_off + 0.08)
+    entry = jnp.concatenate([place[:2] - jnp.array([0.25, 0.0]), place[2:] + 0.02])
+    inside = jnp.concatenate([place[:2], place[2:] + 0.02])
+    fr = p["front"]
+    pp_t = jnp.stack([
+        g + 0.10 * up, g, g,
+        jnp.concatenate([g[:2], carry_z[None]]),
+        jnp.where(fr, jnp.concatenate([entry[:2], carry_z[None]]), jnp.concatenate([place[:2], carry_z[None]])),
+        jnp.where(fr, entry, jnp.concatenate([place[:2], carry_z[None]])),
+        jnp.where(fr, inside, place), place, place,
+        jnp.where(fr, entry, place + 0.10 * up)])
+    pp_g = jnp.array([OPEN_G, OPEN_G, CLOSE_G, CLOSE_G, CLOSE_G, CLOSE_G, CLOSE_G, CLOSE_G, OPEN_G, OPEN_G])
+    pp_s = jnp.array([FAST, SLOW, SLOW, FAST, FAST, FAST, SLOW, SLOW, SLOW, FAST])
+    pp_tol = jnp.array([0.01, 0.005, 1.0, 0.02, 0.02, 0.015, 0.008, 0.005, 1.0, 0.02])
+    pp_wait = jnp.array([0, 0, 8, 0, 0, 0, 0, 0, 8, 0])
+    pp_yaw = _yaw_of(Ro) + p["grasp_yaw"]
+
+    # --- joints: drawers, knob, door ---
+    h = site_xpos[p["site"]]
+    Rf = xmat[p["fix"]]
+    u = Rf[:, 0]                                      # drawer axis (+x into the cabinet)
+    qj = qpos[p["qadr"]]
+    dr_yaw = _yaw_of(Rf) + jnp.pi / 2
+    open_t = jnp.stack([h + 0.10 * up, h, h - 0.05 * u, h + 0.12 * up] + [h + 0.12 * up] * 6)
+    close_t = jnp.stack([h + 0.10 * up, h, h + 0.05 * u, h + 0.12 * up] + [h + 0.12 * up] * 6)
+    # knob: start on the fin's +y side (fixture frame), sweep toward -y
+    ry = Rf[:, 1]
+    knob_t = jnp.stack([h + 0.035 * ry + 0.08 * up, h + 0.035 * ry, tcp - 0.03 * ry, tcp + 0.08 * up]
+                       + [tcp + 0.08 * up] * 6)
+    # door: push the outside face (door frame -x) at the free edge
+    door_R = view["site_xmat"][p["site"]]
+    n = -door_R[:, 0]
+    door_t = jnp.stack([h + 0.05 * n + 0.16 * up, h + 0.03 * n, h - 0.04 * n, tcp + 0.15 * up]
+                       + [tcp + 0.15 * up] * 6)
+    door_yaw = jnp.arctan2(n[1], n[0]) + jnp.pi / 2
+    # push: behind the object along the line to the target
+    po = xpos[p["obj"]]
+    v = q[:2] - po[:2]
+    dist = jnp.linalg.norm(v)
+    v = v / jnp.maximum(dist, 1e-6)
+    behind = jnp.concatenate([po[:2] - v * (p["radius"] + 0.03), jnp.array([TABLE_Z + 0.016])])
+    carrot = jnp.concatenate([po[:2] - v * (p["radius"] - 0.02), jnp.array([TABLE_Z + 0.016])])
+    push_t = jnp.stack([behind + 0.10 * up, behind, carrot, tcp + 0.10 * up] + [tcp + 0.10 * up] * 6)
+    push_yaw = jnp.arctan2(v[1], v[0]) + jnp.pi / 2
+
+    j_g = jnp.full(NUM_PHASES, CLOSE_G)
+    j_s = jnp.array([FAST, SLOW, SLOW, FAST] + [FAST] * 6)
+    j_tol = jnp.array([0.01, 0.006, 10.0, 0.02] + [0.02] * 6)
+    j_wait = jnp.zeros(NUM_PHASES, jnp.int32)
+    never = jnp.zeros(NUM_PHASES, bool)
+    cond_phase2 = jnp.zeros(NUM_PHASES, bool).at[2].set(True)
+    ends = {
+        OPEN: never | (cond_phase2 & (qj < -0.16)),
+        CLOSE: never | (cond_phase2 & (qj > 0.004)),
+        TURN_ON: never | (cond_phase2 & (qj > 0.75)),
+        CLOSE_DOOR: never | (cond_phase2 & (qj > 0.0)),
+        PUSH: never | (cond_phase2 & (dist < 0.012)),
+    }
+    table = {
+        PICK_PLACE: (pp_t, pp_g, pp_s, pp_tol, pp_wait, never, pp_yaw, 10),
+        OPEN: (open_t, j_g, j_s, j_tol, j_wait, ends[OPEN], dr_yaw, 4),
+        CLOSE: (close_t, j_g, j_s, j_tol, j_wait, ends[CLOSE], dr_yaw, 4),
+        TURN_ON: (knob_t, j_g, j_s, j_tol, j_wait, ends[TURN_ON], _yaw_of(Rf), 4),
+        CLOSE_DOOR: (door_t, j_g, j_s, j_tol, j_wait, ends[CLOSE_DOOR], door_yaw, 4),
+        PUSH: (push_t, j_g, j_s, j_tol, j_wait, ends[PUSH], push_yaw, 4),
+    }
+    pick = lambda i: jnp.stack([table[c][i] for c in sorted(table)])  # noqa: E731
+    idx = jnp.clip(k - 1, 0, len(table) - 1)
+    out = tuple(pick(i)[idx] for i in range(7))
+    n_ph = jnp.array([table[c][7] for c in sorted(table)])[idx]
+    return out, n_ph
+
+
+def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, view):
+    """One environment: (action (7,), prim, phase, timer)."""
+    P = {f: jnp.asarray(getattr(prog, f))[task_id, jnp.minimum(es_prim, MAX_PRIMS - 1)]
+         for f in ("kind", "obj", "grasp", "grasp_yaw", "radius", "tgt", "tgt_local", "offset", "front", "site",
+                   "fix", "qadr")}
+    n_prims = jnp.asarray(prog.n_prims)[task_id]
+    active = es_prim < n_prims
+    view = dict(view, timer_phase=es_phase)
+    (targets, grips, speeds, tols, waits, ends, yaw, _), n_ph = _phases(P["kind"], P, view)
+    ph = jnp.clip(es_phase, 0, NUM_PHASES - 1)
+    tgt, grip, speed, tol = targets[ph], grips[ph], speeds[ph], tols[ph]
+    tcp, R = view["tcp"], view["R"]
+    dp = tgt - tcp
+    dn = jnp.linalg.norm(dp)
+    dp = dp * jnp.minimum(1.0, speed / jnp.maximum(dn, 1e-9))
+    psi = _nearest_mod_pi(yaw, jnp.arctan2(R[1, 1], R[0, 1]))
+    w = _rot_error(_down_frame(psi), R)
+    act = jnp.concatenate([dp / 0.05, w / 0.5 * 0.6, grip[None]])
+    act = jnp.clip(act, -1.0, 1.0)
+    reached = (dn < tol) & (es_timer >= waits[ph])
+    advance = reached | ends[ph] | (es_timer >= PHASE_TIMEOUT)
+    # a pick that lost its object starts over
+    obj_pt = view["xpos"][P["obj"]] + view["xmat"][P["obj"]] @ P["grasp"]
+    lost = (P["kind"] == PICK_PLACE) & (ph >= 3) & (ph <= 7) & (jnp.linalg.norm(obj_pt - tcp) > 0.05)
+    phase = jnp.where(lost, 0, jnp.where(advance, ph + 1, ph))
+    timer = jnp.where(advance | lost, 0, es_timer + 1)
+    next_prim = phase >= n_ph
+    prim = jnp.where(active & next_prim, es_prim + 1, es_prim)
+    phase = jnp.where(next_prim, 0, phase)
+    idle = jnp.concatenate([jnp.zeros(6), jnp.array([OPEN_G])])
+    act = jnp.where(active, act, idle)
+    return act, jnp.where(active, prim, es_prim), jnp.where(active, phase, es_phase), \
+        jnp.where(active, timer, es_timer)
