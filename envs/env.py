@@ -260,13 +260,20 @@ class Env:
 
     def _expert_impl(self, state: State):
         d, sc = state.data, self.scene
-        view = dict(tcp=d.site_xpos[:, sc.eef_site], R=d.site_xmat[:, sc.eef_site].reshape(-1, 3, 3),
+        jid = sc.arm_jnt_ids
+        tcp = d.site_xpos[:, sc.eef_site]
+        J = jax.vmap(controller.jacobian)(d.xanchor[:, jid], d.xaxis[:, jid], tcp)
+        lead = state.q_cmd - d.qpos[:, sc.arm_qpos_adr]
+        # where the arm is headed: the servos are still closing the gap to q_cmd
+        tcp_cmd = tcp + jnp.einsum("bij,bj->bi", J[:, :3], lead)
+        w_cmd = jnp.einsum("bij,bj->bi", J[:, 3:], lead)
+        view = dict(tcp=tcp, tcp_cmd=tcp_cmd, w_cmd=w_cmd, R=d.site_xmat[:, sc.eef_site].reshape(-1, 3, 3),
                     xpos=d.xpos, xmat=d.xmat.reshape(d.xmat.shape[0], -1, 3, 3), site_xpos=d.site_xpos,
                     site_xmat=d.site_xmat.reshape(d.site_xmat.shape[0], -1, 3, 3), qpos=d.qpos)
         es = state.expert
-        act, prim, phase, timer = jax.vmap(functools.partial(experts.expert_step, self.programs))(
-            state.task_id, es.prim, es.phase, es.timer, view)
-        return act.astype(jnp.float32), state.replace(expert=experts.ExpertState(prim, phase, timer))
+        act, prim, phase, timer, anchor = jax.vmap(functools.partial(experts.expert_step, self.programs))(
+            state.task_id, es.prim, es.phase, es.timer, es.anchor, view)
+        return act.astype(jnp.float32), state.replace(expert=experts.ExpertState(prim, phase, timer, anchor))
 
 
 def _quat_to_axis_angle(q):

@@ -37,11 +37,12 @@ class ExpertState:
     prim: jax.Array    # (B,) int32
     phase: jax.Array   # (B,) int32
     timer: jax.Array   # (B,) int32
+    anchor: jax.Array  # (B, 3) the TCP position when the current phase began
 
     @classmethod
     def zeros(cls, batch: int) -> "ExpertState":
         z = jnp.zeros((batch,), jnp.int32)
-        return cls(z, z, z)
+        return cls(z, z, z, jnp.zeros((batch, 3), jnp.float32))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -147,9 +148,10 @@ def _phases(k, p, view):
     Rt = xmat[p["tgt"]]
     q = xpos[p["tgt"]] + Rt @ p["tgt_local"] + jnp.concatenate([p["offset"], jnp.zeros(1)])
     held = tcp - xpos[p["obj"]]                      # TCP relative to the object's bottom centre
-    h_off = jnp.where(view["timer_phase"] >= 3, held[2], p["grasp"][2])
+    h_off = jnp.where(view["phase"] >= 3, held[2], p["grasp"][2])
     place = jnp.concatenate([q[:2] + held[:2], q[2:] + h_off + 0.012])
-    carry_z = jnp.maximum(TABLE_Z + 0.25, jnp.maximum(q[2], g[2] - p["grasp"][2]) + h_off + 0.08)
+    # high enough to clear the place surface and the surface the object was picked from
+    carry_z = jnp.maximum(TABLE_Z + 0.25, jnp.maximum(q[2] + h_off + 0.08, view["anchor"][2] + 0.06))
     entry = jnp.concatenate([place[:2] - jnp.array([0.25, 0.0]), place[2:] + 0.02])
     inside = jnp.concatenate([place[:2], place[2:] + 0.02])
     fr = p["front"]
@@ -159,7 +161,7 @@ def _phases(k, p, view):
         jnp.where(fr, jnp.concatenate([entry[:2], carry_z[None]]), jnp.concatenate([place[:2], carry_z[None]])),
         jnp.where(fr, entry, jnp.concatenate([place[:2], carry_z[None]])),
         jnp.where(fr, inside, place), place, place,
-        jnp.where(fr, entry, place + 0.10 * up)])
+        jnp.where(fr, entry, view["anchor"] + 0.10 * up)])
     pp_g = jnp.array([OPEN_G, OPEN_G, CLOSE_G, CLOSE_G, CLOSE_G, CLOSE_G, CLOSE_G, CLOSE_G, OPEN_G, OPEN_G])
     pp_s = jnp.array([FAST, SLOW, SLOW, FAST, FAST, FAST, SLOW, SLOW, SLOW, FAST])
     pp_tol = jnp.array([0.01, 0.005, 1.0, 0.02, 0.02, 0.015, 0.008, 0.005, 1.0, 0.02])
@@ -172,17 +174,16 @@ def _phases(k, p, view):
     u = Rf[:, 0]                                      # drawer axis (+x into the cabinet)
     qj = qpos[p["qadr"]]
     dr_yaw = _yaw_of(Rf) + jnp.pi / 2
-    open_t = jnp.stack([h + 0.10 * up, h, h - 0.05 * u, h + 0.12 * up] + [h + 0.12 * up] * 6)
-    close_t = jnp.stack([h + 0.10 * up, h, h + 0.05 * u, h + 0.12 * up] + [h + 0.12 * up] * 6)
+    lift = view["anchor"] + 0.12 * up
+    open_t = jnp.stack([h + 0.10 * up, h, h - 0.05 * u, lift] + [lift] * 6)
+    close_t = jnp.stack([h + 0.10 * up, h, h + 0.05 * u, lift] + [lift] * 6)
     # knob: start on the fin's +y side (fixture frame), sweep toward -y
     ry = Rf[:, 1]
-    knob_t = jnp.stack([h + 0.035 * ry + 0.08 * up, h + 0.035 * ry, tcp - 0.03 * ry, tcp + 0.08 * up]
-                       + [tcp + 0.08 * up] * 6)
+    knob_t = jnp.stack([h + 0.035 * ry + 0.08 * up, h + 0.035 * ry, tcp - 0.03 * ry, lift] + [lift] * 6)
     # door: push the outside face (door frame -x) at the free edge
     door_R = view["site_xmat"][p["site"]]
     n = -door_R[:, 0]
-    door_t = jnp.stack([h + 0.05 * n + 0.16 * up, h + 0.03 * n, h - 0.04 * n, tcp + 0.15 * up]
-                       + [tcp + 0.15 * up] * 6)
+    door_t = jnp.stack([h + 0.05 * n + 0.16 * up, h + 0.03 * n, h - 0.04 * n, lift] + [lift] * 6)
     door_yaw = jnp.arctan2(n[1], n[0]) + jnp.pi / 2
     # push: behind the object along the line to the target
     po = xpos[p["obj"]]
@@ -191,12 +192,12 @@ def _phases(k, p, view):
     v = v / jnp.maximum(dist, 1e-6)
     behind = jnp.concatenate([po[:2] - v * (p["radius"] + 0.03), jnp.array([TABLE_Z + 0.016])])
     carrot = jnp.concatenate([po[:2] - v * (p["radius"] - 0.02), jnp.array([TABLE_Z + 0.016])])
-    push_t = jnp.stack([behind + 0.10 * up, behind, carrot, tcp + 0.10 * up] + [tcp + 0.10 * up] * 6)
+    push_t = jnp.stack([behind + 0.10 * up, behind, carrot, lift] + [lift] * 6)
     push_yaw = jnp.arctan2(v[1], v[0]) + jnp.pi / 2
 
     j_g = jnp.full(NUM_PHASES, CLOSE_G)
     j_s = jnp.array([FAST, SLOW, SLOW, FAST] + [FAST] * 6)
-    j_tol = jnp.array([0.01, 0.006, 10.0, 0.02] + [0.02] * 6)
+    j_tol = jnp.array([0.01, 0.012, 0.0, 0.02] + [0.02] * 6)   # phase 2 ends on its condition
     j_wait = jnp.zeros(NUM_PHASES, jnp.int32)
     never = jnp.zeros(NUM_PHASES, bool)
     cond_phase2 = jnp.zeros(NUM_PHASES, bool).at[2].set(True)
@@ -222,24 +223,26 @@ def _phases(k, p, view):
     return out, n_ph
 
 
-def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, view):
-    """One environment: (action (7,), prim, phase, timer)."""
+def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anchor, view):
+    """One environment: (action (7,), prim, phase, timer, anchor)."""
     P = {f: jnp.asarray(getattr(prog, f))[task_id, jnp.minimum(es_prim, MAX_PRIMS - 1)]
          for f in ("kind", "obj", "grasp", "grasp_yaw", "radius", "tgt", "tgt_local", "offset", "front", "site",
                    "fix", "qadr")}
     n_prims = jnp.asarray(prog.n_prims)[task_id]
     active = es_prim < n_prims
-    view = dict(view, timer_phase=es_phase)
-    (targets, grips, speeds, tols, waits, ends, yaw, _), n_ph = _phases(P["kind"], P, view)
+    view = dict(view, phase=es_phase, anchor=es_anchor)
+    (targets, grips, speeds, tols, waits, ends, yaw), n_ph = _phases(P["kind"], P, view)
     ph = jnp.clip(es_phase, 0, NUM_PHASES - 1)
     tgt, grip, speed, tol = targets[ph], grips[ph], speeds[ph], tols[ph]
     tcp, R = view["tcp"], view["R"]
-    dp = tgt - tcp
-    dn = jnp.linalg.norm(dp)
-    dp = dp * jnp.minimum(1.0, speed / jnp.maximum(dn, 1e-9))
+    dn = jnp.linalg.norm(tgt - tcp)
+    # steer the commanded pose (where the servos are headed), not the lagging measured one
+    dp = tgt - view["tcp_cmd"]
+    dp = dp * jnp.minimum(1.0, speed / jnp.maximum(jnp.linalg.norm(dp), 1e-9))
     psi = _nearest_mod_pi(yaw, jnp.arctan2(R[1, 1], R[0, 1]))
-    w = _rot_error(_down_frame(psi), R)
-    act = jnp.concatenate([dp / 0.05, w / 0.5 * 0.6, grip[None]])
+    w = _rot_error(_down_frame(psi), R) - view["w_cmd"]
+    w = w * jnp.minimum(1.0, 0.15 / jnp.maximum(jnp.linalg.norm(w), 1e-9))
+    act = jnp.concatenate([dp / 0.05, w / 0.5, grip[None]])
     act = jnp.clip(act, -1.0, 1.0)
     reached = (dn < tol) & (es_timer >= waits[ph])
     advance = reached | ends[ph] | (es_timer >= PHASE_TIMEOUT)
@@ -251,7 +254,10 @@ def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, view):
     next_prim = phase >= n_ph
     prim = jnp.where(active & next_prim, es_prim + 1, es_prim)
     phase = jnp.where(next_prim, 0, phase)
+    # the anchor is the TCP where a phase began; pick_place keeps its lift height through the carry
+    keep = (P["kind"] == PICK_PLACE) & (phase >= 4) & (phase <= 6)
+    anchor = jnp.where((advance | lost) & ~keep, tcp, es_anchor)
     idle = jnp.concatenate([jnp.zeros(6), jnp.array([OPEN_G])])
     act = jnp.where(active, act, idle)
     return act, jnp.where(active, prim, es_prim), jnp.where(active, phase, es_phase), \
-        jnp.where(active, timer, es_timer)
+        jnp.where(active, timer, es_timer), jnp.where(active, anchor, es_anchor)

@@ -84,7 +84,7 @@ def place(scene: Scene, d: mujoco.MjData, task, rng: np.random.Generator) -> Non
     for k, inst in enumerate(scene.instances):
         b = scene.body(inst.name)
         pos = np.asarray(park_position(k))
-        if inst.spec.fixture:
+        if m.body_mocapid[b] >= 0:
             d.mocap_pos[m.body_mocapid[b]] = pos
             d.mocap_quat[m.body_mocapid[b]] = (1, 0, 0, 0)
         else:
@@ -111,7 +111,7 @@ def place(scene: Scene, d: mujoco.MjData, task, rng: np.random.Generator) -> Non
             top, R = _support_top(scene, d, task, p.on, p.inside)
             pos = top + np.array([p.x + dx, p.y + dy, 0.002])
             yaw = p.yaw + dyaw + np.arctan2(R[1, 0], R[0, 0])
-        if spec.fixture:
+        if m.body_mocapid[b] >= 0:
             d.mocap_pos[m.body_mocapid[b]] = pos
             d.mocap_quat[m.body_mocapid[b]] = yaw_quat(yaw)
         else:

@@ -4,9 +4,13 @@ Fixtures are mocap bodies in a scene (a layout places them); their child bodies 
 All coordinates are in the fixture's root frame (origin at the bottom centre, front facing -x), except
 a drawer region, which lives in its drawer body's frame (``Region.body``) and moves with the drawer.
 
-Cabinet handles are staggered in y (bottom drawer centred, middle at -y, top at +y): a bowl lowered
-into an open lower drawer at its region centre, and a closed gripper lowered onto a lower drawer's
-handle, then never pass through the handle bars of the drawers above.
+Cabinet handle bars stand 0.07 off the drawer fronts and the handle sites sit in the middle of that
+gap, so the column around a site that the Panda hand (0.06 thick along the drawer axis, its fingers
+closing along y) descends through is free of every cabinet geom at any height: a gripper lowered to a
+lower drawer's handle passes in front of the drawers above. The bars sit at +y (0.06 <= y), clear of a
+bowl (r 0.055) lowered into an open drawer at its region centre. A hand carrying that bowl must keep
+to the robot's side or the -y side of the bowl: the hand is 0.2 long along its closing axis and would
+meet the carcass (x > -D/2) or the bars (+y) otherwise.
 """
 
 from __future__ import annotations
@@ -28,14 +32,14 @@ def _cabinet(kind: str, rgba, half_extents, top_z: float, top_half_xy, region_po
 
 
 FIXTURES: dict[str, ObjectSpec] = {
-    # 0.22 (x) x 0.22 (y) x 0.30 carcass; handle bars reach x = -0.16. Drawer interior 0.16 x 0.174 x 0.06.
-    "wooden_cabinet": _cabinet("wooden_cabinet", (0.55, 0.35, 0.18, 1.0), (0.16, 0.11, 0.30), 0.30, (0.10, 0.10),
+    # 0.22 (x) x 0.22 (y) x 0.30 carcass; handle bars reach x = -0.19. Drawer interior 0.16 x 0.174 x 0.06.
+    "wooden_cabinet": _cabinet("wooden_cabinet", (0.55, 0.35, 0.18, 1.0), (0.19, 0.11, 0.30), 0.30, (0.10, 0.10),
                                (-0.02, 0.0, 0.044), (0.08, 0.087, 0.03)),
-    # 0.24 x 0.24 x 0.316 carcass; handle bars reach x = -0.17. Drawer interior 0.16 x 0.194 x 0.06.
-    "white_cabinet": _cabinet("white_cabinet", (0.93, 0.93, 0.91, 1.0), (0.17, 0.12, 0.316), 0.316, (0.11, 0.11),
+    # 0.24 x 0.24 x 0.31 carcass; handle bars reach x = -0.20. Drawer interior 0.16 x 0.194 x 0.06.
+    "white_cabinet": _cabinet("white_cabinet", (0.93, 0.93, 0.91, 1.0), (0.20, 0.12, 0.31), 0.31, (0.11, 0.11),
                               (-0.03, 0.0, 0.044), (0.08, 0.097, 0.03)),
     "flat_stove": ObjectSpec(
-        kind="flat_stove", file="flat_stove.xml", fixture=True, half_extents=(0.10, 0.125, 0.064),
+        kind="flat_stove", file="flat_stove.xml", fixture=True, half_extents=(0.10, 0.125, 0.072),
         contact_geoms=("stove_top",), rgba=(0.12, 0.12, 0.13, 1.0), grasp=None,
         regions={"cook_region": Region(pos=(0.03, 0.0, 0.035), half_size=(0.06, 0.06, 0.005),
                                        contact_geoms=("stove_top",))},

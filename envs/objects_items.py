@@ -20,7 +20,7 @@ def _item(kind, half_extents, contact_geoms, rgba, grasp, mass, regions=None) ->
 
 _ITEMS = [
     _item("akita_black_bowl", (0.055, 0.055, 0.045), ('base',), (0.07, 0.07, 0.08, 1),
-          Grasp(pos=(0.05, 0.0, 0.033), yaw=0.0, width=0.01), mass=0.1,
+          Grasp(pos=(-0.05, 0.0, 0.033), yaw=0.0, width=0.01), mass=0.1,
           regions={"contain_region": Region(pos=(0.0, 0.0, 0.026), half_size=(0.04, 0.04, 0.018), contact_geoms=('base',))}),
     _item("plate", (0.09, 0.09, 0.016), ('base',), (0.95, 0.93, 0.86, 1),
           Grasp(pos=(0.085, 0.0, 0.011), yaw=0.0, width=0.01), mass=0.15,

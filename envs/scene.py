@@ -11,6 +11,9 @@ Collision classes (contype / conaffinity bits):
   ``robot_static_collisions`` is off, the gripper; never each other);
 * movable: objects and the articulated parts of fixtures (drawers, knob, door), ``2 / 3``;
 * robot: the hand and finger boxes, ``4 / 2``. The arm links carry no collision geometry.
+
+Fixtures without joints are mocap bodies. Fixtures with articulated parts are anchored free
+bodies (see ``ANCHOR_*``), because MJX-JAX moves a mocap body without its children.
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ AGENTVIEW_FOVY = 45.0
 PARK_X0 = 1.6                      # parked objects sit on the floor behind the agentview camera
 
 STATIC = (1, 4)
+ANCHOR_MASS = 200.0
+ANCHOR_DAMPING = 1e5
 MOVABLE = (2, 3)
 ROBOT = (4, 2)
 
@@ -197,7 +202,8 @@ class Scene:
 def build_xml(suite: str, instance_names: list[str], sensor_pairs: list[tuple[str, str]], *,
               robot_xml: str | os.PathLike | None = None, robot_static_collisions: bool = True,
               timestep: float = 0.005, iterations: int = 5, ls_iterations: int = 8,
-              offscreen: int = 256) -> tuple[str, tuple[Instance, ...]]:
+              offscreen: int = 256, max_geom_pairs: int = 48,
+              max_contact_points: int = 96) -> tuple[str, tuple[Instance, ...]]:
     """The MJCF text of one suite's scene."""
     instances = tuple(Instance(n, objects_lib.get(instance_kind(n))) for n in instance_names)
     root = ET.Element("mujoco", model=f"cogvla-{suite}")
@@ -208,6 +214,10 @@ def build_xml(suite: str, instance_names: list[str], sensor_pairs: list[tuple[st
     ET.SubElement(vis, "headlight", ambient="0.35 0.35 0.35", diffuse="0.45 0.45 0.45", specular="0.1 0.1 0.1")
     ET.SubElement(vis, "global", offwidth=str(offscreen), offheight=str(offscreen))
     ET.SubElement(vis, "map", znear="0.01")
+    # MJX-JAX: broad-phase cull to the closest pairs per collision function, and cap the contacts.
+    custom = ET.SubElement(root, "custom")
+    ET.SubElement(custom, "numeric", name="max_geom_pairs", data=str(max_geom_pairs))
+    ET.SubElement(custom, "numeric", name="max_contact_points", data=str(max_contact_points))
     wb = ET.SubElement(root, "worldbody")
     ET.SubElement(wb, "light", name="top", pos=f"0 0 {TABLE_Z + 1.5}", dir="0 0 -1", directional="true",
                   diffuse="0.55 0.55 0.55")
@@ -242,8 +252,18 @@ def build_xml(suite: str, instance_names: list[str], sensor_pairs: list[tuple[st
         body.attrib["name"] = inst.name
         _prefix_names(body, inst.name + "/", inst.name)
         body.attrib["pos"] = _fmt(park_position(k))
-        if inst.spec.fixture:
+        if inst.spec.fixture and not inst.spec.joints:
             body.attrib["mocap"] = "true"
+            _set_class(body, s_cls, MOVABLE)
+        elif inst.spec.fixture:
+            # MJX-JAX places a mocap body but not its children, so an articulated fixture is an
+            # "anchored" free body instead: heavy, gravity-compensated and damped so hard that the
+            # robot moves it by well under a millimetre per second.
+            body.attrib["gravcomp"] = "1"
+            body.insert(0, ET.Element("inertial", pos="0 0 0.1", mass=str(ANCHOR_MASS),
+                                      diaginertia=_fmt([ANCHOR_MASS / 10] * 3)))
+            body.insert(0, ET.Element("joint", name=f"{inst.name}/anchor", type="free",
+                                      damping=str(ANCHOR_DAMPING)))
             _set_class(body, s_cls, MOVABLE)
         else:
             body.insert(0, ET.Element("freejoint", name=f"{inst.name}/free"))

@@ -1,5 +1,6 @@
 <!-- basket: floor + four walls (boxes); visual weave strips. -->
 <mujoco model="basket">
+  <compiler angle="radian" autolimits="true"/>
   <worldbody>
     <body name="basket" pos="0 0 0">
       <geom name="basket_floor" type="box" pos="0 0 0.005" size="0.12 0.1 0.005" rgba="0.72 0.55 0.3 1" group="2" mass="0.15" friction="1 0.01 0.001" condim="3"/>

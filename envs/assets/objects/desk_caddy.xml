@@ -1,5 +1,6 @@
 <!-- desk_caddy: two compartments (back = +x, front = -x) split by a divider wall. -->
 <mujoco model="desk_caddy">
+  <compiler angle="radian" autolimits="true"/>
   <worldbody>
     <body name="desk_caddy" pos="0 0 0">
       <geom name="back_floor" type="box" pos="0.055 0 0.004" size="0.055 0.125 0.004" rgba="0.22 0.3 0.42 1" group="2" mass="0.1" friction="1 0.01 0.001" condim="3"/>

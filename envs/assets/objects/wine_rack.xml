@@ -1,5 +1,6 @@
 <!-- wine_rack: wooden box rack with a flat top (top_region) and visual bottle holes. -->
 <mujoco model="wine_rack">
+  <compiler angle="radian" autolimits="true"/>
   <worldbody>
     <body name="wine_rack" pos="0 0 0">
       <geom name="rack_top" type="box" pos="0 0 0.115" size="0.1 0.1 0.005" rgba="0.45 0.27 0.13 1" group="2" mass="0.4" friction="1 0.01 0.001" condim="3"/>
