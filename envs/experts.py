@@ -27,7 +27,7 @@ NONE, PICK_PLACE, OPEN, CLOSE, TURN_ON, PUSH, CLOSE_DOOR = range(7)
 KINDS = {"pick_place": PICK_PLACE, "open": OPEN, "close": CLOSE, "turn_on": TURN_ON, "push": PUSH,
          "close_door": CLOSE_DOOR}
 NUM_PHASES = 10
-PHASE_TIMEOUT = 60
+PHASE_TIMEOUT = 40
 FAST, SLOW = 0.025, 0.010
 OPEN_G, CLOSE_G = -1.0, 1.0
 
@@ -161,10 +161,10 @@ def _phases(k, p, view):
         jnp.where(fr, jnp.concatenate([entry[:2], carry_z[None]]), jnp.concatenate([place[:2], carry_z[None]])),
         jnp.where(fr, entry, jnp.concatenate([place[:2], carry_z[None]])),
         jnp.where(fr, inside, place), place, place,
-        jnp.where(fr, entry, view["anchor"] + 0.10 * up)])
+        jnp.where(fr, view["anchor"] + jnp.array([-0.25, 0.0, 0.02]), view["anchor"] + 0.10 * up)])
     pp_g = jnp.array([OPEN_G, OPEN_G, CLOSE_G, CLOSE_G, CLOSE_G, CLOSE_G, CLOSE_G, CLOSE_G, OPEN_G, OPEN_G])
     pp_s = jnp.array([FAST, SLOW, SLOW, FAST, FAST, FAST, SLOW, SLOW, SLOW, FAST])
-    pp_tol = jnp.array([0.01, 0.005, 1.0, 0.02, 0.02, 0.015, 0.008, 0.005, 1.0, 0.02])
+    pp_tol = jnp.array([0.01, 0.006, 1.0, 0.02, 0.02, 0.015, 0.01, 0.012, 1.0, 0.02])
     pp_wait = jnp.array([0, 0, 8, 0, 0, 0, 0, 0, 8, 0])
     pp_yaw = _yaw_of(Ro) + p["grasp_yaw"]
 
@@ -248,7 +248,7 @@ def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anc
     advance = reached | ends[ph] | (es_timer >= PHASE_TIMEOUT)
     # a pick that lost its object starts over
     obj_pt = view["xpos"][P["obj"]] + view["xmat"][P["obj"]] @ P["grasp"]
-    lost = (P["kind"] == PICK_PLACE) & (ph >= 3) & (ph <= 7) & (jnp.linalg.norm(obj_pt - tcp) > 0.05)
+    lost = (P["kind"] == PICK_PLACE) & (ph >= 3) & (ph <= 5) & (jnp.linalg.norm(obj_pt - tcp) > 0.05)
     phase = jnp.where(lost, 0, jnp.where(advance, ph + 1, ph))
     timer = jnp.where(advance | lost, 0, es_timer + 1)
     next_prim = phase >= n_ph
