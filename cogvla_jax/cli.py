@@ -2,6 +2,10 @@
 
   cogvla info --config NAME [--json] [--set key.path=value ...] [--forward] [--xla-flops]
   cogvla configs
+  cogvla tasks [--json] [--suite S]
+  cogvla experts --suite S [--episodes-per-task N] [--physics auto|jax|warp] [--batch-size B] [--json]
+  cogvla bench sim [--nenv 1,64,1024,4096] [--json] ...   (see bench/sim.py)
+  cogvla render --suite S --task I [--out PNG] [--resolution R]
 """
 
 from __future__ import annotations
@@ -18,7 +22,6 @@ PLANNED = {
     "eval": "batched closed-loop evaluation (the evaluation issue)",
     "grid": "ablation grids (the evaluation issue)",
     "convert": "importing OpenVLA / OFT / CogVLA weights (the weight-import issue)",
-    "bench": "benchmarks (the performance issue)",
 }
 
 
@@ -69,6 +72,68 @@ def cmd_configs(args) -> int:
     return 0
 
 
+def cmd_tasks(args) -> int:
+    from envs import tasks
+
+    rows = [r for r in tasks.task_table() if args.suite in (None, r["suite"])]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    for r in rows:
+        print(f"{r['suite']:>8} {r['index']}  [{r['max_steps']}]  {r['instruction']}\n{'':12}{r['goal']}")
+    return 0
+
+
+def cmd_experts(args) -> int:
+    from envs.expert_eval import expert_success
+    from envs.tasks import SUITES
+
+    suites = SUITES if args.suite == "all" else (args.suite,)
+    if any(s not in SUITES for s in suites):
+        print(f"cogvla experts: --suite expects one of {list(SUITES)} or 'all'; got {args.suite!r}", file=sys.stderr)
+        return 2
+    results = []
+    for s in suites:
+        try:
+            r = expert_success(s, args.episodes_per_task, physics=args.physics, batch_size=args.batch_size)
+        except ValueError as e:
+            print(f"cogvla experts: {e}", file=sys.stderr)
+            return 2
+        results.append(r)
+        if not args.json:
+            print(f"{s}: {r['success']:.3f} over {len(r['tasks']) * r['episodes_per_task']} episodes "
+                  f"({r['physics']} on {r['device']}, {r['wall_s']} s, {r['diverged']} diverged)")
+            for t in r["tasks"]:
+                print(f"  {t['index']}  {t['success']:.2f}  {t['instruction']}")
+    if args.json:
+        print(json.dumps(results[0] if len(results) == 1 else results, indent=2))
+    return 0
+
+
+def cmd_bench(args) -> int:
+    if args.what != "sim":
+        print(f"cogvla bench: only 'sim' exists so far (model benchmarks arrive with the performance issue); "
+              f"got {args.what!r}", file=sys.stderr)
+        return 2
+    from bench import sim
+    return sim.main(args.rest)
+
+
+def cmd_render(args) -> int:
+    import jax
+    import numpy as np
+
+    from envs.env import make_env
+    from envs.pictures import save_png
+
+    env = make_env(args.suite, resolution=args.resolution)
+    state = env.reset(jax.random.PRNGKey(0), np.array([args.task]), np.array([args.init]))
+    frames = np.asarray(env.render(state))[0]
+    save_png(args.out, np.concatenate(list(frames), axis=1))
+    print(f"wrote {args.out}: agentview | wrist, {env.render_backend} renderer")
+    return 0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="cogvla", description="CogVLA in JAX: model, MJX suites, training and evaluation")
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -84,6 +149,32 @@ def main(argv=None) -> int:
 
     pc = sub.add_parser("configs", help="list the named configs")
     pc.set_defaults(fn=cmd_configs)
+
+    pt = sub.add_parser("tasks", help="the 40 tasks: suite, index, instruction, goal predicates, max steps")
+    pt.add_argument("--json", action="store_true")
+    pt.add_argument("--suite", default=None)
+    pt.set_defaults(fn=cmd_tasks)
+
+    pe = sub.add_parser("experts", help="per-task success of the scripted experts, batched")
+    pe.add_argument("--suite", required=True, help="spatial | object | goal | long | all")
+    pe.add_argument("--episodes-per-task", type=int, default=50)
+    pe.add_argument("--physics", default="auto", choices=["auto", "jax", "warp"])
+    pe.add_argument("--batch-size", type=int, default=None, help="episodes per rollout batch (default: all)")
+    pe.add_argument("--json", action="store_true")
+    pe.set_defaults(fn=cmd_experts)
+
+    pb = sub.add_parser("bench", help="benchmarks: `cogvla bench sim ...`")
+    pb.add_argument("what", help="sim")
+    pb.add_argument("rest", nargs=argparse.REMAINDER)
+    pb.set_defaults(fn=cmd_bench)
+
+    pr = sub.add_parser("render", help="render one initial state's agentview and wrist frames to a PNG")
+    pr.add_argument("--suite", required=True)
+    pr.add_argument("--task", type=int, default=0)
+    pr.add_argument("--init", type=int, default=0)
+    pr.add_argument("--resolution", type=int, default=128)
+    pr.add_argument("--out", default="frames.png")
+    pr.set_defaults(fn=cmd_render)
 
     for name, what in PLANNED.items():
         sp = sub.add_parser(name, help=f"not implemented yet: {what}", add_help=False)

@@ -52,9 +52,10 @@ def _warp_renderer(env, batch: int):
         imgs = [jax.vmap(mjx.get_rgb, in_axes=(None, None, 0))(rcp, order.index(k), rgb) for k in range(len(CAMERAS))]
         return jnp.stack([to_u8(i[..., :3]) for i in imgs], axis=1)
 
+    # The context owns Warp buffers that are freed with it: the returned closure keeps it alive.
     if same:
         fn = jax.jit(frames)
-        return lambda d: fn(d)
+        return lambda d, _rc=rc: fn(d)
 
     blank = jax.jit(jax.vmap(lambda _: mjx.make_data(m, impl="warp", naconmax=batch * 8, njmax=64)))(jnp.arange(batch))
 
@@ -64,7 +65,7 @@ def _warp_renderer(env, batch: int):
         dw = jax.vmap(mjx.forward, in_axes=(None, 0))(mxw, dw)
         return frames(dw)
 
-    return from_jax
+    return lambda d, _rc=rc: from_jax(d)
 
 
 def _mujoco_renderer(env, batch: int):

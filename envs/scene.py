@@ -38,8 +38,8 @@ TABLE_HALF = (0.40, 0.60)          # table top half extents (x, y)
 ROBOT_BASE = (-0.50, 0.0, TABLE_Z)  # panda_link0, behind the table as in LIBERO
 HOME_QPOS = (0.0, -0.161, 0.0, -2.4446, 0.0, 2.2268, math.pi / 4)
 GRIPPER_OPEN = 0.04                # per-finger joint value, fully open
-AGENTVIEW_POS = (0.62, 0.0, TABLE_Z + 0.60)
-AGENTVIEW_TARGET = (-0.10, 0.0, TABLE_Z)
+AGENTVIEW_POS = (0.78, 0.0, TABLE_Z + 0.72)
+AGENTVIEW_TARGET = (-0.08, 0.0, TABLE_Z)
 AGENTVIEW_FOVY = 45.0
 PARK_X0 = 1.6                      # parked objects sit on the floor behind the agentview camera
 

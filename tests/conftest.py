@@ -33,6 +33,28 @@ def _has_gpu() -> bool:
         return False
 
 
+_ORIG_XLA_FLAGS = os.environ.get("XLA_FLAGS", "").replace("--xla_backend_optimization_level=0", "").strip()
+SELFCHECK: dict = {}
+
+
+def pytest_sessionstart(session):
+    """Start the MJX rollout checks (envs/selfcheck.py) in a subprocess now, so they run alongside
+    the model tests. They need XLA's default optimisation: at level 0 MJX steps ~60x slower."""
+    import subprocess
+    import sys
+    import tempfile
+
+    if os.environ.get("COGVLA_SKIP_SIM_ROLLOUTS"):
+        return
+    out = os.path.join(tempfile.mkdtemp(prefix="cogvla-selfcheck-"), "selfcheck.json")
+    env = dict(os.environ, XLA_FLAGS=_ORIG_XLA_FLAGS, JAX_PLATFORMS=os.environ.get("JAX_PLATFORMS", "cpu"))
+    log = open(out + ".log", "w")
+    SELFCHECK["out"] = out
+    SELFCHECK["proc"] = subprocess.Popen([sys.executable, "-m", "envs.selfcheck", "--render", "--json", "--out", out],
+                                         stdout=subprocess.DEVNULL, stderr=log, env=env,
+                                         cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
 def pytest_collection_modifyitems(config, items):
     if _has_gpu():
         return

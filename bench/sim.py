@@ -1,0 +1,135 @@
+"""Simulation throughput: control steps/s of the batched MJX suites.
+
+    python -m bench.sim [--suite spatial] [--nenv 1,64,1024,4096] [--steps 64] [--json] [--out PATH]
+
+For each batch size it times a jitted scan of control steps (random actions in [-1, 1], 10
+physics substeps each), with rendering off and with both cameras rendered every 8 control steps
+at 128x128. It reports control steps/s (nenv * steps / seconds), the compile time and the device.
+The JSON goes to ``--out`` (default ``bench/results/sim-<device>.json``), written atomically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import sys
+import tempfile
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def _device_name() -> str:
+    d = jax.devices()[0]
+    return d.device_kind if d.platform != "cpu" else f"cpu-{platform.processor() or platform.machine()}-{os.cpu_count()}c"
+
+
+def run(suite: str, nenvs: list[int], steps: int, render_every: int, resolution: int, physics: str,
+        render: bool = True) -> dict:
+    from envs.env import make_env
+
+    env = make_env(suite, physics=physics, resolution=resolution)
+    rows = []
+    for n in nenvs:
+        key = jax.random.PRNGKey(n)
+        tids = np.arange(n) % len(env.tasks)
+        state = env.reset(key, tids, np.zeros(n, np.int32))
+
+        def chunk(s, k, length):
+            def body(c, kk):
+                a = jax.random.uniform(kk, (n, 7), minval=-1.0, maxval=1.0)
+                return env._step_impl(c, a), None
+            s, _ = jax.lax.scan(body, s, jax.random.split(k, length))
+            return s
+
+        scan = jax.jit(chunk, static_argnums=2)
+        t0 = time.perf_counter()
+        state = scan(state, key, render_every)
+        jax.block_until_ready(state.data.qpos)
+        compile_s = time.perf_counter() - t0
+        reps = max(1, steps // render_every)
+        t0 = time.perf_counter()
+        for r in range(reps):
+            state = scan(state, jax.random.fold_in(key, r), render_every)
+        jax.block_until_ready(state.data.qpos)
+        plain = n * reps * render_every / (time.perf_counter() - t0)
+        row = {"nenv": n, "compile_s": round(compile_s, 2), "steps_per_s": round(plain, 1),
+               "diverged": int(np.asarray(state.diverged).sum())}
+        if render:
+            t0 = time.perf_counter()
+            frames = env.render(state)
+            jax.block_until_ready(frames)
+            row["render_compile_s"] = round(time.perf_counter() - t0, 2)
+            t0 = time.perf_counter()
+            for r in range(reps):
+                state = scan(state, jax.random.fold_in(key, 1000 + r), render_every)
+                frames = env.render(state)
+            jax.block_until_ready(frames)
+            row["steps_per_s_render"] = round(n * reps * render_every / (time.perf_counter() - t0), 1)
+            row["frames"] = list(frames.shape)
+        rows.append(row)
+        print(_fmt_row(row), file=sys.stderr, flush=True)
+    return {"bench": "sim", "suite": suite, "device": _device_name(), "platform": jax.devices()[0].platform,
+            "physics": env.physics, "render_backend": env.render_backend, "substeps": env.cfg.substeps,
+            "control_hz": 20, "render_every": render_every, "resolution": resolution, "cameras": 2,
+            "steps_timed": steps, "rows": rows}
+
+
+def _fmt_row(r: dict) -> str:
+    s = f"nenv {r['nenv']:>6}  compile {r['compile_s']:>7.1f} s  {r['steps_per_s']:>11.1f} steps/s"
+    if "steps_per_s_render" in r:
+        s += f"  | render every 8: {r['steps_per_s_render']:>11.1f} steps/s (first render {r['render_compile_s']:.1f} s)"
+    return s
+
+
+def table(result: dict) -> str:
+    head = (f"sim bench: suite {result['suite']}, {result['device']}, physics {result['physics']}, "
+            f"render {result['render_backend']} {result['cameras']}x{result['resolution']}^2 every "
+            f"{result['render_every']} control steps, {result['substeps']} substeps/control step")
+    return "\n".join([head] + [_fmt_row(r) for r in result["rows"]])
+
+
+def write_json_atomic(obj, path: str) -> None:
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)), prefix=".tmp-", suffix=".json")
+    with os.fdopen(fd, "w") as f:
+        json.dump(obj, f, indent=2)
+        f.write("\n")
+    os.replace(tmp, path)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="cogvla bench sim", description=__doc__.split("\n\n")[0])
+    p.add_argument("--suite", default="spatial")
+    p.add_argument("--nenv", default="1,64,1024,4096", help="comma-separated batch sizes")
+    p.add_argument("--steps", type=int, default=64, help="control steps timed per batch size")
+    p.add_argument("--render-every", type=int, default=8)
+    p.add_argument("--resolution", type=int, default=128)
+    p.add_argument("--physics", default="auto", choices=["auto", "jax", "warp"])
+    p.add_argument("--no-render", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the JSON result on stdout")
+    p.add_argument("--out", default=None, help="JSON path (default bench/results/sim-<device>.json)")
+    a = p.parse_args(argv)
+    try:
+        nenvs = [int(x) for x in a.nenv.split(",") if x]
+        if not nenvs or min(nenvs) <= 0:
+            raise ValueError
+    except ValueError:
+        print(f"cogvla bench sim: --nenv expects positive ints like 1,64,1024; got {a.nenv!r}", file=sys.stderr)
+        return 2
+    res = run(a.suite, nenvs, a.steps, a.render_every, a.resolution, a.physics, render=not a.no_render)
+    out = a.out or os.path.join("bench", "results", "sim-" + re.sub(r"[^A-Za-z0-9.]+", "-", res["device"]).strip("-")
+                                + ".json")
+    write_json_atomic(res, out)
+    print(json.dumps(res, indent=2) if a.json else table(res))
+    print(f"wrote {out}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,181 @@
+"""Fast checks of the suites that need no JAX compilation: the task table, predicates on
+constructed states (C MuJoCo data through the same jnp predicate code), initial states, layouts
+and input errors."""
+
+from __future__ import annotations
+
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+from envs import initstates, predicates, tasks
+from envs.env import Env, EnvConfig, EnvInputError
+from envs.scene import TABLE_Z, build_scene
+
+EXPECTED = {
+    "spatial": [
+        "pick up the black bowl between the plate and the ramekin and place it on the plate",
+        "pick up the black bowl next to the ramekin and place it on the plate",
+        "pick up the black bowl from table center and place it on the plate",
+        "pick up the black bowl on the cookie box and place it on the plate",
+        "pick up the black bowl in the top drawer of the wooden cabinet and place it on the plate",
+        "pick up the black bowl on the ramekin and place it on the plate",
+        "pick up the black bowl next to the cookie box and place it on the plate",
+        "pick up the black bowl on the stove and place it on the plate",
+        "pick up the black bowl next to the plate and place it on the plate",
+        "pick up the black bowl on the wooden cabinet and place it on the plate",
+    ],
+    "object": [f"pick up the {x} and place it in the basket" for x in (
+        "alphabet soup", "cream cheese", "salad dressing", "bbq sauce", "ketchup", "tomato sauce", "butter", "milk",
+        "chocolate pudding", "orange juice")],
+    "goal": [
+        "open the middle drawer of the cabinet", "put the bowl on the stove", "put the wine bottle on top of the cabinet",
+        "open the top drawer and put the bowl inside", "put the bowl on top of the cabinet",
+        "push the plate to the front of the stove", "put the cream cheese in the bowl", "turn on the stove",
+        "put the bowl on the plate", "put the wine bottle on the rack",
+    ],
+    "long": [
+        "put both the alphabet soup and the tomato sauce in the basket",
+        "put both the cream cheese box and the butter in the basket",
+        "turn on the stove and put the moka pot on it",
+        "put the black bowl in the bottom drawer of the cabinet and close it",
+        "put the white mug on the left plate and put the yellow and white mug on the right plate",
+        "pick up the book and place it in the back compartment of the caddy",
+        "put the white mug on the plate and put the chocolate pudding to the right of the plate",
+        "put both the alphabet soup and the cream cheese box in the basket",
+        "put both moka pots on the stove",
+        "put the yellow and white mug in the microwave and close it",
+    ],
+}
+
+
+def test_instructions_are_libero_verbatim():
+    for suite, want in EXPECTED.items():
+        assert [t.instruction for t in tasks.suite_tasks(suite)] == want
+
+
+def test_tasks_json_cli(capsys):
+    from cogvla_jax.cli import main
+    assert main(["tasks", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) == 40 and {r["suite"] for r in rows} == set(tasks.SUITES)
+    assert all(set(r) == {"suite", "index", "instruction", "goal", "max_steps"} for r in rows)
+    assert {r["max_steps"] for r in rows if r["suite"] == "long"} == {520}
+    assert rows[0]["goal"] == "(On akita_black_bowl_1 plate_1)"
+    assert [r["goal"] for r in rows if r["suite"] == "goal"][3] == \
+        "(Open wooden_cabinet_1_top_region) (In akita_black_bowl_1 wooden_cabinet_1_top_region)"
+
+
+def test_unknown_suite_and_task():
+    with pytest.raises(tasks.TaskError, match="unknown suite"):
+        tasks.suite_tasks("libero_90")
+    with pytest.raises(tasks.TaskError, match="tasks 0..9"):
+        tasks.get_task("goal", 10)
+    with pytest.raises(EnvInputError, match="suite"):
+        EnvConfig(suite="kitchen")
+    with pytest.raises(EnvInputError, match="resolution"):
+        EnvConfig(suite="goal", resolution=0)
+
+
+def test_layouts_do_not_overlap():
+    bad = {t.name: initstates.layout_overlaps(t) for t in tasks.all_tasks()}
+    assert not {k: v for k, v in bad.items() if v}
+
+
+@pytest.fixture(scope="module")
+def goal_scene():
+    return build_scene("goal", tasks.suite_instances("goal"), predicates.sensor_pairs_for("goal"))
+
+
+def test_initial_states_deterministic_settled_and_distinct(goal_scene):
+    a = initstates.generate(goal_scene, num=3)
+    b = initstates.generate(goal_scene, num=3)
+    assert a.digest() == b.digest()
+    assert not np.allclose(a.qpos[:, 0], a.qpos[:, 1]), "init states 0 and 1 are identical"
+    m, d = goal_scene.model, mujoco.MjData(goal_scene.model)
+    for t, task in enumerate(tasks.suite_tasks("goal")):
+        d.qpos[:], d.mocap_pos[:], d.mocap_quat[:] = a.qpos[t, 0], a.mocap_pos[t, 0], a.mocap_quat[t, 0]
+        mujoco.mj_forward(m, d)
+        for name in task.layout:
+            b_ = goal_scene.body(name)
+            assert d.xpos[b_][2] > TABLE_Z - 0.01, f"{task.name}: {name} fell off the table"
+            assert d.xmat[b_].reshape(3, 3)[2, 2] > 0.95, f"{task.name}: {name} tipped over"
+
+
+def _status(scene, task_id, d):
+    g = predicates.compile_goals(scene)
+    return np.asarray(predicates.goal_status(g, task_id, d.xpos, d.xmat.reshape(-1, 3, 3), d.qpos, d.sensordata))
+
+
+def _place(scene, task_index, moves=(), joints=()):
+    """Task ``task_index``'s init state 0 with some free bodies moved: moves = [(name, xyz)]."""
+    m = scene.model
+    st = initstates.generate(scene, num=1, settle=0)
+    d = mujoco.MjData(m)
+    d.qpos[:], d.mocap_pos[:], d.mocap_quat[:] = st.qpos[task_index, 0], st.mocap_pos[task_index, 0], st.mocap_quat[task_index, 0]
+    for name, xyz in moves:
+        adr = m.jnt_qposadr[m.body_jntadr[scene.body(name)]]
+        d.qpos[adr:adr + 3] = xyz
+        d.qpos[adr + 3:adr + 7] = (1, 0, 0, 0)
+    for jname, val in joints:
+        d.qpos[scene.joint_qpos_adr(jname)] = val
+    mujoco.mj_forward(m, d)
+    return d
+
+
+def test_predicates_on_constructed_states(goal_scene):
+    sc = goal_scene
+    m = sc.model
+    d = mujoco.MjData(m)
+    # On(bowl, plate), goal task 8: bowl resting on the plate passes; beside it or hovering fails
+    d = _place(sc, 8)
+    plate = d.xpos[sc.body("plate_1")].copy()
+    top = plate[2] + 0.004  # just into the plate base's top face, so MuJoCo reports the contact
+    for xyz, want in [((plate[0], plate[1], top), True), ((plate[0] + 0.05, plate[1], top), False),
+                      ((plate[0], plate[1], top + 0.02), False)]:
+        d = _place(sc, 8, [("akita_black_bowl_1", xyz)])
+        assert _status(sc, 8, d)[0] == want, f"On(bowl, plate) at {xyz}"
+    # Open / Close drawer (task 0) and Turnon (task 7)
+    for q, want in [(-0.15, True), (-0.10, False)]:
+        d = _place(sc, 0, joints=[("wooden_cabinet_1/middle_drawer", q)])
+        assert _status(sc, 0, d)[0] == want, f"Open(middle drawer) at qpos {q}"
+    for q, want in [(0.6, True), (0.3, False)]:
+        d = _place(sc, 7, joints=[("flat_stove_1/knob", q)])
+        assert _status(sc, 7, d)[0] == want, f"Turnon at knob qpos {q}"
+    # In(bowl, top drawer region) (task 3, second goal): inside the open drawer passes, above fails
+    d = _place(sc, 3, joints=[("wooden_cabinet_1/top_drawer", -0.16)])
+    rb = sc.body("wooden_cabinet_1/top_drawer")
+    r = predicates.region_ref(tasks.get_task("goal", 3), "wooden_cabinet_1/top_region")
+    floor = d.xpos[rb] + d.xmat[rb].reshape(3, 3) @ (np.asarray(r.pos) - [0, 0, r.half[2]])
+    for dz, want in [(-0.0005, True), (0.2, False)]:
+        d = _place(sc, 3, [("akita_black_bowl_1", floor + [0, 0, dz])], joints=[("wooden_cabinet_1/top_drawer", -0.16)])
+        st = _status(sc, 3, d)
+        assert st[1] == want, f"In(bowl, top drawer) {dz} above the floor"
+        assert st[0], "the top drawer was set open"
+    # On(region) of a fixture: the wine bottle standing on the rack top (task 9) passes; on the table fails
+    rack = sc.body("wine_rack_1")
+    rtop = d.xpos[rack] + [0, 0, 0.1195]
+    d = _place(sc, 9, [("wine_bottle_1", rtop)])
+    assert _status(sc, 9, d)[0]
+    d = _place(sc, 9)
+    assert not _status(sc, 9, d)[0]
+
+
+def test_bad_actions_and_ids_raise_before_jit():
+    env = Env(EnvConfig(suite="goal", physics="jax"))
+    with pytest.raises(EnvInputError, match="task_ids"):
+        env.reset(None, np.array([0, 12]), np.array([0, 0]))
+    with pytest.raises(EnvInputError, match="init_ids"):
+        env.reset(None, np.array([0, 1]), np.array([0, 50]))
+    with pytest.raises(EnvInputError, match="init_ids"):
+        env.reset(None, np.array([0, 1]), np.array([0]))
+
+    class FakeState:
+        task_id = np.zeros(2, np.int32)
+
+    with pytest.raises(EnvInputError, match=r"action: expected a float array of shape \(2, 7\)"):
+        env.check_action(FakeState, np.zeros((2, 6), np.float32))
+    with pytest.raises(EnvInputError, match="dtype int"):
+        env.check_action(FakeState, np.zeros((2, 7), np.int32))

@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Device call: expert success on every suite (50 initial states per task), one JSON per suite in $OUT.
+# Usage (after ../shared/gpu/README.md's two-call install): source .gpu/b/install.sh && tools/gpu_experts.sh [suites...]
+set -u
+export PYTHONPATH=$PWD:${PYTHONPATH:-} PYTHONUNBUFFERED=1
+nvidia-smi -L
+for s in "${@:-spatial object goal long}"; do
+  for suite in $s; do
+    t0=$(date +%s)
+    python3 -m cogvla_jax.cli experts --suite "$suite" --episodes-per-task 50 --json > "$OUT/experts-$suite.json" 2> "$OUT/experts-$suite.log"
+    echo "$suite rc=$? $(( $(date +%s) - t0 )) s"; python3 -c "import json;r=json.load(open('$OUT/experts-$suite.json'));print(r['success'],[round(t['success'],2) for t in r['tasks']])" 2>/dev/null || tail -5 "$OUT/experts-$suite.log"
+  done
+done
