@@ -30,6 +30,7 @@ NUM_PHASES = 10
 PHASE_TIMEOUT = 40
 FAST, SLOW = 0.025, 0.010
 OPEN_G, CLOSE_G = -1.0, 1.0
+HAND_CLEARANCE = 0.028     # TCP to the bottom of the hand's collision box is 0.033 m
 
 
 @struct.dataclass
@@ -54,6 +55,9 @@ class ProgramTable:
     grasp: np.ndarray       # (T, K, 3) grasp point in the object frame
     grasp_yaw: np.ndarray
     radius: np.ndarray      # object half extent in x (push standoff)
+    height: np.ndarray      # object height (pre-grasp clearance)
+    root: np.ndarray        # the target's root body (a fixture the target region belongs to)
+    root_h: np.ndarray      # its height: a carry passes above it
     tgt: np.ndarray         # target body
     tgt_local: np.ndarray   # (T, K, 3) target surface point in the target body frame
     offset: np.ndarray      # (T, K, 2) xy offset in world axes
@@ -69,7 +73,7 @@ def compile_programs(scene: Scene) -> ProgramTable:
     T, K = len(tasks), MAX_PRIMS
     i32 = lambda *s: np.zeros((T, K, *s), np.int32)  # noqa: E731
     f32 = lambda *s: np.zeros((T, K, *s), np.float32)  # noqa: E731
-    tab = dict(kind=i32(), obj=i32(), grasp=f32(3), grasp_yaw=f32(), radius=f32(), tgt=i32(), tgt_local=f32(3),
+    tab = dict(kind=i32(), obj=i32(), grasp=f32(3), grasp_yaw=f32(), radius=f32(), height=f32(), root=i32(), root_h=f32(), tgt=i32(), tgt_local=f32(3),
                offset=f32(2), front=np.zeros((T, K), bool), site=i32(), fix=i32(), qadr=i32())
     n_prims = np.zeros((T,), np.int32)
     for t, task in enumerate(tasks):
@@ -84,9 +88,16 @@ def compile_programs(scene: Scene) -> ProgramTable:
                 spec = get_spec(tasks_lib_kind(st.obj))
                 tab["obj"][t, k] = scene.body(st.obj)
                 tab["radius"][t, k] = spec.half_extents[0]
+                tab["height"][t, k] = spec.half_extents[2]
                 if spec.grasp is not None:
-                    tab["grasp"][t, k] = spec.grasp.pos
+                    gx, gy, gz = spec.grasp.pos
+                    # the hand box starts HAND_CLEARANCE above the TCP: grasp tall objects near the top
+                    tab["grasp"][t, k] = (gx, gy, max(gz, spec.half_extents[2] - HAND_CLEARANCE))
                     tab["grasp_yaw"][t, k] = spec.grasp.yaw
+                root = st.target.partition("/")[0]
+                if root != "main_table":
+                    tab["root"][t, k] = scene.body(root)
+                    tab["root_h"][t, k] = get_spec(tasks_lib_kind(root)).half_extents[2]
                 if "/" in st.target:
                     r = region_ref(task, st.target)
                     inside = get_region_is_container(st.target)
@@ -151,12 +162,16 @@ def _phases(k, p, view):
     h_off = jnp.where(view["phase"] >= 3, held[2], p["grasp"][2])
     place = jnp.concatenate([q[:2] + held[:2], q[2:] + h_off + 0.012])
     # high enough to clear the place surface and the surface the object was picked from
-    carry_z = jnp.maximum(TABLE_Z + 0.25, jnp.maximum(q[2] + h_off + 0.08, view["anchor"][2] + 0.06))
+    over_root = jnp.where(p["front"], 0.0, xpos[p["root"]][2] + p["root_h"] + h_off + 0.04)
+    carry_z = jnp.maximum(jnp.maximum(TABLE_Z + 0.25, over_root),
+                          jnp.maximum(q[2] + h_off + 0.08, view["anchor"][2] + 0.06))
     entry = jnp.concatenate([place[:2] - jnp.array([0.25, 0.0]), place[2:] + 0.02])
     inside = jnp.concatenate([place[:2], place[2:] + 0.02])
     fr = p["front"]
+    top = xpos[p["obj"]][2] + p["height"]
+    pre = jnp.concatenate([g[:2], jnp.maximum(g[2] + 0.10, top + 0.06)[None]])
     pp_t = jnp.stack([
-        g + 0.10 * up, g, g,
+        pre, g, g,
         jnp.concatenate([g[:2], carry_z[None]]),
         jnp.where(fr, jnp.concatenate([entry[:2], carry_z[None]]), jnp.concatenate([place[:2], carry_z[None]])),
         jnp.where(fr, entry, jnp.concatenate([place[:2], carry_z[None]])),
@@ -226,7 +241,7 @@ def _phases(k, p, view):
 def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anchor, view):
     """One environment: (action (7,), prim, phase, timer, anchor)."""
     P = {f: jnp.asarray(getattr(prog, f))[task_id, jnp.minimum(es_prim, MAX_PRIMS - 1)]
-         for f in ("kind", "obj", "grasp", "grasp_yaw", "radius", "tgt", "tgt_local", "offset", "front", "site",
+         for f in ("kind", "obj", "grasp", "grasp_yaw", "radius", "height", "root", "root_h", "tgt", "tgt_local", "offset", "front", "site",
                    "fix", "qadr")}
     n_prims = jnp.asarray(prog.n_prims)[task_id]
     active = es_prim < n_prims
@@ -244,7 +259,8 @@ def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anc
     w = w * jnp.minimum(1.0, 0.15 / jnp.maximum(jnp.linalg.norm(w), 1e-9))
     act = jnp.concatenate([dp / 0.05, w / 0.5, grip[None]])
     act = jnp.clip(act, -1.0, 1.0)
-    reached = (dn < tol) & (es_timer >= waits[ph])
+    aligned = (jnp.linalg.norm(_rot_error(_down_frame(psi), R)) < 0.12) | (ph != 0)
+    reached = (dn < tol) & (es_timer >= waits[ph]) & aligned
     advance = reached | ends[ph] | (es_timer >= PHASE_TIMEOUT)
     # a pick that lost its object starts over
     obj_pt = view["xpos"][P["obj"]] + view["xmat"][P["obj"]] @ P["grasp"]
