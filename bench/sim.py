@@ -80,6 +80,40 @@ def run(suite: str, nenvs: list[int], steps: int, render_every: int, resolution:
             "steps_timed": steps, "rows": rows}
 
 
+def probe_backends(suite: str, nenv: int = 8, steps: int = 50) -> dict:
+    """Physics steps/s of one suite's model under each MJX backend that can run here (CPU: jax,
+    warp, cpp), or the error that stops it. ``mjx.step`` is what the environment calls."""
+    import mujoco
+    from mujoco import mjx
+
+    from envs.env import make_env
+
+    m = make_env(suite, physics="jax").model
+    out = {}
+    for impl in ("jax", "warp", "cpp"):
+        try:
+            mx = mjx.put_model(m, impl=impl)
+            kw = dict(naconmax=nenv * 96, njmax=600) if impl == "warp" else {}
+            if impl == "cpp":
+                d = jax.vmap(lambda z: mjx.put_data(m, mujoco.MjData(m), impl="cpp", dummy_arg_for_batching=z))(
+                    jnp.zeros(nenv, jnp.uint32))
+            else:
+                d = jax.vmap(lambda _: mjx.make_data(m, impl=impl, **kw))(jnp.arange(nenv))
+            f = jax.jit(lambda d: jax.lax.scan(lambda c, _: (jax.vmap(mjx.step, in_axes=(None, 0))(mx, c), None),
+                                               d, None, length=steps)[0])
+            t0 = time.perf_counter()
+            jax.block_until_ready(f(d).qpos)
+            c = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            jax.block_until_ready(f(d).qpos)
+            out[impl] = {"physics_steps_per_s": round(nenv * steps / (time.perf_counter() - t0), 1),
+                         "compile_s": round(c, 1), "nenv": nenv}
+        except Exception as e:  # noqa: BLE001 - the point is to record why a backend cannot run
+            out[impl] = {"error": f"{type(e).__name__}: {str(e)[:200]}"}
+        print(f"backend {impl}: {out[impl]}", file=sys.stderr, flush=True)
+    return out
+
+
 def _fmt_row(r: dict) -> str:
     s = f"nenv {r['nenv']:>6}  compile {r['compile_s']:>7.1f} s  {r['steps_per_s']:>11.1f} steps/s"
     if "steps_per_s_render" in r:
@@ -91,7 +125,11 @@ def table(result: dict) -> str:
     head = (f"sim bench: suite {result['suite']}, {result['device']}, physics {result['physics']}, "
             f"render {result['render_backend']} {result['cameras']}x{result['resolution']}^2 every "
             f"{result['render_every']} control steps, {result['substeps']} substeps/control step")
-    return "\n".join([head] + [_fmt_row(r) for r in result["rows"]])
+    lines = [head] + [_fmt_row(r) for r in result["rows"]]
+    for k, v in result.get("backends", {}).items():
+        lines.append(f"mjx.step impl={k}: " + (f"{v['physics_steps_per_s']} physics steps/s at nenv {v['nenv']}"
+                                                if "error" not in v else v["error"]))
+    return "\n".join(lines)
 
 
 def write_json_atomic(obj, path: str) -> None:
@@ -112,6 +150,7 @@ def main(argv=None) -> int:
     p.add_argument("--resolution", type=int, default=128)
     p.add_argument("--physics", default="auto", choices=["auto", "jax", "warp"])
     p.add_argument("--no-render", action="store_true")
+    p.add_argument("--backends", action="store_true", help="also time mjx.step under impl jax, warp and cpp")
     p.add_argument("--json", action="store_true", help="print the JSON result on stdout")
     p.add_argument("--out", default=None, help="JSON path (default bench/results/sim-<device>.json)")
     a = p.parse_args(argv)
@@ -123,6 +162,8 @@ def main(argv=None) -> int:
         print(f"cogvla bench sim: --nenv expects positive ints like 1,64,1024; got {a.nenv!r}", file=sys.stderr)
         return 2
     res = run(a.suite, nenvs, a.steps, a.render_every, a.resolution, a.physics, render=not a.no_render)
+    if a.backends:
+        res["backends"] = probe_backends(a.suite)
     out = a.out or os.path.join("bench", "results", "sim-" + re.sub(r"[^A-Za-z0-9.]+", "-", res["device"]).strip("-")
                                 + ".json")
     write_json_atomic(res, out)
