@@ -179,3 +179,17 @@ def test_bad_actions_and_ids_raise_before_jit():
         env.check_action(FakeState, np.zeros((2, 6), np.float32))
     with pytest.raises(EnvInputError, match="dtype int"):
         env.check_action(FakeState, np.zeros((2, 7), np.int32))
+
+
+def test_robot_xml_option(tmp_path):
+    from envs.scene import PANDA_XML, SceneError
+    alt = tmp_path / "my_panda.xml"
+    alt.write_text(PANDA_XML.read_text())
+    sc = build_scene("object", tasks.suite_instances("object"), [], robot_xml=alt)
+    assert sc.model.nu == 9
+    bad = tmp_path / "renamed.xml"
+    bad.write_text(PANDA_XML.read_text().replace('name="eef"', 'name="tcp"'))
+    with pytest.raises(SceneError, match=r"missing site\(s\) \['eef'\]"):
+        build_scene("object", tasks.suite_instances("object"), [], robot_xml=bad)
+    with pytest.raises(SceneError, match="no such file"):
+        build_scene("object", tasks.suite_instances("object"), [], robot_xml=tmp_path / "nope.xml")
