@@ -141,7 +141,7 @@ def write_json_atomic(obj, path: str) -> None:
     os.replace(tmp, path)
 
 
-def main(argv=None) -> int:
+def main(argv=None, quiet_stdout=None) -> int:
     p = argparse.ArgumentParser(prog="cogvla bench sim", description=__doc__.split("\n\n")[0])
     p.add_argument("--suite", default="spatial")
     p.add_argument("--nenv", default="1,64,1024,4096", help="comma-separated batch sizes")
@@ -161,9 +161,11 @@ def main(argv=None) -> int:
     except ValueError:
         print(f"cogvla bench sim: --nenv expects positive ints like 1,64,1024; got {a.nenv!r}", file=sys.stderr)
         return 2
-    res = run(a.suite, nenvs, a.steps, a.render_every, a.resolution, a.physics, render=not a.no_render)
-    if a.backends:
-        res["backends"] = probe_backends(a.suite)
+    import contextlib
+    with (quiet_stdout(a.json) if quiet_stdout else contextlib.nullcontext()):
+        res = run(a.suite, nenvs, a.steps, a.render_every, a.resolution, a.physics, render=not a.no_render)
+        if a.backends:
+            res["backends"] = probe_backends(a.suite)
     out = a.out or os.path.join("bench", "results", "sim-" + re.sub(r"[^A-Za-z0-9.]+", "-", res["device"]).strip("-")
                                 + ".json")
     write_json_atomic(res, out)

@@ -11,7 +11,9 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import sys
 
 # Subcommands the project plans but has not built yet; each exits with a clear message.
@@ -72,6 +74,24 @@ def cmd_configs(args) -> int:
     return 0
 
 
+@contextlib.contextmanager
+def _stdout_to_stderr(enabled: bool = True):
+    """Send file descriptor 1 to stderr while computing, so `--json` output stays pure JSON even
+    when native code (MuJoCo Warp's solver warnings) prints to stdout."""
+    if not enabled:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def cmd_tasks(args) -> int:
     from envs import tasks
 
@@ -95,7 +115,8 @@ def cmd_experts(args) -> int:
     results = []
     for s in suites:
         try:
-            r = expert_success(s, args.episodes_per_task, physics=args.physics, batch_size=args.batch_size)
+            with _stdout_to_stderr(args.json):
+                r = expert_success(s, args.episodes_per_task, physics=args.physics, batch_size=args.batch_size)
         except ValueError as e:
             print(f"cogvla experts: {e}", file=sys.stderr)
             return 2
@@ -116,7 +137,7 @@ def cmd_bench(args) -> int:
               f"got {args.what!r}", file=sys.stderr)
         return 2
     from bench import sim
-    return sim.main(args.rest)
+    return sim.main(args.rest, quiet_stdout=_stdout_to_stderr)
 
 
 def cmd_render(args) -> int:

@@ -91,9 +91,11 @@ def compile_programs(scene: Scene) -> ProgramTable:
                 tab["height"][t, k] = spec.half_extents[2]
                 if spec.grasp is not None:
                     gx, gy, gz = spec.grasp.pos
+                    c, s_ = np.cos(st.grasp_turn), np.sin(st.grasp_turn)
                     # the hand box starts HAND_CLEARANCE above the TCP: grasp tall objects near the top
-                    tab["grasp"][t, k] = (gx, gy, max(gz, spec.half_extents[2] - HAND_CLEARANCE))
-                    tab["grasp_yaw"][t, k] = spec.grasp.yaw
+                    tab["grasp"][t, k] = (c * gx - s_ * gy, s_ * gx + c * gy,
+                                          max(gz, spec.half_extents[2] - HAND_CLEARANCE))
+                    tab["grasp_yaw"][t, k] = spec.grasp.yaw + st.grasp_turn
                 root = st.target.partition("/")[0]
                 if root != "main_table":
                     tab["root"][t, k] = scene.body(root)

@@ -65,6 +65,8 @@ class Step:
     target: where pick_place puts obj / push moves it ("instance", "instance/region" or
     "main_table/<region>"). offset: xy offset from the target centre (table axes).
     front: pick_place enters the target from the front (-x side) at low height (microwave).
+    grasp_turn: rotate the object's grasp about its z axis (for round objects), e.g. pi/2 to take
+    a bowl by its side wall so the hand stays clear of a drawer's front panel.
     """
 
     kind: str
@@ -72,6 +74,7 @@ class Step:
     target: str = ""
     offset: tuple[float, float] = (0.0, 0.0)
     front: bool = False
+    grasp_turn: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -147,9 +150,10 @@ def _spatial() -> list[Task]:
           RAMEKIN: P(-0.17, 0.15), COOKIES: P(0.14, -0.06)}, {}),
     ]
     out = []
+    from_drawer = (Step("pick_place", BOWL, PLATE, grasp_turn=math.pi / 2),)
     for i, (instr, lay, joints) in enumerate(rows):
         layout = {CABINET: CAB_POS, STOVE: STOVE_POS, **lay}
-        out.append(Task("spatial", i, instr, on_plate, layout, prog, joints))
+        out.append(Task("spatial", i, instr, on_plate, layout, from_drawer if i == 4 else prog, joints))
     return out
 
 
