@@ -219,7 +219,7 @@ def _phases(k, p, view):
     never = jnp.zeros(NUM_PHASES, bool)
     cond_phase2 = jnp.zeros(NUM_PHASES, bool).at[2].set(True)
     ends = {
-        OPEN: never | (cond_phase2 & (qj < -0.16)),
+        OPEN: never | (cond_phase2 & (qj < -0.172)),
         CLOSE: never | (cond_phase2 & (qj > 0.004)),
         TURN_ON: never | (cond_phase2 & (qj > 0.75)),
         CLOSE_DOOR: never | (cond_phase2 & (qj > 0.0)),

@@ -52,7 +52,7 @@ _ITEMS = [
     _item("butter", (0.04, 0.02, 0.03), ('box',), (0.98, 0.87, 0.35, 1),
           Grasp(pos=(0.0, 0.0, 0.015), yaw=math.pi / 2, width=0.04), mass=0.1),
     _item("milk", (0.0275, 0.0275, 0.135), ('body',), (0.96, 0.96, 0.96, 1),
-          Grasp(pos=(0.0, 0.0, 0.06), yaw=0.0, width=0.055), mass=0.13),
+          Grasp(pos=(0.0, 0.0, 0.06), yaw=math.pi / 2, width=0.055), mass=0.13),
     _item("orange_juice", (0.029, 0.029, 0.142), ('body',), (0.98, 0.55, 0.05, 1),
           Grasp(pos=(0.0, 0.0, 0.065), yaw=0.0, width=0.058), mass=0.135),
     _item("chocolate_pudding", (0.03, 0.025, 0.04), ('box',), (0.36, 0.2, 0.1, 1),
