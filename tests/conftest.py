@@ -37,14 +37,14 @@ _ORIG_XLA_FLAGS = os.environ.get("XLA_FLAGS", "").replace("--xla_backend_optimiz
 SELFCHECK: dict = {}
 
 
-def pytest_sessionstart(session):
-    """Start the MJX rollout checks (envs/selfcheck.py) in a subprocess now, so they run alongside
+def pytest_configure(config):
+    """Start the MJX rollout checks (envs/selfcheck.py) in a subprocess at configure time, so they run alongside
     the model tests. They need XLA's default optimisation: at level 0 MJX steps ~60x slower."""
     import subprocess
     import sys
     import tempfile
 
-    if os.environ.get("COGVLA_SKIP_SIM_ROLLOUTS"):
+    if os.environ.get("COGVLA_SKIP_SIM_ROLLOUTS") or "proc" in SELFCHECK:
         return
     out = os.path.join(tempfile.mkdtemp(prefix="cogvla-selfcheck-"), "selfcheck.json")
     env = dict(os.environ, XLA_FLAGS=_ORIG_XLA_FLAGS, JAX_PLATFORMS=os.environ.get("JAX_PLATFORMS", "cpu"))
