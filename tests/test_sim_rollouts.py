@@ -12,7 +12,7 @@ import os
 
 import pytest
 
-from tests.conftest import SELFCHECK
+from conftest import SELFCHECK
 
 SUITES = ("spatial", "object", "goal", "long")
 
