@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 # Two representative tasks per suite for the CPU sample (all 40 run on the GPU).
-SAMPLE = {"spatial": (0, 3), "object": (0, 6), "goal": (0, 8), "long": (5, 9)}
+SAMPLE = {"spatial": (0, 3), "object": (0, 6), "goal": (0, 8), "long": (3, 5)}
 
 
 def check_suite(suite: str, tasks=None) -> dict:
