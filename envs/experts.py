@@ -20,8 +20,8 @@ from flax import struct
 from envs import controller
 from envs import tasks as tasks_lib
 from envs.objects import get as get_spec
-from envs.predicates import region_ref, tasks_lib_kind
-from envs.scene import TABLE_Z, Scene
+from envs.predicates import region_ref
+from envs.scene import TABLE_Z, Scene, instance_kind
 
 MAX_PRIMS = 3
 NONE, PICK_PLACE, OPEN, CLOSE, TURN_ON, PUSH, CLOSE_DOOR = range(7)
@@ -87,7 +87,7 @@ def compile_programs(scene: Scene) -> ProgramTable:
             tab["offset"][t, k] = st.offset
             tab["front"][t, k] = st.front
             if st.kind in ("pick_place", "push"):
-                spec = get_spec(tasks_lib_kind(st.obj))
+                spec = get_spec(instance_kind(st.obj))
                 tab["obj"][t, k] = scene.body(st.obj)
                 tab["radius"][t, k] = spec.half_extents[0]
                 tab["height"][t, k] = spec.half_extents[2]
@@ -106,7 +106,7 @@ def compile_programs(scene: Scene) -> ProgramTable:
                 root = st.target.partition("/")[0]
                 if root != "main_table":
                     tab["root"][t, k] = scene.body(root)
-                    tab["root_h"][t, k] = get_spec(tasks_lib_kind(root)).half_extents[2]
+                    tab["root_h"][t, k] = get_spec(instance_kind(root)).half_extents[2]
                 if "/" in st.target:
                     r = region_ref(task, st.target)
                     inside = get_region_is_container(st.target)
@@ -114,10 +114,10 @@ def compile_programs(scene: Scene) -> ProgramTable:
                     tab["tgt_local"][t, k] = (r.pos[0], r.pos[1], r.pos[2] + (-r.half[2] if inside else r.half[2]))
                 else:
                     tab["tgt"][t, k] = scene.body(st.target)
-                    tab["tgt_local"][t, k] = (0.0, 0.0, get_spec(tasks_lib_kind(st.target)).half_extents[2])
+                    tab["tgt_local"][t, k] = (0.0, 0.0, get_spec(instance_kind(st.target)).half_extents[2])
             else:
                 inst, _, joint = st.obj.partition("/")
-                j = get_spec(tasks_lib_kind(inst)).joints[joint]
+                j = get_spec(instance_kind(inst)).joints[joint]
                 tab["site"][t, k] = scene.site(f"{inst}/{j.handle_site}")
                 tab["fix"][t, k] = scene.body(inst)
                 tab["qadr"][t, k] = scene.joint_qpos_adr(f"{inst}/{j.joint}")
@@ -225,13 +225,13 @@ def _phases(k, p, view):
     j_tol = jnp.array([0.01, 0.012, 0.0, 0.02] + [0.02] * 6)   # phase 2 ends on its condition
     j_wait = jnp.zeros(NUM_PHASES, jnp.int32)
     never = jnp.zeros(NUM_PHASES, bool)
-    cond_phase2 = jnp.zeros(NUM_PHASES, bool).at[2].set(True)
+    cond_phase2 = never.at[2].set(True)
     ends = {
-        OPEN: never | (cond_phase2 & (qj < -0.172)),
-        CLOSE: never | (cond_phase2 & (qj > 0.004)),
-        TURN_ON: never | (cond_phase2 & (qj > 0.75)),
-        CLOSE_DOOR: never | (cond_phase2 & (qj > 0.0)),
-        PUSH: never | (cond_phase2 & (dist < 0.012)),
+        OPEN: cond_phase2 & (qj < -0.172),
+        CLOSE: cond_phase2 & (qj > 0.004),
+        TURN_ON: cond_phase2 & (qj > 0.75),
+        CLOSE_DOOR: cond_phase2 & (qj > 0.0),
+        PUSH: cond_phase2 & (dist < 0.012),
     }
     table = {
         PICK_PLACE: (pp_t, pp_g, pp_s, pp_tol, pp_wait, never, pp_yaw, 10),

@@ -21,6 +21,7 @@ import numpy as np
 
 from envs import tasks as tasks_lib
 from envs.objects import get as get_spec
+from envs.scene import instance_kind
 
 NONE, ON_OBJ, ON_REGION, IN_REGION, Q_BELOW, Q_ABOVE = range(6)
 MAX_GOALS = 3
@@ -45,7 +46,7 @@ def region_ref(task: tasks_lib.Task, ref: str) -> RegionRef:
         r = task.table_regions[region]
         return RegionRef("main_table", (r.x, r.y, -TABLE_REGION_HZ), (r.hx, r.hy, TABLE_REGION_HZ),
                          ("main_table/top",))
-    spec = get_spec(tasks_lib_kind(inst))
+    spec = get_spec(instance_kind(inst))
     if region not in spec.regions:
         raise KeyError(f"{inst}: no region {region!r}; it has {sorted(spec.regions)}")
     r = spec.regions[region]
@@ -53,13 +54,8 @@ def region_ref(task: tasks_lib.Task, ref: str) -> RegionRef:
     return RegionRef(body, tuple(r.pos), tuple(r.half_size), tuple(f"{inst}/{g}" for g in r.contact_geoms))
 
 
-def tasks_lib_kind(inst: str) -> str:
-    base, _, idx = inst.rpartition("_")
-    return base
-
-
 def object_geoms(inst: str) -> tuple[str, ...]:
-    spec = get_spec(tasks_lib_kind(inst))
+    spec = get_spec(instance_kind(inst))
     return tuple(f"{inst}/{g}" for g in spec.contact_geoms)
 
 
@@ -123,7 +119,7 @@ def compile_goals(scene) -> GoalTable:
                     b_body[t, k], r_pos[t, k], r_half[t, k] = scene.body(r.body), r.pos, r.half
             else:
                 inst, _, joint = g.a.partition("/")
-                jspec = get_spec(tasks_lib_kind(inst)).joints[joint]
+                jspec = get_spec(instance_kind(inst)).joints[joint]
                 qadr[t, k] = scene.joint_qpos_adr(f"{inst}/{jspec.joint}")
                 thresh[t, k] = THRESHOLDS[(jspec.kind, g.pred)]
                 kind[t, k] = Q_BELOW if g.pred == "Open" else Q_ABOVE
