@@ -3,7 +3,7 @@
   cogvla info --config NAME [--json] [--set key.path=value ...] [--forward] [--xla-flops]
   cogvla configs
   cogvla tasks [--json] [--suite S]
-  cogvla experts --suite S [--episodes-per-task N] [--physics auto|jax|warp] [--batch-size B] [--json]
+  cogvla experts --suite S [--tasks 0,4] [--episodes-per-task N] [--physics auto|jax|warp] [--batch-size B] [--json]
   cogvla bench sim [--nenv 1,64,1024,4096] [--json] ...   (see bench/sim.py)
   cogvla render --suite S --task I [--out PNG] [--resolution R]
 """
@@ -112,11 +112,23 @@ def cmd_experts(args) -> int:
     if any(s not in SUITES for s in suites):
         print(f"cogvla experts: --suite expects one of {list(SUITES)} or 'all'; got {args.suite!r}", file=sys.stderr)
         return 2
+    tasks = None
+    if args.tasks is not None:
+        try:
+            tasks = sorted({int(t) for t in args.tasks.split(",")})
+        except ValueError:
+            print(f"cogvla experts: --tasks expects comma-separated task indices like 0,4,9; got {args.tasks!r}",
+                  file=sys.stderr)
+            return 2
+        if len(suites) != 1 or not all(0 <= t < 10 for t in tasks):
+            print("cogvla experts: --tasks needs one --suite and indices in 0..9", file=sys.stderr)
+            return 2
     results = []
     for s in suites:
         try:
             with _stdout_to_stderr(args.json):
-                r = expert_success(s, args.episodes_per_task, physics=args.physics, batch_size=args.batch_size)
+                r = expert_success(s, args.episodes_per_task, physics=args.physics, batch_size=args.batch_size,
+                                   tasks=tasks)
         except ValueError as e:
             print(f"cogvla experts: {e}", file=sys.stderr)
             return 2
@@ -125,7 +137,9 @@ def cmd_experts(args) -> int:
             print(f"{s}: {r['success']:.3f} over {len(r['tasks']) * r['episodes_per_task']} episodes "
                   f"({r['physics']} on {r['device']}, {r['wall_s']} s, {r['diverged']} diverged)")
             for t in r["tasks"]:
-                print(f"  {t['index']}  {t['success']:.2f}  {t['instruction']}")
+                fails = " ".join(f"{f['init']}@{f['prim']}.{f['phase']}" for f in t["failed"])
+                print(f"  {t['index']}  {t['success']:.2f}  {t['instruction']}"
+                      + (f"\n       failed (init@primitive.phase): {fails}" if fails else ""))
     if args.json:
         print(json.dumps(results[0] if len(results) == 1 else results, indent=2))
     return 0
@@ -179,6 +193,7 @@ def main(argv=None) -> int:
     pe = sub.add_parser("experts", help="per-task success of the scripted experts, batched")
     pe.add_argument("--suite", required=True, help="spatial | object | goal | long | all")
     pe.add_argument("--episodes-per-task", type=int, default=50)
+    pe.add_argument("--tasks", default=None, help="comma-separated task indices of the one suite (default: all 10)")
     pe.add_argument("--physics", default="auto", choices=["auto", "jax", "warp"])
     pe.add_argument("--batch-size", type=int, default=None, help="episodes per rollout batch (default: all)")
     pe.add_argument("--json", action="store_true")

@@ -28,8 +28,9 @@ NONE, PICK_PLACE, OPEN, CLOSE, TURN_ON, PUSH, CLOSE_DOOR = range(7)
 KINDS = {"pick_place": PICK_PLACE, "open": OPEN, "close": CLOSE, "turn_on": TURN_ON, "push": PUSH,
          "close_door": CLOSE_DOOR}
 NUM_PHASES = 10
-PHASE_TIMEOUT = 40
-FAST, SLOW = 0.025, 0.010
+PHASE_TIMEOUT = 40         # steps; a phase that has not reached its target by then moves on
+STROKE_TIMEOUT = 120       # a joint primitive's stroke (phase 2) ends on its condition, or after this
+FAST, SLOW, DOOR_PUSH = 0.025, 0.010, 0.015
 OPEN_G, CLOSE_G = -1.0, 1.0
 HAND_CLEARANCE = 0.028     # TCP to the bottom of the hand's collision box is 0.033 m
 
@@ -222,6 +223,8 @@ def _phases(k, p, view):
 
     j_g = jnp.full(NUM_PHASES, CLOSE_G)
     j_s = jnp.array([FAST, SLOW, SLOW, FAST] + [FAST] * 6)
+    # a door's free edge sweeps ~0.6 m of arc between open and shut: push it faster
+    door_s = j_s.at[2].set(DOOR_PUSH)
     j_tol = jnp.array([0.01, 0.012, 0.0, 0.02] + [0.02] * 6)   # phase 2 ends on its condition
     j_wait = jnp.zeros(NUM_PHASES, jnp.int32)
     never = jnp.zeros(NUM_PHASES, bool)
@@ -238,7 +241,7 @@ def _phases(k, p, view):
         OPEN: (open_t, j_g, j_s, j_tol, j_wait, ends[OPEN], dr_yaw, 4),
         CLOSE: (close_t, j_g, j_s, j_tol, j_wait, ends[CLOSE], dr_yaw, 4),
         TURN_ON: (knob_t, j_g, j_s, j_tol, j_wait, ends[TURN_ON], _yaw_of(Rf), 4),
-        CLOSE_DOOR: (door_t, j_g, j_s, j_tol, j_wait, ends[CLOSE_DOOR], door_yaw, 4),
+        CLOSE_DOOR: (door_t, j_g, door_s, j_tol, j_wait, ends[CLOSE_DOOR], door_yaw, 4),
         PUSH: (push_t, j_g, j_s, j_tol, j_wait, ends[PUSH], push_yaw, 4),
     }
     pick = lambda i: jnp.stack([table[c][i] for c in sorted(table)])  # noqa: E731
@@ -271,7 +274,8 @@ def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anc
     act = jnp.clip(act, -1.0, 1.0)
     aligned = (jnp.linalg.norm(_rot_error(_down_frame(psi), R)) < 0.12) | (ph != 0)
     reached = (dn < tol) & (es_timer >= waits[ph]) & aligned
-    advance = reached | ends[ph] | (es_timer >= PHASE_TIMEOUT)
+    stroke = (P["kind"] != PICK_PLACE) & (ph == 2)
+    advance = reached | ends[ph] | (es_timer >= jnp.where(stroke, STROKE_TIMEOUT, PHASE_TIMEOUT))
     # a pick that lost its object starts over
     obj_pt = view["xpos"][P["obj"]] + view["xmat"][P["obj"]] @ P["grasp"]
     lost = (P["kind"] == PICK_PLACE) & (ph >= 3) & (ph <= 5) & (jnp.linalg.norm(obj_pt - tcp) > 0.05)

@@ -7,10 +7,18 @@ bodies) and parks the rest behind the agentview camera, out of every view.
 
 Collision classes (contype / conaffinity bits):
 
-* static: table, floor and fixture carcasses, ``1 / 4`` (they touch movable objects and, unless
+* static: the table and the fixture carcasses, ``1 / 4`` (they touch movable objects and, unless
   ``robot_static_collisions`` is off, the gripper; never each other);
-* movable: objects and the articulated parts of fixtures (drawers, knob, door), ``2 / 3``;
+* movable: objects, ``2 / 3``;
+* articulated: the moving parts of fixtures (drawers, knob, door), ``8 / 6``. They touch objects
+  and the gripper, but not static geometry or each other: a drawer runs on its joint, and the
+  parent-child filter already keeps it off its own carcass;
 * robot: the hand and finger boxes, ``4 / 2``. The arm links carry no collision geometry.
+
+The table top collides as a plane (a hidden group-3 geom; the visible top is a box), and parked
+objects rest on that plane too. Planes skip MJX-JAX's broad-phase cull, which ranks the candidate
+pairs of each collision function by bounding-sphere distance and keeps ``max_geom_pairs`` of them:
+a table-sized box would win that ranking against every object and push the gripper's contacts out.
 
 Fixtures without joints are mocap bodies. Fixtures with articulated parts are anchored free
 bodies (see ``ANCHOR_*``), because MJX-JAX moves a mocap body without its children.
@@ -41,12 +49,13 @@ GRIPPER_OPEN = 0.04                # per-finger joint value, fully open
 AGENTVIEW_POS = (0.78, 0.0, TABLE_Z + 0.72)
 AGENTVIEW_TARGET = (-0.08, 0.0, TABLE_Z)
 AGENTVIEW_FOVY = 45.0
-PARK_X0 = 1.6                      # parked objects sit on the floor behind the agentview camera
+PARK_X0 = 1.6                      # parked objects sit on the table plane behind the agentview camera
 
 STATIC = (1, 4)
 ANCHOR_MASS = 200.0
 ANCHOR_DAMPING = 1e5
 MOVABLE = (2, 3)
+ARTICULATED = (8, 6)
 ROBOT = (4, 2)
 
 ROBOT_REQUIRED = {
@@ -202,7 +211,7 @@ class Scene:
 def build_xml(suite: str, instance_names: list[str], sensor_pairs: list[tuple[str, str]], *,
               robot_xml: str | os.PathLike | None = None, robot_static_collisions: bool = True,
               timestep: float = 0.005, iterations: int = 5, ls_iterations: int = 8,
-              offscreen: int = 256, max_geom_pairs: int = 48,
+              offscreen: int = 256, max_geom_pairs: int = 64,
               max_contact_points: int = 96) -> tuple[str, tuple[Instance, ...]]:
     """The MJCF text of one suite's scene."""
     instances = tuple(Instance(n, objects_lib.get(instance_kind(n))) for n in instance_names)
@@ -223,12 +232,14 @@ def build_xml(suite: str, instance_names: list[str], sensor_pairs: list[tuple[st
                   diffuse="0.55 0.55 0.55")
     s_cls = (STATIC[0], STATIC[1] if robot_static_collisions else 0)
     ET.SubElement(wb, "geom", name="floor", type="plane", size="6 6 0.1", rgba="0.32 0.30 0.28 1",
-                  group="2", contype=str(s_cls[0]), conaffinity=str(s_cls[1]))
+                  group="1", contype="0", conaffinity="0")
     table = ET.SubElement(wb, "body", name="main_table", pos=f"0 0 {TABLE_Z}")
-    ET.SubElement(table, "geom", name="main_table/top", type="box",
-                  size=f"{TABLE_HALF[0]} {TABLE_HALF[1]} 0.025", pos="0 0 -0.025",
-                  rgba="0.78 0.72 0.62 1", group="2", contype=str(s_cls[0]), conaffinity=str(s_cls[1]),
+    ET.SubElement(table, "geom", name="main_table/top", type="plane", size="6 6 0.1", group="3",
+                  rgba="0.78 0.72 0.62 0", contype=str(s_cls[0]), conaffinity=str(s_cls[1]),
                   friction="1 0.01 0.001")
+    ET.SubElement(table, "geom", name="main_table/top_vis", type="box",
+                  size=f"{TABLE_HALF[0]} {TABLE_HALF[1]} 0.025", pos="0 0 -0.025",
+                  rgba="0.78 0.72 0.62 1", group="1", contype="0", conaffinity="0", mass="0")
     for sx in (-1, 1):
         for sy in (-1, 1):
             ET.SubElement(table, "geom", name=f"main_table/leg{sx}{sy}", type="box", size="0.025 0.025 0.43",
@@ -254,7 +265,7 @@ def build_xml(suite: str, instance_names: list[str], sensor_pairs: list[tuple[st
         body.attrib["pos"] = _fmt(park_position(k))
         if inst.spec.fixture and not inst.spec.joints:
             body.attrib["mocap"] = "true"
-            _set_class(body, s_cls, MOVABLE)
+            _set_class(body, s_cls, ARTICULATED)
         elif inst.spec.fixture:
             # MJX-JAX places a mocap body but not its children, so an articulated fixture is an
             # "anchored" free body instead: heavy, gravity-compensated and damped so hard that the
@@ -264,7 +275,7 @@ def build_xml(suite: str, instance_names: list[str], sensor_pairs: list[tuple[st
                                       diaginertia=_fmt([ANCHOR_MASS / 10] * 3)))
             body.insert(0, ET.Element("joint", name=f"{inst.name}/anchor", type="free",
                                       damping=str(ANCHOR_DAMPING)))
-            _set_class(body, s_cls, MOVABLE)
+            _set_class(body, s_cls, ARTICULATED)
         else:
             body.insert(0, ET.Element("freejoint", name=f"{inst.name}/free"))
             _set_class(body, MOVABLE, MOVABLE)
@@ -283,9 +294,9 @@ def build_xml(suite: str, instance_names: list[str], sensor_pairs: list[tuple[st
 
 
 def park_position(k: int) -> tuple[float, float, float]:
-    """Where object number k waits when its task does not use it: on the floor, behind the
+    """Where object number k waits when its task does not use it: on the table plane, behind the
     agentview camera, 0.45 m apart."""
-    return (PARK_X0 + 0.45 * (k % 6), -1.2 + 0.45 * (k // 6), 0.0)
+    return (PARK_X0 + 0.45 * (k % 6), -1.2 + 0.45 * (k // 6), TABLE_Z)
 
 
 def build_scene(suite: str, instance_names: list[str], sensor_pairs: list[tuple[str, str]], **kw) -> Scene:
@@ -312,3 +323,31 @@ def build_scene(suite: str, instance_names: list[str], sensor_pairs: list[tuple[
         hand_body=int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "panda_hand")),
     )
 
+
+
+def broadphase_ranks(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> list[tuple[int, int, int]]:
+    """Where ``geom``'s candidate pairs rank in MJX-JAX's broad-phase cull at ``data``'s pose.
+
+    MJX-JAX groups candidate pairs by collision function and, when a group has more than
+    ``max_geom_pairs`` pairs, collides only that many, ranked by bounding-sphere distance (centre
+    distance minus the two ``geom_rbound``). Returns (other geom, rank, max_geom_pairs) for every
+    pair of ``geom`` in a culled group; a rank >= max_geom_pairs means the pair is skipped.
+    Uses MJX's private ``_geom_groups``, pinned with mujoco-mjx.
+    """
+    from mujoco.mjx._src import collision_driver  # noqa: PLC0415
+
+    nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, "max_geom_pairs")
+    k = int(model.numeric_data[model.numeric_adr[nid]]) if nid >= 0 else -1
+    out = []
+    for key, pairs in collision_driver._geom_groups(model).items():
+        if k < 0 or len(pairs) <= k or mujoco.mjtGeom.mjGEOM_PLANE in [int(t) for t in key.types]:
+            continue
+        p = np.asarray(pairs)[:, :2]
+        dist = (np.linalg.norm(data.geom_xpos[p[:, 0]] - data.geom_xpos[p[:, 1]], axis=1)
+                - model.geom_rbound[p[:, 0]] - model.geom_rbound[p[:, 1]])
+        rank = np.empty(len(p), np.int64)
+        rank[np.argsort(dist, kind="stable")] = np.arange(len(p))
+        for (a, b), r in zip(p, rank):
+            if geom in (a, b):
+                out.append((int(b if a == geom else a), int(r), k))
+    return out

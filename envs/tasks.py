@@ -15,7 +15,7 @@ SUITES = ("spatial", "object", "goal", "long")
 MAX_STEPS = {"spatial": 220, "object": 280, "goal": 300, "long": 520}
 NUM_WAIT_STEPS = 10          # LIBERO's settle steps, action [0,0,0,0,0,0,-1]
 NUM_INIT_STATES = 50
-INIT_STATES_VERSION = 1      # bump when layouts or perturbations change
+INIT_STATES_VERSION = 2      # bump when layouts or perturbations change
 
 
 class TaskError(ValueError):
@@ -130,7 +130,7 @@ def _spatial() -> list[Task]:
          {COOKIES: P(0.0, 0.0), BOWL: P(0.0, 0.0, on=COOKIES), BOWL2: P(-0.15, -0.17),
           PLATE: P(-0.14, 0.17), RAMEKIN: P(0.12, 0.0)}, {}),
         ("pick up the black bowl in the top drawer of the wooden cabinet and place it on the plate",
-         {BOWL: P(-0.02, 0.0, on=f"{CABINET}/top_region", inside=True), BOWL2: P(0.0, 0.0),
+         {BOWL: P(-0.02, 0.012, on=f"{CABINET}/top_region", inside=True), BOWL2: P(0.0, 0.0),
           PLATE: P(-0.12, -0.17), RAMEKIN: P(0.13, -0.05), COOKIES: P(-0.2, 0.05)},
          {f"{CABINET}/top_drawer": -0.175}),
         ("pick up the black bowl on the ramekin and place it on the plate",
@@ -259,8 +259,9 @@ def _long() -> list[Task]:
         Task("long", 8, "put both moka pots on the stove",
              (Goal("On", moka1, cook), Goal("On", moka2, cook), Goal("Turnon", f"{STOVE}/knob")),
              {STOVE: P(0.14, -0.14), moka1: P(-0.12, 0.06), moka2: P(-0.12, 0.2)},
-             (Step("turn_on", f"{STOVE}/knob"), Step("pick_place", moka1, cook, (0.0, 0.035)),
-              Step("pick_place", moka2, cook, (0.0, -0.035)))),
+             # diagonal, so that neither the handles (+y) nor the fingers (closing along x) meet the other pot
+             (Step("turn_on", f"{STOVE}/knob"), Step("pick_place", moka1, cook, (0.035, 0.035)),
+              Step("pick_place", moka2, cook, (-0.035, -0.035)))),
         Task("long", 9, "put the yellow and white mug in the microwave and close it",
              (Goal("In", ymug, f"{micro}/heating_region"), Goal("Close", f"{micro}/door")),
              {micro: P(0.22, 0.14), ymug: P(-0.1, -0.1), wmug: P(0.0, -0.24)},

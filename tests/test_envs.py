@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from envs import initstates, predicates, tasks
+from envs import scene as scene_lib
 from envs.env import Env, EnvConfig, EnvInputError
 from envs.scene import TABLE_Z, build_scene
 
@@ -66,6 +67,15 @@ def test_tasks_json_cli(capsys):
     assert rows[0]["goal"] == "(On akita_black_bowl_1 plate_1)"
     assert [r["goal"] for r in rows if r["suite"] == "goal"][3] == \
         "(Open wooden_cabinet_1_top_region) (In akita_black_bowl_1 wooden_cabinet_1_top_region)"
+
+
+def test_experts_cli_rejects_bad_tasks(capsys):
+    from cogvla_jax.cli import main
+    assert main(["experts", "--suite", "spatial", "--tasks", "0,x"]) == 2
+    assert "--tasks expects comma-separated task indices" in capsys.readouterr().err
+    assert main(["experts", "--suite", "all", "--tasks", "1"]) == 2
+    assert main(["experts", "--suite", "goal", "--tasks", "10"]) == 2
+    assert "indices in 0..9" in capsys.readouterr().err
 
 
 def test_unknown_suite_and_task():
@@ -193,3 +203,72 @@ def test_robot_xml_option(tmp_path):
         build_scene("object", tasks.suite_instances("object"), [], robot_xml=bad)
     with pytest.raises(SceneError, match="no such file"):
         build_scene("object", tasks.suite_instances("object"), [], robot_xml=tmp_path / "nope.xml")
+
+
+def _ik_to(scene, d, pos, R_des, iters=150):
+    """Damped least squares on the 7 arm joints until the eef site sits at (pos, R_des), with a
+    null-space pull toward the home pose that keeps the joints off their limits."""
+    m = scene.model
+    ids = scene.arm_jnt_ids
+    adr, dof, lo, hi = m.jnt_qposadr[ids], m.jnt_dofadr[ids], m.jnt_range[ids, 0], m.jnt_range[ids, 1]
+    home = np.asarray(scene_lib.HOME_QPOS)
+    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    for _ in range(iters):
+        mujoco.mj_kinematics(m, d)
+        R = d.site_xmat[scene.eef_site].reshape(3, 3)
+        E = R_des @ R.T
+        ang = np.arccos(np.clip((np.trace(E) - 1.0) / 2.0, -1.0, 1.0))
+        v = np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+        w = v * ang / (2.0 * np.sin(ang)) if np.sin(ang) > 1e-4 else v / 2.0
+        err = np.concatenate([pos - d.site_xpos[scene.eef_site], w])
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jacSite(m, d, jp, jr, scene.eef_site)
+        J = np.concatenate([jp, jr])[:, dof]
+        Jp = J.T @ np.linalg.inv(J @ J.T + 1e-4 * np.eye(6))
+        dq = Jp @ err + (np.eye(7) - Jp @ J) @ (0.1 * (home - d.qpos[adr]))
+        dq *= min(1.0, 0.1 / max(np.linalg.norm(dq), 1e-9))
+        d.qpos[adr] = np.clip(d.qpos[adr] + dq, lo, hi)
+    mujoco.mj_forward(m, d)
+    return np.linalg.norm(err[:3]) + np.linalg.norm(err[3:]) * 0.1
+
+
+@pytest.mark.parametrize("suite", tasks.SUITES)
+def test_grasp_contacts_survive_the_mjx_broadphase_cull(suite):
+    """With the hand at each pick's grasp pose (initial state 0), every pad pair with the object
+    that MJX-JAX's bounding-sphere cull sees as close ranks inside max_geom_pairs. (A table box
+    and colliding drawers once pushed them out, and the fingers closed through a bowl's wall.)"""
+    from envs import experts
+    from envs.env import make_env
+    env = make_env(suite)
+    sc, m, prog = env.scene, env.model, env.programs
+    st = initstates.generate(sc, num=1)
+    d = mujoco.MjData(m)
+    pads = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("panda_leftpad", "panda_rightpad")]
+    bad = []
+    for t, task in enumerate(env.tasks):
+        for k, step in enumerate(task.program):
+            if step.kind != "pick_place":
+                continue
+            d.qpos[:], d.mocap_pos[:], d.mocap_quat[:] = st.qpos[t, 0], st.mocap_pos[t, 0], st.mocap_quat[t, 0]
+            mujoco.mj_forward(m, d)
+            ob = int(prog.obj[t, k])
+            Ro = d.xmat[ob].reshape(3, 3)
+            g = d.xpos[ob] + Ro @ prog.grasp[t, k]
+            psi = np.arctan2(Ro[1, 0], Ro[0, 0]) + prog.grasp_yaw[t, k]
+            q0 = d.qpos.copy()
+            for turn in (0.0, np.pi):   # the grasp is symmetric under a half turn
+                d.qpos[:] = q0
+                R_des = np.asarray(experts._down_frame(psi + turn))
+                _ik_to(sc, d, g + np.array([0.0, 0.0, 0.15]), R_des)   # from above, as the expert comes
+                if _ik_to(sc, d, g, R_des) < 5e-3:
+                    break
+            else:
+                raise AssertionError(f"{task.name}: IK did not reach the grasp of {step.obj}")
+            obj_geoms = {i for i in range(m.ngeom) if m.geom_bodyid[i] == ob}
+            for pad in pads:
+                for other, rank, cap in scene_lib.broadphase_ranks(m, d, pad):
+                    sphere_gap = (np.linalg.norm(d.geom_xpos[pad] - d.geom_xpos[other])
+                                  - m.geom_rbound[pad] - m.geom_rbound[other])
+                    if other in obj_geoms and sphere_gap < 0 and rank >= cap:
+                        bad.append((task.name, step.obj, mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, other), rank))
+    assert not bad, f"pad pairs culled (task, object, geom, rank): {bad}"
