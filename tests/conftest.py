@@ -37,14 +37,17 @@ _ORIG_XLA_FLAGS = os.environ.get("XLA_FLAGS", "").replace("--xla_backend_optimiz
 SELFCHECK: dict = {}
 
 
-def pytest_configure(config):
-    """Start the MJX rollout checks (envs/selfcheck.py) in a subprocess at configure time, so they run alongside
-    the model tests. They need XLA's default optimisation: at level 0 MJX steps ~60x slower."""
+def pytest_collection_finish(session):
+    """Start the MJX rollout checks (envs/selfcheck.py) in a subprocess once collection is done, so they run
+    alongside the model tests; only when a selected test reads them (tests/test_sim_rollouts.py). They need
+    XLA's default optimisation: at level 0 MJX steps ~60x slower."""
     import subprocess
     import sys
     import tempfile
 
     if os.environ.get("COGVLA_SKIP_SIM_ROLLOUTS") or "proc" in SELFCHECK:
+        return
+    if not any(item.path.name == "test_sim_rollouts.py" for item in session.items):
         return
     out = os.path.join(tempfile.mkdtemp(prefix="cogvla-selfcheck-"), "selfcheck.json")
     env = dict(os.environ, XLA_FLAGS=_ORIG_XLA_FLAGS, JAX_PLATFORMS=os.environ.get("JAX_PLATFORMS", "cpu"))
@@ -53,6 +56,14 @@ def pytest_configure(config):
     SELFCHECK["proc"] = subprocess.Popen([sys.executable, "-m", "envs.selfcheck", "--render", "--json", "--out", out],
                                          stdout=subprocess.DEVNULL, stderr=log, env=env,
                                          cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def pytest_unconfigure(config):
+    """A run that stops early (-x, Ctrl-C, a filter) must not leave the selfcheck running."""
+    proc = SELFCHECK.get("proc")
+    if proc is not None and proc.poll() is None:
+        proc.kill()
+        proc.wait()
 
 
 def pytest_collection_modifyitems(config, items):

@@ -1,7 +1,7 @@
 """Closed-loop MJX checks: every suite builds, compiles and steps; a sample of expert rollouts per
 suite succeeds; divergence is contained; both cameras render upright, non-blank frames.
 
-The work runs in the subprocess conftest.py starts at session start (envs/selfcheck.py); these
+The work runs in the subprocess conftest.py starts after collection (envs/selfcheck.py); these
 tests wait for its JSON and check it. All 40 tasks x 50 states run on the GPU (README).
 """
 
