@@ -325,29 +325,32 @@ def build_scene(suite: str, instance_names: list[str], sensor_pairs: list[tuple[
 
 
 
-def broadphase_ranks(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> list[tuple[int, int, int]]:
-    """Where ``geom``'s candidate pairs rank in MJX-JAX's broad-phase cull at ``data``'s pose.
+def broadphase_ranks(model: mujoco.MjModel, data: mujoco.MjData,
+                     geoms) -> list[tuple[int, int, int, float, int]]:
+    """Where the candidate pairs of ``geoms`` rank in MJX-JAX's broad-phase cull at ``data``'s pose.
 
     MJX-JAX groups candidate pairs by collision function and, when a group has more than
     ``max_geom_pairs`` pairs, collides only that many, ranked by bounding-sphere distance (centre
-    distance minus the two ``geom_rbound``). Returns (other geom, rank, max_geom_pairs) for every
-    pair of ``geom`` in a culled group; a rank >= max_geom_pairs means the pair is skipped.
-    Uses MJX's private ``_geom_groups``, pinned with mujoco-mjx.
+    distance minus the two ``geom_rbound``). Returns (geom, other geom, rank, sphere distance,
+    max_geom_pairs) for every pair of a geom in ``geoms`` in a culled group; a rank >=
+    max_geom_pairs means the pair is skipped. Uses MJX's private ``_geom_groups``, ``_numeric``
+    and ``_GEOM_NO_BROADPHASE``, pinned with mujoco-mjx.
     """
-    from mujoco.mjx._src import collision_driver  # noqa: PLC0415
+    from mujoco.mjx._src import collision_driver as cd  # noqa: PLC0415
 
-    nid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, "max_geom_pairs")
-    k = int(model.numeric_data[model.numeric_adr[nid]]) if nid >= 0 else -1
+    k = cd._numeric(model, "max_geom_pairs")
+    geoms = set(int(g) for g in geoms)
     out = []
-    for key, pairs in collision_driver._geom_groups(model).items():
-        if k < 0 or len(pairs) <= k or mujoco.mjtGeom.mjGEOM_PLANE in [int(t) for t in key.types]:
+    for key, pairs in cd._geom_groups(model).items():
+        if k < 0 or len(pairs) <= k or set(key.types) & cd._GEOM_NO_BROADPHASE:
             continue
         p = np.asarray(pairs)[:, :2]
         dist = (np.linalg.norm(data.geom_xpos[p[:, 0]] - data.geom_xpos[p[:, 1]], axis=1)
                 - model.geom_rbound[p[:, 0]] - model.geom_rbound[p[:, 1]])
         rank = np.empty(len(p), np.int64)
         rank[np.argsort(dist, kind="stable")] = np.arange(len(p))
-        for (a, b), r in zip(p, rank):
-            if geom in (a, b):
-                out.append((int(b if a == geom else a), int(r), k))
+        for (a, b), r, gap in zip(p, rank, dist):
+            for g, other in ((a, b), (b, a)):
+                if g in geoms:
+                    out.append((int(g), int(other), int(r), float(gap), k))
     return out

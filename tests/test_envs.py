@@ -265,10 +265,7 @@ def test_grasp_contacts_survive_the_mjx_broadphase_cull(suite):
             else:
                 raise AssertionError(f"{task.name}: IK did not reach the grasp of {step.obj}")
             obj_geoms = {i for i in range(m.ngeom) if m.geom_bodyid[i] == ob}
-            for pad in pads:
-                for other, rank, cap in scene_lib.broadphase_ranks(m, d, pad):
-                    sphere_gap = (np.linalg.norm(d.geom_xpos[pad] - d.geom_xpos[other])
-                                  - m.geom_rbound[pad] - m.geom_rbound[other])
-                    if other in obj_geoms and sphere_gap < 0 and rank >= cap:
-                        bad.append((task.name, step.obj, mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, other), rank))
+            for _, other, rank, sphere_gap, cap in scene_lib.broadphase_ranks(m, d, pads):
+                if other in obj_geoms and sphere_gap < 0 and rank >= cap:
+                    bad.append((task.name, step.obj, mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, other), rank))
     assert not bad, f"pad pairs culled (task, object, geom, rank): {bad}"
