@@ -52,3 +52,9 @@ def finger_command(gripper):
     """Per-finger joint target from the gripper action (-1 open .. +1 closed)."""
     g = (jnp.clip(gripper, -1.0, 1.0) + 1.0) / 2.0
     return FINGER_OPEN * (1.0 - g) + FINGER_CLOSED * g
+
+
+def gripper_for_finger(finger: float) -> float:
+    """The gripper action whose per-finger target is ``finger``: ``finger_command``'s inverse."""
+    g = (FINGER_OPEN - finger) / (FINGER_OPEN - FINGER_CLOSED)
+    return float(min(max(2.0 * g - 1.0, -1.0), 1.0))

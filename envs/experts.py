@@ -102,8 +102,7 @@ def compile_programs(scene: Scene) -> ProgramTable:
                     # per-finger opening: half the grasp width plus 2 cm, at most fully open; a
                     # narrow opening keeps the outer finger off neighbours (a drawer's side wall)
                     f = min(controller.FINGER_OPEN, spec.grasp.width / 2 + 0.02)
-                    tab["open_g"][t, k] = np.clip(2 * (controller.FINGER_OPEN - f)
-                                                  / (controller.FINGER_OPEN - controller.FINGER_CLOSED) - 1, -1, 1)
+                    tab["open_g"][t, k] = controller.gripper_for_finger(f)
                 root = st.target.partition("/")[0]
                 if root != "main_table":
                     tab["root"][t, k] = scene.body(root)

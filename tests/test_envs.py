@@ -269,3 +269,10 @@ def test_grasp_contacts_survive_the_mjx_broadphase_cull(suite):
                 if other in obj_geoms and sphere_gap < 0 and rank >= cap:
                     bad.append((task.name, step.obj, mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, other), rank))
     assert not bad, f"pad pairs culled (task, object, geom, rank): {bad}"
+
+
+def test_gripper_for_finger_inverts_finger_command():
+    from envs import controller
+    for f in (controller.FINGER_OPEN, 0.025, 0.0, controller.FINGER_CLOSED):
+        assert float(controller.finger_command(controller.gripper_for_finger(f))) == pytest.approx(f, abs=1e-7)
+    assert controller.gripper_for_finger(1.0) == -1.0 and controller.gripper_for_finger(-1.0) == 1.0
