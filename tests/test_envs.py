@@ -207,7 +207,8 @@ def test_robot_xml_option(tmp_path):
 
 def _ik_to(scene, d, pos, R_des, iters=150):
     """Damped least squares on the 7 arm joints until the eef site sits at (pos, R_des), with a
-    null-space pull toward the home pose that keeps the joints off their limits."""
+    null-space pull toward the home pose that keeps the joints off their limits. The rotation error
+    is a NumPy twin of ``experts._rot_error``: calling the JAX one per iteration costs dispatch."""
     m = scene.model
     ids = scene.arm_jnt_ids
     adr, dof, lo, hi = m.jnt_qposadr[ids], m.jnt_dofadr[ids], m.jnt_range[ids, 0], m.jnt_range[ids, 1]
