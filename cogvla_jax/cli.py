@@ -6,6 +6,8 @@
   cogvla experts --suite S [--tasks 0,4] [--episodes-per-task N] [--physics auto|jax|warp] [--batch-size B] [--json]
   cogvla bench sim [--nenv 1,64,1024,4096] [--json] ...   (see bench/sim.py)
   cogvla render --suite S --task I [--out PNG] [--resolution R]
+  cogvla demos --suite S [--tasks 0,4] --episodes-per-task N --resolution R --out DIR [--seed S] [--name N]
+  cogvla data inspect DIR [--json]
 """
 
 from __future__ import annotations
@@ -18,7 +20,6 @@ import sys
 
 # Subcommands the project plans but has not built yet; each exits with a clear message.
 PLANNED = {
-    "demos": "writing expert demonstrations as RLDS (the data issue)",
     "train": "training (the training issue)",
     "export": "exporting merged checkpoints (the training issue)",
     "eval": "batched closed-loop evaluation (the evaluation issue)",
@@ -145,6 +146,94 @@ def cmd_experts(args) -> int:
     return 0
 
 
+def _parse_tasks(text, prog: str):
+    if text is None:
+        return None
+    try:
+        tasks = sorted({int(t) for t in text.split(",")})
+    except ValueError:
+        raise SystemExit(f"{prog}: --tasks expects comma-separated task indices like 0,4,9; got {text!r}") from None
+    if not all(0 <= t < 10 for t in tasks):
+        raise SystemExit(f"{prog}: --tasks expects indices in 0..9; got {text!r}")
+    return tasks
+
+
+def cmd_demos(args) -> int:
+    import numpy as np
+
+    from envs.demos import collect_demos, init_ids_for
+    from envs.env import EnvInputError, make_env
+    from envs.tasks import SUITES
+    from train.data import rlds
+    from train.data.spec import DataError
+
+    if args.suite not in SUITES:
+        print(f"cogvla demos: --suite expects one of {list(SUITES)}; got {args.suite!r}", file=sys.stderr)
+        return 2
+    tasks = _parse_tasks(args.tasks, "cogvla demos")
+    if os.path.exists(args.out) and not args.overwrite:
+        print(f"cogvla demos: --out {args.out} exists; pass --overwrite to replace it", file=sys.stderr)
+        return 2
+    try:
+        iids = init_ids_for(args.episodes_per_task, args.seed)
+        env = make_env(args.suite, physics=args.physics, resolution=args.resolution)
+    except (ValueError, EnvInputError) as e:
+        print(f"cogvla demos: {e}", file=sys.stderr)
+        return 2
+    task_list = list(range(len(env.tasks))) if tasks is None else tasks
+    tid = np.repeat(np.asarray(task_list, np.int32), len(iids))
+    iid = np.tile(iids, len(task_list))
+    with _stdout_to_stderr():
+        demos = collect_demos(env, tid, iid, batch_size=args.batch_size, progress=not args.quiet)
+        try:
+            path = rlds.write_demos(demos, args.out, name=args.name, overwrite=args.overwrite)
+        except DataError as e:
+            print(f"cogvla demos: {e}", file=sys.stderr)
+            return 2
+    s = demos.summary
+    print(f"wrote {path}: {s['episodes_kept']}/{s['episodes_attempted']} episodes kept (expert success "
+          f"{s['expert_success']:.3f}), {s['steps']} steps at {s['resolution']}x{s['resolution']} "
+          f"({s['physics']} physics, {s['render']} renderer); summary in {path}/summary.json")
+    for t in s["tasks"]:
+        print(f"  task {t['index']}: {t['succeeded']}/{t['attempted']} episodes, {t['steps']} steps, "
+              f"{t['noops_dropped']} no-ops dropped  {t['instruction']}")
+    return 0
+
+
+def cmd_data(args) -> int:
+    from train.data import rlds
+    from train.data.spec import DataError
+
+    if args.what != "inspect":
+        print(f"cogvla data: the subcommand is 'inspect'; got {args.what!r}", file=sys.stderr)
+        return 2
+    try:
+        r = rlds.inspect(args.path, args.data_dir)
+    except DataError as e:
+        print(f"cogvla data inspect: {e}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(r, indent=2))
+        return 0
+    print(f"{r['name']} (builder {r['builder']}) at {r['version_dir']}")
+    print(f"  shards: {', '.join(r['shards'])}")
+    print(f"  {r['episodes']} episodes, {r['steps']} steps; episode length min {r['episode_length']['min']}, "
+          f"mean {r['episode_length']['mean']:.1f}, max {r['episode_length']['max']}")
+    print("  spec:")
+    for k, v in r["spec"].items():
+        print(f"    {k:32s} {v['feature']:12s} {v['dtype']:8s} {tuple(v['shape'])}")
+    print(f"  instructions ({len(r['instructions'])}):")
+    for ins, c in r["instructions"].items():
+        print(f"    {c['episodes']:4d} episodes {c['steps']:6d} steps  {ins}")
+    st = r["statistics"][r["name"]]
+    print("  statistics (standardized: gripper = 1 - clip(a, 0, 1)):")
+    for g in ("action", "proprio"):
+        for k in ("q01", "q99", "mean", "std"):
+            print(f"    {g:7s} {k:4s} " + " ".join(f"{v:8.4f}" for v in st[g][k]))
+    print(f"    action mask {st['action']['mask']}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     if args.what != "sim":
         print(f"cogvla bench: only 'sim' exists so far (model benchmarks arrive with the performance issue); "
@@ -211,6 +300,27 @@ def main(argv=None) -> int:
     pr.add_argument("--resolution", type=int, default=128)
     pr.add_argument("--out", default="frames.png")
     pr.set_defaults(fn=cmd_render)
+
+    pd = sub.add_parser("demos", help="write scripted-expert demonstrations as an RLDS (TFDS) dataset")
+    pd.add_argument("--suite", required=True, help="spatial | object | goal | long")
+    pd.add_argument("--tasks", default=None, help="comma-separated task indices (default: all 10)")
+    pd.add_argument("--episodes-per-task", type=int, default=50)
+    pd.add_argument("--resolution", type=int, default=256, help="image height and width (OpenVLA's LIBERO sets: 256)")
+    pd.add_argument("--out", required=True, help="dataset directory to create (<out>/1.0.0/...)")
+    pd.add_argument("--name", default=None, help="TFDS builder name (default cogvla_<suite>)")
+    pd.add_argument("--seed", type=int, default=0, help="which initial states: 0 takes the first N, others draw N")
+    pd.add_argument("--physics", default="auto", choices=["auto", "jax", "warp"])
+    pd.add_argument("--batch-size", type=int, default=None, help="episodes per rollout batch (default: all)")
+    pd.add_argument("--overwrite", action="store_true")
+    pd.add_argument("--quiet", action="store_true", help="no progress bar")
+    pd.set_defaults(fn=cmd_demos)
+
+    pdd = sub.add_parser("data", help="`cogvla data inspect DIR`: spec, counts and statistics of an RLDS dataset")
+    pdd.add_argument("what", help="inspect")
+    pdd.add_argument("path", help="a dataset directory (<name>/ or <name>/<version>/), or a name with --data-dir")
+    pdd.add_argument("--data-dir", default=None)
+    pdd.add_argument("--json", action="store_true")
+    pdd.set_defaults(fn=cmd_data)
 
     for name, what in PLANNED.items():
         sp = sub.add_parser(name, help=f"not implemented yet: {what}", add_help=False)

@@ -207,6 +207,23 @@ class Env:
             self._renderers[B] = render_lib.make_renderer(self, B)
         return self._renderers[B](state.data)
 
+    def render_poses(self, qpos, mocap_pos, mocap_quat) -> jax.Array:
+        """(B, 2, H, W, 3) uint8 frames of recorded poses: (B, nq) qpos and (B, nmocap, 3|4) mocap."""
+        B = int(np.shape(qpos)[0])
+        if np.shape(qpos) != (B, self.model.nq):
+            raise EnvInputError(f"qpos: expected shape (B, {self.model.nq}), got {np.shape(qpos)}")
+        d = self._posed(self._blank_data(B), jnp.asarray(qpos, jnp.float32), jnp.asarray(mocap_pos, jnp.float32),
+                        jnp.asarray(mocap_quat, jnp.float32))
+        from envs import render as render_lib
+        if B not in self._renderers:
+            self._renderers[B] = render_lib.make_renderer(self, B)
+        return self._renderers[B](d)
+
+    @functools.partial(jax.jit, static_argnums=0)
+    def _posed(self, blank, qpos, mocap_pos, mocap_quat):
+        d = blank.replace(qpos=qpos, qvel=jnp.zeros_like(blank.qvel), mocap_pos=mocap_pos, mocap_quat=mocap_quat)
+        return jax.vmap(mjx.forward, in_axes=(None, 0))(self.mx, d)
+
     def instructions(self, task_ids) -> list[str]:
         return [self.tasks[int(i)].instruction for i in np.asarray(task_ids)]
 

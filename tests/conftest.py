@@ -4,6 +4,7 @@ initialized parameters are built once per session and shared."""
 from __future__ import annotations
 
 import functools
+import json
 import os
 import shutil
 
@@ -34,36 +35,63 @@ def _has_gpu() -> bool:
 
 
 _ORIG_XLA_FLAGS = os.environ.get("XLA_FLAGS", "").replace("--xla_backend_optimization_level=0", "").strip()
-SELFCHECK: dict = {}
+# Background checks: {name: (test file that reads it, module run as `python -m MODULE ... --out JSON`, args)}.
+# They run in subprocesses alongside the model tests, with XLA's default optimisation (at level 0 MJX
+# steps ~60x slower), and only when a selected test reads them.
+BACKGROUND = {
+    "sim": ("test_sim_rollouts.py", "envs.selfcheck", ["--render", "--json"]),
+    "data": ("test_data.py", "train.data.selfcheck", []),
+}
+JOBS: dict = {}
+SELFCHECK: dict = {}   # the "sim" job (tests/test_sim_rollouts.py reads it)
 
 
 def pytest_collection_finish(session):
-    """Start the MJX rollout checks (envs/selfcheck.py) in a subprocess once collection is done, so they run
-    alongside the model tests; only when a selected test reads them (tests/test_sim_rollouts.py). They need
-    XLA's default optimisation: at level 0 MJX steps ~60x slower."""
+    """Start the background checks (envs/selfcheck.py, train/data/selfcheck.py) once collection is done."""
     import subprocess
     import sys
     import tempfile
 
-    if os.environ.get("COGVLA_SKIP_SIM_ROLLOUTS") or "proc" in SELFCHECK:
+    if os.environ.get("COGVLA_SKIP_SIM_ROLLOUTS") or JOBS:
         return
-    if not any(item.path.name == "test_sim_rollouts.py" for item in session.items):
-        return
-    out = os.path.join(tempfile.mkdtemp(prefix="cogvla-selfcheck-"), "selfcheck.json")
-    env = dict(os.environ, XLA_FLAGS=_ORIG_XLA_FLAGS, JAX_PLATFORMS=os.environ.get("JAX_PLATFORMS", "cpu"))
-    log = open(out + ".log", "w")
-    SELFCHECK["out"] = out
-    SELFCHECK["proc"] = subprocess.Popen([sys.executable, "-m", "envs.selfcheck", "--render", "--json", "--out", out],
-                                         stdout=subprocess.DEVNULL, stderr=log, env=env,
-                                         cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    selected = {item.path.name for item in session.items}
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    for name, (test_file, module, args) in BACKGROUND.items():
+        if test_file not in selected:
+            continue
+        out = os.path.join(tempfile.mkdtemp(prefix=f"cogvla-{name}-selfcheck-"), "selfcheck.json")
+        env = dict(os.environ, XLA_FLAGS=_ORIG_XLA_FLAGS, JAX_PLATFORMS=os.environ.get("JAX_PLATFORMS", "cpu"))
+        log = open(out + ".log", "w")
+        proc = subprocess.Popen([sys.executable, "-m", module, *args, "--out", out], stdout=subprocess.DEVNULL,
+                                stderr=log, env=env, cwd=root)
+        JOBS[name] = {"proc": proc, "out": out}
+    if "sim" in JOBS:
+        SELFCHECK.update(JOBS["sim"])
+
+
+def background_result(name: str, timeout: float = 3600):
+    """The JSON a background check wrote (None if it was not started); fails with its log if it crashed."""
+    job = JOBS.get(name)
+    if job is None:
+        return None
+    rc = job["proc"].wait(timeout=timeout)
+    log = open(job["out"] + ".log").read()[-4000:]
+    if not os.path.exists(job["out"]):
+        raise AssertionError(f"background check {name!r} wrote no result (rc={rc}); its log ends with:\n{log}")
+    with open(job["out"]) as f:
+        r = json.load(f)
+    if rc != 0 and "error" not in r:
+        raise AssertionError(f"background check {name!r} failed (rc={rc}); its log ends with:\n{log}")
+    return r
 
 
 def pytest_unconfigure(config):
-    """A run that stops early (-x, Ctrl-C, a filter) must not leave the selfcheck running."""
-    proc = SELFCHECK.get("proc")
-    if proc is not None and proc.poll() is None:
-        proc.kill()
-        proc.wait()
+    """A run that stops early (-x, Ctrl-C, a filter) must not leave a background check running."""
+    for job in JOBS.values():
+        proc = job["proc"]
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 def pytest_collection_modifyitems(config, items):

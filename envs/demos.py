@@ -1,0 +1,191 @@
+"""Expert demonstrations from batched rollouts: record every step, keep the successes, drop the
+no-ops, render the kept steps.
+
+    demos = collect_demos(make_env("spatial", resolution=128), task_ids, init_ids)
+
+One step of a demonstration is (observation before the action, the action), as in LIBERO's
+demos: the last kept step is the action after which the goals held. ``Demos`` is flat over the
+kept steps of every successful episode (``lengths`` splits it), and holds everything both the
+RLDS writer (``train.data.rlds``) and the in-memory source (``train.data.memory``) need.
+
+No-ops are removed as OpenVLA's ``no_noops`` datasets remove them: a step is dropped when the
+norm of its six arm dimensions is below 1e-4 and its gripper command equals the last kept step's
+(the first step only needs the small arm action). OpenVLA replays the kept actions in LIBERO to
+regenerate the frames; here the recorded trajectory is kept as it was simulated, so a dropped
+step's frame is simply missing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from envs import tasks as tasks_lib
+from envs.env import Env
+
+NOOP_THRESHOLD = 1e-4
+
+
+@dataclasses.dataclass
+class Demos:
+    """Kept steps of the successful episodes, flat (N = lengths.sum()), on the host."""
+
+    suite: str
+    task_id: np.ndarray       # (E,) int32
+    init_id: np.ndarray       # (E,) int32
+    instruction: list[str]    # (E,)
+    lengths: np.ndarray       # (E,) kept steps per episode
+    state: np.ndarray         # (N, 8) float32: eef position, eef axis-angle, finger joints
+    joint_state: np.ndarray   # (N, 7) float32: arm joints
+    action: np.ndarray        # (N, 7) float32, as sent to the environment (gripper -1 open, +1 close)
+    frames: np.ndarray        # (N, 2, H, W, 3) uint8: agentview, wrist; upright
+    summary: dict             # per task: attempted, succeeded, steps kept and dropped
+
+    @property
+    def num_episodes(self) -> int:
+        return int(len(self.lengths))
+
+    def file_path(self, e: int) -> str:
+        """episode_metadata/file_path: names the suite, task and initial state."""
+        return f"cogvla/{self.suite}/task{int(self.task_id[e]):02d}/init{int(self.init_id[e]):02d}"
+
+
+def noop_mask(action: np.ndarray) -> np.ndarray:
+    """(L, 7) actions of one episode -> (L,) bool, True where OpenVLA's rule drops the step.
+
+    OpenVLA compares the gripper with the last *kept* action; a dropped step has the same gripper
+    as the last kept one, so comparing with the previous step is the same rule."""
+    small = np.linalg.norm(action[:, :6], axis=-1) < NOOP_THRESHOLD
+    same_grip = np.ones(len(action), bool)
+    same_grip[1:] = action[1:, 6] == action[:-1, 6]
+    return small & same_grip
+
+
+@functools.lru_cache(maxsize=None)
+def _record_fn(env: Env, T: int, wait_steps: int):
+    """jit: State -> per-step (T, B, ...) arrays of the closed-loop expert, after the wait steps."""
+    wait = jnp.array([0, 0, 0, 0, 0, 0, -1.0], jnp.float32)
+    sc = env.scene
+    from envs.env import _proprio
+
+    def run(state):
+        def wait_body(s, _):
+            return env._step_impl(s, jnp.broadcast_to(wait, (s.t.shape[0], 7))), None
+
+        state, _ = jax.lax.scan(wait_body, state, None, length=wait_steps)
+        state = state.replace(t=jnp.zeros_like(state.t), solved=jnp.zeros_like(state.solved))
+
+        def body(s, _):
+            d = s.data
+            obs = dict(qpos=d.qpos, mocap_pos=d.mocap_pos, mocap_quat=d.mocap_quat, state=_proprio(sc, d),
+                       joint_state=d.qpos[:, sc.arm_qpos_adr])
+            a, s = env._expert_impl(s)
+            s = env._step_impl(s, a)
+            ok = env._success_impl(s)
+            return s, dict(obs, action=a, success=ok, diverged=s.diverged)
+
+        return jax.lax.scan(body, state, None, length=T)
+
+    return jax.jit(run)
+
+
+def record_expert(env: Env, task_ids, init_ids, num_steps: int | None = None,
+                  wait_steps: int = tasks_lib.NUM_WAIT_STEPS) -> dict:
+    """Roll the expert out on a batch and return host arrays, time-major (T, B, ...)."""
+    state = env.reset(jax.random.PRNGKey(0), task_ids, init_ids)
+    T = env.max_steps if num_steps is None else num_steps
+    _, rec = _record_fn(env, T, wait_steps)(state)
+    return jax.tree.map(np.asarray, rec)
+
+
+class _Progress:
+    """A one-line progress bar on stderr (only when it is a terminal, or when forced)."""
+
+    def __init__(self, label: str, total: int, enabled: bool | None = None):
+        self.label, self.total, self.n, self.t0 = label, max(total, 1), 0, time.perf_counter()
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+
+    def update(self, k: int = 1, note: str = "") -> None:
+        self.n += k
+        if not self.enabled:
+            return
+        frac = min(self.n / self.total, 1.0)
+        bar = "#" * int(30 * frac) + "." * (30 - int(30 * frac))
+        end = "\n" if self.n >= self.total else ""
+        print(f"\r{self.label} [{bar}] {self.n}/{self.total} {time.perf_counter() - self.t0:6.1f} s {note}",
+              end=end, file=sys.stderr, flush=True)
+
+
+def collect_demos(env: Env, task_ids, init_ids, *, batch_size: int | None = None, render_batch: int = 64,
+                  progress: bool | None = None) -> Demos:
+    """Roll the expert out on every (task, init) pair, keep the successes, drop no-ops, render."""
+    tid, iid = np.asarray(task_ids, np.int32), np.asarray(init_ids, np.int32)
+    n = len(tid)
+    bs = n if batch_size is None else min(batch_size, n)
+    bar = _Progress(f"{env.cfg.suite}: expert rollouts", n, progress)
+    eps = []   # (task, init, rec slice dict) per successful episode
+    attempted = np.bincount(tid, minlength=len(env.tasks))
+    succeeded = np.zeros(len(env.tasks), np.int64)
+    dropped = np.zeros(len(env.tasks), np.int64)
+    for lo in range(0, n, bs):
+        t_ids, i_ids = tid[lo:lo + bs], iid[lo:lo + bs]
+        k = len(t_ids)
+        if k < bs:  # one compiled batch size: pad with repeats and drop them
+            t_ids = np.concatenate([t_ids, t_ids[:1].repeat(bs - k)])
+            i_ids = np.concatenate([i_ids, i_ids[:1].repeat(bs - k)])
+        rec = record_expert(env, t_ids, i_ids)
+        for b in range(k):
+            ok = rec["success"][:, b] & ~rec["diverged"][:, b]
+            if not ok.any():
+                continue
+            L = int(np.argmax(ok)) + 1                # through the step whose action reached the goals
+            keep = ~noop_mask(rec["action"][:L, b])
+            idx = np.flatnonzero(keep)
+            succeeded[t_ids[b]] += 1
+            dropped[t_ids[b]] += L - len(idx)
+            eps.append((int(t_ids[b]), int(i_ids[b]), {key: v[idx, b] for key, v in rec.items()
+                                                       if key not in ("success", "diverged")}))
+        bar.update(k)
+    lengths = np.asarray([len(e[2]["action"]) for e in eps], np.int64)
+    cat = {key: (np.concatenate([e[2][key] for e in eps]) if eps else None)
+           for key in ("qpos", "mocap_pos", "mocap_quat", "state", "joint_state", "action")}
+    N = int(lengths.sum())
+    res = env.cfg.resolution
+    frames = np.zeros((N, 2, res, res, 3), np.uint8)
+    rbar = _Progress(f"{env.cfg.suite}: rendering", N, progress)
+    for lo in range(0, N, render_batch):
+        hi = min(lo + render_batch, N)
+        pad = render_batch - (hi - lo)
+        args = [np.concatenate([cat[key][lo:hi], np.repeat(cat[key][hi - 1:hi], pad, 0)]) for key in
+                ("qpos", "mocap_pos", "mocap_quat")]
+        frames[lo:hi] = np.asarray(env.render_poses(*args))[: hi - lo]
+        rbar.update(hi - lo)
+    kept = np.bincount(np.asarray([e[0] for e in eps], np.int64), weights=lengths, minlength=len(env.tasks))
+    summary = {"suite": env.cfg.suite, "physics": env.physics, "render": env.render_backend, "resolution": res,
+               "episodes_attempted": int(n), "episodes_kept": len(eps), "steps": N,
+               "expert_success": float(len(eps) / max(n, 1)),
+               "tasks": [{"index": t, "instruction": env.tasks[t].instruction, "attempted": int(attempted[t]),
+                          "succeeded": int(succeeded[t]), "steps": int(kept[t]), "noops_dropped": int(dropped[t])}
+                         for t in range(len(env.tasks)) if attempted[t]]}
+    f32 = lambda k: (cat[k] if cat[k] is not None else np.zeros((0, 8 if k == "state" else 7))).astype(np.float32)  # noqa: E731
+    return Demos(suite=env.cfg.suite, task_id=np.asarray([e[0] for e in eps], np.int32),
+                 init_id=np.asarray([e[1] for e in eps], np.int32),
+                 instruction=[env.tasks[e[0]].instruction for e in eps], lengths=lengths,
+                 state=f32("state"), joint_state=f32("joint_state"), action=f32("action"), frames=frames,
+                 summary=summary)
+
+
+def init_ids_for(episodes_per_task: int, seed: int = 0) -> np.ndarray:
+    """Which initial states a run uses: the first N for seed 0, else N drawn without replacement."""
+    n = tasks_lib.NUM_INIT_STATES
+    if not 1 <= episodes_per_task <= n:
+        raise ValueError(f"episodes_per_task: expected 1..{n}, got {episodes_per_task}")
+    if seed == 0:
+        return np.arange(episodes_per_task, dtype=np.int32)
+    return np.sort(np.random.default_rng(seed).choice(n, episodes_per_task, replace=False)).astype(np.int32)

@@ -1,0 +1,50 @@
+"""The in-memory source: expert rollouts straight into an ``Episodes`` store on the accelerator.
+
+    src = memory.from_rollouts("spatial", episodes_per_task=20, resolution=128)
+    loader = Loader(src, LoaderConfig.for_model(cfg, 64), tok)
+
+No disk and no TensorFlow: the experts run batched (``envs.demos.collect_demos``), the frames stay
+on the default device as uint8 arrays, and the loader applies the same transforms (in JAX) and
+builds the same ``Batch`` as it does for RLDS datasets on disk. The one difference from a written
+dataset is JPEG: the RLDS writer stores JPEG-compressed frames, this source keeps them exact.
+"""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+
+from train.data.episodes import ArrayImages, Episodes
+
+
+def from_demos(demos, name: str | None = None, device: bool = True) -> Episodes:
+    """An ``Episodes`` store of ``envs.demos.Demos``; frames moved to the default device unless ``device=False``."""
+    put = jax.device_put if device else (lambda x: x)
+    return Episodes(name=name or f"cogvla_{demos.suite}", lengths=demos.lengths, action=demos.action,
+                    state=demos.state, joint_state=demos.joint_state, instruction=list(demos.instruction),
+                    file_path=[demos.file_path(e) for e in range(demos.num_episodes)],
+                    images={"image": ArrayImages(put(np.ascontiguousarray(demos.frames[:, 0]))),
+                            "wrist_image": ArrayImages(put(np.ascontiguousarray(demos.frames[:, 1])))},
+                    where=f"<memory: {demos.suite} expert rollouts>")
+
+
+def from_rollouts(suite: str, episodes_per_task: int, resolution: int = 128, tasks=None, seed: int = 0,
+                  physics: str = "auto", batch_size: int | None = None, name: str | None = None) -> Episodes:
+    """Roll the experts out on ``episodes_per_task`` initial states of each task and keep the result."""
+    from envs.demos import collect_demos, init_ids_for
+    from envs.env import make_env
+
+    env = make_env(suite, physics=physics, resolution=resolution)
+    task_list = list(range(len(env.tasks))) if tasks is None else list(tasks)
+    iids = init_ids_for(episodes_per_task, seed)
+    tid = np.repeat(np.asarray(task_list, np.int32), len(iids))
+    iid = np.tile(iids, len(task_list))
+    return from_demos(collect_demos(env, tid, iid, batch_size=batch_size), name=name)
+
+
+def from_arrays(name: str, lengths, action, state, joint_state, instruction, file_path, image, wrist_image) -> Episodes:
+    """An ``Episodes`` store from numpy (or jax) arrays: flat (N, ...) steps split by ``lengths``."""
+    return Episodes(name=name, lengths=lengths, action=np.asarray(action, np.float32),
+                    state=np.asarray(state, np.float32), joint_state=np.asarray(joint_state, np.float32),
+                    instruction=list(instruction), file_path=list(file_path),
+                    images={"image": ArrayImages(image), "wrist_image": ArrayImages(wrist_image)})
