@@ -125,6 +125,7 @@ class Env:
         self._step = jax.jit(self._step_impl)
         self._expert = jax.jit(self._expert_impl)
         self._success = jax.jit(self._success_impl)
+        self._goal_status = jax.jit(self._goal_status_impl)
         self._renderers: dict[int, object] = {}
 
     # ----- initial states -----
@@ -269,11 +270,17 @@ class Env:
         ok = self._success_impl(state)
         return state.replace(solved=state.solved | (ok & ~diverged))
 
-    def _success_impl(self, state: State):
+    def goal_status(self, state: State) -> jax.Array:
+        """(B, G) bool: each goal of each episode's task, at this step (padding goals read True)."""
+        return self._goal_status(state)
+
+    def _goal_status_impl(self, state: State):
         d = state.data
-        st = jax.vmap(functools.partial(predicates.goal_status, self.goals))(
+        return jax.vmap(functools.partial(predicates.goal_status, self.goals))(
             state.task_id, d.xpos, d.xmat, d.qpos, d.sensordata)
-        return st.all(-1) & ~state.diverged
+
+    def _success_impl(self, state: State):
+        return self._goal_status_impl(state).all(-1) & ~state.diverged
 
     def _expert_impl(self, state: State):
         d, sc = state.data, self.scene

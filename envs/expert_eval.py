@@ -24,6 +24,7 @@ def expert_success(suite: str, episodes_per_task: int = tasks_lib.NUM_INIT_STATE
     bs = n if batch_size is None else batch_size
     solved, diverged, steps = np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, np.int32)
     where = np.zeros((n, 2), np.int32)   # the expert's (primitive, phase) when the episode ended
+    goals = np.zeros((n, 0), bool)       # each goal at the last step
     t0 = time.perf_counter()
     for lo in range(0, n, bs):
         sl = slice(lo, min(lo + bs, n))
@@ -37,6 +38,9 @@ def expert_success(suite: str, episodes_per_task: int = tasks_lib.NUM_INIT_STATE
         diverged[sl] = np.asarray(st.diverged)[:k]
         steps[sl] = np.asarray(st.t)[:k]
         where[sl] = np.stack([np.asarray(st.expert.prim), np.asarray(st.expert.phase)], -1)[:k]
+        g = np.asarray(env.goal_status(st))[:k]
+        goals = np.zeros((n, g.shape[1]), bool) if goals.shape[1] != g.shape[1] else goals
+        goals[sl] = g
     wall = time.perf_counter() - t0
     rows = []
     for t in task_list:
@@ -45,8 +49,9 @@ def expert_success(suite: str, episodes_per_task: int = tasks_lib.NUM_INIT_STATE
                      "episodes": int(m.sum()), "success": float(solved[m].mean()),
                      "diverged": int(diverged[m].sum()),
                      # for diagnosis: which initial states failed, and where the expert stood then
-                     "failed": [{"init": int(i), "prim": int(p), "phase": int(f)}
-                                for i, (p, f) in zip(iid[m & ~solved], where[m & ~solved])]})
+                     "failed": [{"init": int(i), "prim": int(p), "phase": int(f),
+                                 "goals_at_end": [bool(x) for x in gl[:len(env.tasks[t].goals)]]}
+                                for i, (p, f), gl in zip(iid[m & ~solved], where[m & ~solved], goals[m & ~solved])]})
     return {"suite": suite, "physics": env.physics, "device": str(jax.devices()[0].device_kind),
             "episodes_per_task": episodes_per_task, "max_steps": env.max_steps, "wall_s": round(wall, 2),
             "success": float(solved.mean()), "diverged": int(diverged.sum()), "tasks": rows}

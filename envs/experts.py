@@ -179,6 +179,10 @@ def _phases(k, p, view):
     fr = p["front"]
     top = xpos[p["obj"]][2] + p["height"]
     pre = jnp.concatenate([g[:2], jnp.maximum(g[2] + 0.10, top + 0.06)[None]])
+    # after another primitive (a drawer just opened, an object just placed) the hand starts low
+    # beside fixtures: cross at the height it starts from, then descend, never on the diagonal
+    far = jnp.linalg.norm(tcp[:2] - pre[:2]) > 0.04
+    pre = pre.at[2].set(jnp.where((view["prim"] > 0) & far, jnp.maximum(pre[2], view["anchor"][2]), pre[2]))
     pp_t = jnp.stack([
         pre, g, g,
         jnp.concatenate([g[:2], carry_z[None]]),
@@ -208,7 +212,12 @@ def _phases(k, p, view):
     # door: push the outside face (door frame -x) at the free edge
     door_R = view["site_xmat"][p["site"]]
     n = -door_R[:, 0]
-    door_t = jnp.stack([h + 0.05 * n + 0.16 * up, h + 0.03 * n, h - 0.04 * n, lift] + [lift] * 6)
+    door_pre = h + 0.05 * n + 0.16 * up
+    # the hand leaves the microwave low, inside the open door's swing: rise above the door first, then
+    # cross to its outside face (a diagonal sweeps the door open to its limit, out of reach)
+    low = (tcp[2] < door_pre[2] - 0.03) & (jnp.linalg.norm(tcp[:2] - door_pre[:2]) > 0.04)
+    door_pre = jnp.where(low, jnp.concatenate([tcp[:2], door_pre[2:]]), door_pre)
+    door_t = jnp.stack([door_pre, h + 0.03 * n, h - 0.04 * n, lift] + [lift] * 6)
     door_yaw = jnp.arctan2(n[1], n[0]) + jnp.pi / 2
     # push: behind the object along the line to the target
     po = xpos[p["obj"]]
@@ -257,7 +266,7 @@ def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anc
                    "fix", "qadr")}
     n_prims = jnp.asarray(prog.n_prims)[task_id]
     active = es_prim < n_prims
-    view = dict(view, phase=es_phase, anchor=es_anchor)
+    view = dict(view, phase=es_phase, anchor=es_anchor, prim=es_prim)
     (targets, grips, speeds, tols, waits, ends, yaw), n_ph = _phases(P["kind"], P, view)
     ph = jnp.clip(es_phase, 0, NUM_PHASES - 1)
     tgt, grip, speed, tol = targets[ph], grips[ph], speeds[ph], tols[ph]
