@@ -212,12 +212,13 @@ def _phases(k, p, view):
     # door: push the outside face (door frame -x) at the free edge
     door_R = view["site_xmat"][p["site"]]
     n = -door_R[:, 0]
-    door_pre = h + 0.05 * n + 0.16 * up
+    door_pre = h + 0.05 * n + 0.22 * up       # 0.08 above the door top
     # the hand leaves the microwave low, inside the open door's swing: rise above the door first, then
     # cross to its outside face (a diagonal sweeps the door open to its limit, out of reach)
     low = (tcp[2] < door_pre[2] - 0.03) & (jnp.linalg.norm(tcp[:2] - door_pre[:2]) > 0.04)
     door_pre = jnp.where(low, jnp.concatenate([tcp[:2], door_pre[2:]]), door_pre)
-    door_t = jnp.stack([door_pre, h + 0.03 * n, h - 0.04 * n, lift] + [lift] * 6)
+    # descend beside the outside face: the hand is 0.06 thick along n, so 0.05 clears the door by 0.02
+    door_t = jnp.stack([door_pre, h + 0.05 * n, h - 0.04 * n, lift] + [lift] * 6)
     door_yaw = jnp.arctan2(n[1], n[0]) + jnp.pi / 2
     # push: behind the object along the line to the target
     po = xpos[p["obj"]]
