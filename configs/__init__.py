@@ -54,7 +54,7 @@ def tiny() -> CogVLAConfig:
         name="tiny",
         dino=_dino(48, 3, 3, 96),
         siglip=_siglip(64, 3, 4, 128),
-        llm=LLMConfig(width=64, depth=4, num_heads=2, mlp_dim=128, vocab_size=ByteTokenizer.vocab_size, max_prompt_tokens=128),
+        llm=LLMConfig(width=64, depth=4, num_heads=2, mlp_dim=128, vocab_size=ByteTokenizer.vocab_size, max_prompt_tokens=160),
         efa=EFAConfig(num_agg_tokens=4, gate_hidden=32),
         lfp=LFPConfig(eta=0.5, film_hidden=32),
         action=ActionConfig(chunk=8, dim=7, proprio_dim=8),

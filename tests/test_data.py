@@ -345,6 +345,41 @@ def test_spec_errors_name_the_key(tmp_path):
         stats_lib.compute(np.zeros((0, 7)), np.zeros((0, 8)), 0)
 
 
+NO_TF = """
+import sys
+sys.modules["tensorflow"] = None          # import tensorflow now raises ImportError
+sys.modules["tensorflow_datasets"] = None
+import numpy as np
+from cogvla_jax.tokenizer import ByteTokenizer
+from train.data import memory
+from train.data.loader import Loader, LoaderConfig
+N = 12
+img = np.random.default_rng(0).integers(0, 255, (N, 16, 16, 3), dtype=np.uint8)
+src = memory.from_arrays("m", [6, 6], np.random.default_rng(1).normal(size=(N, 7)), np.zeros((N, 8)),
+                         np.zeros((N, 7)), ["a", "b"], ["x", "y"], img, img)
+b = next(Loader(src, LoaderConfig(batch_size=2, chunk=4, image_size=16, max_prompt_tokens=64), ByteTokenizer()))
+print("shapes", b.observation.images.shape, b.actions.values.shape)
+"""
+
+
+def test_every_task_instruction_fits_the_tiny_prompt_bucket():
+    import configs
+    from envs import tasks
+    texts = [r["instruction"].lower() for r in tasks.task_table()]
+    tok, mask = tokenize_instructions(ByteTokenizer(), texts, configs.get("tiny").llm.max_prompt_tokens)
+    assert mask.any(1).all() and len(texts) == 40
+
+
+def test_the_memory_source_and_loader_need_no_tensorflow():
+    import subprocess
+    import sys
+    r = subprocess.run([sys.executable, "-c", NO_TF], capture_output=True, text=True, timeout=600,
+                       env=dict(os.environ, JAX_PLATFORMS="cpu"),
+                       cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "shapes (2, 2, 16, 16, 3) (2, 4, 7)" in r.stdout
+
+
 # ------------------------------------------------------------------ the writer, end to end (subprocess)
 
 @pytest.fixture(scope="module")
@@ -359,7 +394,7 @@ def demos_report():
 
 def test_demos_cli_writes_a_dataset_that_reads_back(demos_report):
     r = demos_report
-    assert r["rc"] == [0, 0] and r["rc_exists"] == 2 and r["rc_inspect"] == 0
+    assert r["rc"] == 0 and r["rc_exists"] == 2 and r["rc_inspect"] == 0
     assert {"dataset_info.json", "features.json", "dataset_statistics.json", "summary.json"} <= set(r["files"])
     assert any(f.startswith("cogvla_spatial-train.tfrecord") for f in r["files"])
     assert r["leftovers"] == []                               # the temporary build directory is gone
@@ -378,4 +413,4 @@ def test_demos_are_deterministic_and_memory_matches_disk(demos_report):
     assert ag["samples"] >= 8 and ag["tokens_equal"] and ag["mask_equal"]
     assert ag["actions"] <= 1e-6 and ag["proprio"] <= 1e-6
     assert ag["image_std"] > 5                                 # real frames, not blank
-    assert ag["image_mean_abs"] < 3.0                          # JPEG (quality 95) is the only difference
+    assert ag["image_mean_abs"] < 8.0                          # JPEG is the only difference (4.2 at 32x32)

@@ -102,7 +102,7 @@ def test_bad_inputs_raise_before_jit(tiny):
         (_bad(obs, images=obs.images[0]), r"'images'.*5-D"),
         (_bad(obs, proprio=np.zeros((2, 7), np.float32)), r"'proprio'.*\(B=2, 8\)"),
         (_bad(obs, prompt_mask=np.zeros_like(obs.prompt_mask)), r"'prompt_mask'.*empty"),
-        (_bad(obs, prompt_tokens=obs.prompt_tokens[:, :10]), r"'prompt_tokens'.*T=128"),
+        (_bad(obs, prompt_tokens=obs.prompt_tokens[:, :10]), r"'prompt_tokens'.*T=160"),
         (_bad(obs, prompt_mask=obs.prompt_mask[:, ::-1].copy()), r"right-aligned"),
     ]
     for bad, pattern in cases:

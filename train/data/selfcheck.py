@@ -2,9 +2,10 @@
 
     python -m train.data.selfcheck --out result.json [--suite spatial --task 0 --episodes 2 --resolution 32]
 
-It runs ``cogvla demos`` twice with the same seed (the two datasets must be identical), reads the
-dataset back, runs ``cogvla data inspect`` on it, and builds batches of the same (episode, step)
-samples from the disk dataset and from the in-memory source made of the same rollouts. The test
+It writes the same demonstrations twice, once through ``envs.demos`` + ``rlds.write_demos`` and once
+through ``cogvla demos`` (the two datasets must be identical), reads them back, runs ``cogvla data
+inspect``, and builds batches of the same (episode, step) samples from the disk dataset and from
+the in-memory source made of the same rollouts. The test
 suite runs it in a subprocess with XLA's default optimisation (MJX steps ~60x slower at the level
 the model tests use) and checks the JSON (tests/test_data.py).
 """
@@ -33,20 +34,26 @@ def run(workdir: str, suite: str = "spatial", task: int = 0, episodes: int = 2, 
 
     out: dict = {"suite": suite, "task": task, "episodes": episodes, "resolution": resolution}
     t0 = time.perf_counter()
+    d1, d2 = os.path.join(workdir, "run1"), os.path.join(workdir, "run2")
+    # run 1 through the library (its Demos also feed the in-memory source), run 2 through the CLI;
+    # both compile the same rollout once (same env, same batch)
+    env = make_env(suite, physics="jax", resolution=resolution)
+    iids = init_ids_for(episodes, 0)
+    demos = collect_demos(env, np.full(len(iids), task, np.int32), iids, progress=False)
+    rlds.write_demos(demos, d1)
     base = ["demos", "--suite", suite, "--tasks", str(task), "--episodes-per-task", str(episodes),
             "--resolution", str(resolution), "--physics", "jax", "--quiet"]
-    d1, d2 = os.path.join(workdir, "run1"), os.path.join(workdir, "run2")
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
-        out["rc"] = [cli.main(base + ["--out", d1]), cli.main(base + ["--out", d2])]
+        out["rc"] = cli.main(base + ["--out", d2])
         out["rc_exists"] = cli.main(base + ["--out", d1])           # refuses to overwrite
-        out["rc_inspect"] = cli.main(["data", "inspect", d1])
+        out["rc_inspect"] = cli.main(["data", "inspect", d2])
     out["stdout"] = buf.getvalue()
     out["wall_demos_s"] = round(time.perf_counter() - t0, 1)
     e1, e2 = rlds.open_dataset(d1), rlds.open_dataset(d2)
-    out["files"] = sorted(os.listdir(os.path.join(d1, "1.0.0")))
+    out["files"] = sorted(os.listdir(os.path.join(d2, "1.0.0")))
     out["leftovers"] = sorted(n for n in os.listdir(workdir) if n.startswith("."))
-    with open(os.path.join(d1, "1.0.0", "summary.json")) as f:
+    with open(os.path.join(d2, "1.0.0", "summary.json")) as f:
         out["summary"] = json.load(f)
     same = e1.file_path == e2.file_path and (e1.lengths == e2.lengths).all()
     for k in ("action", "state", "joint_state"):
@@ -56,15 +63,10 @@ def run(workdir: str, suite: str = "spatial", task: int = 0, episodes: int = 2, 
     out["deterministic"] = bool(same)
     out["disk"] = {"name": e1.name, "lengths": e1.lengths.tolist(), "file_path": e1.file_path,
                    "instruction": e1.instruction}
-
-    # the same rollouts, in memory (the compiled rollout is reused: same env, same batch)
-    env = make_env(suite, physics="jax", resolution=resolution)
-    iids = init_ids_for(episodes, 0)
-    demos = collect_demos(env, np.full(len(iids), task, np.int32), iids, progress=False)
     mem = memory.from_demos(demos, name=e1.name)
     out["memory"] = {"lengths": mem.lengths.tolist(), "file_path": mem.file_path}
     cfg = LoaderConfig(batch_size=8, chunk=8, image_size=resolution, augment=False, shuffle=False,
-                       max_prompt_tokens=96)
+                       max_prompt_tokens=160)
     tok = ByteTokenizer()
     ld, lm = Loader(e1, cfg, tok), Loader(mem, cfg, tok, statistics={e1.name: e1.statistics})
     # the same (episode, step) samples from both: every 3rd chunk start of every episode
