@@ -13,7 +13,7 @@ uses. Needs tensorflow and tensorflow-datasets (the ``data`` extra).
 
 from __future__ import annotations
 
-import json
+import hashlib
 import os
 import re
 import shutil
@@ -285,8 +285,8 @@ def cached_statistics(ep: Episodes, vdir: str) -> dict:
     """The dataset's statistics entry: read from ``dataset_statistics.json`` beside the data when it
     matches, else computed and cached there (or under ~/.cache/cogvla when the data is read-only)."""
     fp = os.path.join(vdir, stats_lib.FILENAME)
-    cache = os.path.join(os.path.expanduser("~/.cache/cogvla/stats"),
-                         f"{ep.name}-{abs(hash((vdir, ep.num_steps, ep.num_episodes))) % 10**12}.json")
+    key = hashlib.sha1(repr((vdir, ep.num_steps, ep.num_episodes)).encode()).hexdigest()[:12]
+    cache = os.path.join(os.path.expanduser("~/.cache/cogvla/stats"), f"{ep.name}-{key}.json")
     for f in (fp, cache):
         if os.path.isfile(f):
             obj = stats_lib.load(f)
