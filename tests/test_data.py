@@ -166,6 +166,14 @@ def test_normalized_actions_and_proprio_match_a_numpy_reference(openvla_dir):
     assert np.abs(got_a).max() <= 1 and np.abs(got_p).max() <= 1
 
 
+def test_gripper_round_trip_to_the_environment_command():
+    from train.data.transforms import gripper_to_env
+    raw = np.array([-1.0, 1.0, -1.0, 1.0], np.float32)                  # env: -1 open, +1 close
+    std, _ = standardize(np.pad(raw[:, None], ((0, 0), (6, 0))), np.zeros((4, 8), np.float32))
+    np.testing.assert_array_equal(std[:, 6], [1, 0, 1, 0])              # 1 open, 0 closed
+    np.testing.assert_array_equal(gripper_to_env(np.array([1.0, 0.0, 0.7, 0.2])), [-1, 1, -1, 1])
+
+
 def test_chunks_stay_inside_their_trajectory():
     lengths = np.array([12, 9, 5, 8])
     st = chunk_starts(lengths, 8)

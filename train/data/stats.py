@@ -17,7 +17,6 @@ Both take ``xp`` (numpy or jax.numpy), so the host reference and the jitted pipe
 from __future__ import annotations
 
 import json
-import math
 import os
 import tempfile
 from typing import Mapping
@@ -138,7 +137,3 @@ def check_matches(entry: dict, name: str, num_transitions: int, num_trajectories
     if got != (num_transitions, num_trajectories):
         raise DataError(f"statistics file {path}, dataset {name!r}: counts {got} (transitions, trajectories) "
                         f"do not match the data ({num_transitions}, {num_trajectories})")
-
-
-def finite(entry: dict) -> bool:
-    return all(math.isfinite(v) for g in ("action", "proprio") for k in STAT_KEYS for v in entry[g][k])

@@ -18,7 +18,6 @@ import functools
 import numpy as np
 
 from train.data import stats as stats_lib
-from train.data.spec import DataError
 
 
 def split_state(state, xp=np):
@@ -90,8 +89,3 @@ def make_batch_transform(tc: TransformConfig):
         return x.reshape(B, N, *x.shape[1:]), p.astype(jnp.float32), a.astype(jnp.float32)
 
     return jax.jit(fn)
-
-
-def check_image_shape(shape, where: str) -> None:
-    if len(shape) != 3 or shape[-1] != 3:
-        raise DataError(f"{where}: images must be (H, W, 3) RGB; got {tuple(shape)}")
