@@ -20,7 +20,7 @@ from flax import struct
 from envs import controller
 from envs import tasks as tasks_lib
 from envs.objects import get as get_spec
-from envs.predicates import region_ref
+from envs.predicates import THRESHOLDS, region_ref
 from envs.scene import TABLE_Z, Scene, instance_kind
 
 MAX_PRIMS = 3
@@ -31,6 +31,7 @@ NUM_PHASES = 10
 PHASE_TIMEOUT = 40         # steps; a phase that has not reached its target by then moves on
 STROKE_TIMEOUT = 120       # a joint primitive's stroke (phase 2) ends on its condition, or after this
 FAST, SLOW, DOOR_PUSH = 0.025, 0.010, 0.015
+DOOR_CLOSED = THRESHOLDS[("door", "Close")]
 OPEN_G, CLOSE_G = -1.0, 1.0
 HAND_CLEARANCE = 0.028     # TCP to the bottom of the hand's collision box is 0.033 m
 
@@ -291,6 +292,11 @@ def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anc
     phase = jnp.where(lost, 0, jnp.where(advance, ph + 1, ph))
     timer = jnp.where(advance | lost, 0, es_timer + 1)
     next_prim = phase >= n_ph
+    # a door that is still open after the stroke and the lift (the push slipped off, or timed out)
+    # is closed again from the approach, not left open
+    retry = next_prim & (P["kind"] == CLOSE_DOOR) & (view["qpos"][P["qadr"]] < DOOR_CLOSED)
+    next_prim = next_prim & ~retry
+    phase = jnp.where(retry, 0, phase)
     prim = jnp.where(active & next_prim, es_prim + 1, es_prim)
     phase = jnp.where(next_prim, 0, phase)
     # the anchor is the TCP where a phase began; pick_place keeps its lift height through the carry
