@@ -139,6 +139,17 @@ def test_openvla_dataset_loads_by_directory_despite_its_builder_name(openvla_dir
     assert rlds.open_dataset(os.path.join(openvla_dir, "libero_10_no_noops", "1.0.0")).num_steps == sum(LENGTHS)
 
 
+def test_data_inspect_reads_the_openvla_dataset(openvla_dir, capsys):
+    from cogvla_jax import cli
+    assert cli.main(["data", "inspect", "libero_10_no_noops", "--data-dir", openvla_dir, "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert (r["name"], r["builder"], r["episodes"], r["steps"]) == ("libero_10_no_noops", "liber_o10", 3, sum(LENGTHS))
+    assert r["spec"]["steps/observation/image"] == {"shape": [RES, RES, 3], "dtype": "uint8", "feature": "Image"}
+    assert r["statistics"]["libero_10_no_noops"]["num_transitions"] == sum(LENGTHS)
+    assert cli.main(["data", "inspect", "nope", "--data-dir", openvla_dir]) == 2
+    assert "dataset 'nope' not found" in capsys.readouterr().err
+
+
 def _loader(sources, K=8, B=4, **kw):
     cfg = LoaderConfig(batch_size=B, chunk=K, image_size=RES, max_prompt_tokens=128,
                        **{"augment": False, "shuffle": False, **kw})
