@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs import tasks as tasks_lib
-from envs.env import Env
+from envs.env import Env, padded_batches, settle
 
 NOOP_THRESHOLD = 1e-4
 
@@ -70,25 +70,18 @@ def noop_mask(action: np.ndarray) -> np.ndarray:
 @functools.lru_cache(maxsize=None)
 def _record_fn(env: Env, T: int, wait_steps: int):
     """jit: State -> per-step (T, B, ...) arrays of the closed-loop expert, after the wait steps."""
-    wait = jnp.array([0, 0, 0, 0, 0, 0, -1.0], jnp.float32)
     sc = env.scene
-    from envs.env import _proprio
 
     def run(state):
-        def wait_body(s, _):
-            return env._step_impl(s, jnp.broadcast_to(wait, (s.t.shape[0], 7))), None
-
-        state, _ = jax.lax.scan(wait_body, state, None, length=wait_steps)
-        state = state.replace(t=jnp.zeros_like(state.t), solved=jnp.zeros_like(state.solved))
+        state = settle(env, state, wait_steps)
 
         def body(s, _):
             d = s.data
-            obs = dict(qpos=d.qpos, mocap_pos=d.mocap_pos, mocap_quat=d.mocap_quat, state=_proprio(sc, d),
+            obs = dict(qpos=d.qpos, mocap_pos=d.mocap_pos, mocap_quat=d.mocap_quat, state=env.proprio(s),
                        joint_state=d.qpos[:, sc.arm_qpos_adr])
             a, s = env._expert_impl(s)
-            s = env._step_impl(s, a)
-            ok = env._success_impl(s)
-            return s, dict(obs, action=a, success=ok, diverged=s.diverged)
+            s = env._step_impl(s, a)                 # also latches ``solved`` (goals held, not diverged)
+            return s, dict(obs, action=a, solved=s.solved)
 
         return jax.lax.scan(body, state, None, length=T)
 
@@ -133,15 +126,10 @@ def collect_demos(env: Env, task_ids, init_ids, *, batch_size: int | None = None
     attempted = np.bincount(tid, minlength=len(env.tasks))
     succeeded = np.zeros(len(env.tasks), np.int64)
     dropped = np.zeros(len(env.tasks), np.int64)
-    for lo in range(0, n, bs):
-        t_ids, i_ids = tid[lo:lo + bs], iid[lo:lo + bs]
-        k = len(t_ids)
-        if k < bs:  # one compiled batch size: pad with repeats and drop them
-            t_ids = np.concatenate([t_ids, t_ids[:1].repeat(bs - k)])
-            i_ids = np.concatenate([i_ids, i_ids[:1].repeat(bs - k)])
+    for _, k, t_ids, i_ids in padded_batches(tid, iid, bs):
         rec = record_expert(env, t_ids, i_ids)
         for b in range(k):
-            ok = rec["success"][:, b] & ~rec["diverged"][:, b]
+            ok = rec["solved"][:, b]
             if not ok.any():
                 continue
             L = int(np.argmax(ok)) + 1                # through the step whose action reached the goals
@@ -149,8 +137,7 @@ def collect_demos(env: Env, task_ids, init_ids, *, batch_size: int | None = None
             idx = np.flatnonzero(keep)
             succeeded[t_ids[b]] += 1
             dropped[t_ids[b]] += L - len(idx)
-            eps.append((int(t_ids[b]), int(i_ids[b]), {key: v[idx, b] for key, v in rec.items()
-                                                       if key not in ("success", "diverged")}))
+            eps.append((int(t_ids[b]), int(i_ids[b]), {key: v[idx, b] for key, v in rec.items() if key != "solved"}))
         bar.update(k)
     lengths = np.asarray([len(e[2]["action"]) for e in eps], np.int64)
     cat = {key: (np.concatenate([e[2][key] for e in eps]) if eps else None)

@@ -202,11 +202,7 @@ class Env:
 
     def render(self, state: State) -> jax.Array:
         """(B, 2, H, W, 3) uint8 frames from CAMERAS, upright."""
-        from envs import render as render_lib
-        B = int(state.task_id.shape[0])
-        if B not in self._renderers:
-            self._renderers[B] = render_lib.make_renderer(self, B)
-        return self._renderers[B](state.data)
+        return self._renderer(int(state.task_id.shape[0]))(state.data)
 
     def render_poses(self, qpos, mocap_pos, mocap_quat) -> jax.Array:
         """(B, 2, H, W, 3) uint8 frames of recorded poses: (B, nq) qpos and (B, nmocap, 3|4) mocap."""
@@ -215,10 +211,14 @@ class Env:
             raise EnvInputError(f"qpos: expected shape (B, {self.model.nq}), got {np.shape(qpos)}")
         d = self._posed(self._blank_data(B), jnp.asarray(qpos, jnp.float32), jnp.asarray(mocap_pos, jnp.float32),
                         jnp.asarray(mocap_quat, jnp.float32))
+        return self._renderer(B)(d)
+
+    def _renderer(self, batch: int):
+        """The renderer for batches of ``batch`` (built once per batch size)."""
         from envs import render as render_lib
-        if B not in self._renderers:
-            self._renderers[B] = render_lib.make_renderer(self, B)
-        return self._renderers[B](d)
+        if batch not in self._renderers:
+            self._renderers[batch] = render_lib.make_renderer(self, batch)
+        return self._renderers[batch]
 
     @functools.partial(jax.jit, static_argnums=0)
     def _posed(self, blank, qpos, mocap_pos, mocap_quat):
@@ -342,16 +342,35 @@ def rollout_expert(env: Env, task_ids, init_ids, num_steps: int | None = None, w
     return _rollout_fn(env, T, wait_steps)(state)
 
 
+def settle(env: Env, state: State, wait_steps: int) -> State:
+    """LIBERO's wait before an episode: ``wait_steps`` still steps with the gripper open, after which
+    the step count and ``solved`` restart (traceable; used inside jitted rollouts)."""
+    wait = jnp.broadcast_to(jnp.array([0, 0, 0, 0, 0, 0, -1.0], jnp.float32), (state.t.shape[0], 7))
+    state, _ = jax.lax.scan(lambda s, _: (env._step_impl(s, wait), None), state, None, length=wait_steps)
+    return state.replace(t=jnp.zeros_like(state.t), solved=jnp.zeros_like(state.solved))
+
+
+def episode_grid(task_list, init_ids) -> tuple[np.ndarray, np.ndarray]:
+    """Every task with every initial state: (task ids, init ids), task-major, int32."""
+    init_ids = np.asarray(init_ids, np.int32)
+    return np.repeat(np.asarray(task_list, np.int32), len(init_ids)), np.tile(init_ids, len(task_list))
+
+
+def padded_batches(task_ids, init_ids, batch_size: int):
+    """Yield (start, k real episodes, task ids, init ids) per batch of ``batch_size``. A short last
+    batch is padded with repeats of its first episode, so one compiled batch size serves them all."""
+    for lo in range(0, len(task_ids), batch_size):
+        t, i = task_ids[lo:lo + batch_size], init_ids[lo:lo + batch_size]
+        k = len(t)
+        if k < batch_size:
+            t, i = np.concatenate([t, t[:1].repeat(batch_size - k)]), np.concatenate([i, i[:1].repeat(batch_size - k)])
+        yield lo, k, t, i
+
+
 @functools.lru_cache(maxsize=None)
 def _rollout_fn(env: Env, T: int, wait_steps: int):
-    wait = jnp.array([0, 0, 0, 0, 0, 0, -1.0], jnp.float32)
-
     def run(state):
-        def wait_body(s, _):
-            return env._step_impl(s, jnp.broadcast_to(wait, (s.t.shape[0], 7))), None
-
-        state, _ = jax.lax.scan(wait_body, state, None, length=wait_steps)
-        state = state.replace(t=jnp.zeros_like(state.t), solved=jnp.zeros_like(state.solved))
+        state = settle(env, state, wait_steps)
 
         def body(s, _):
             a, s = env._expert_impl(s)

@@ -8,7 +8,7 @@ import jax
 import numpy as np
 
 from envs import tasks as tasks_lib
-from envs.env import make_env, rollout_expert
+from envs.env import episode_grid, make_env, padded_batches, rollout_expert
 
 
 def expert_success(suite: str, episodes_per_task: int = tasks_lib.NUM_INIT_STATES, *, physics: str = "auto",
@@ -18,29 +18,21 @@ def expert_success(suite: str, episodes_per_task: int = tasks_lib.NUM_INIT_STATE
         raise ValueError(f"episodes_per_task: expected 1..{tasks_lib.NUM_INIT_STATES}, got {episodes_per_task}")
     env = make_env(suite, physics=physics)
     task_list = list(range(len(env.tasks))) if tasks is None else tasks
-    tid = np.repeat(np.asarray(task_list, np.int32), episodes_per_task)
-    iid = np.tile(np.arange(episodes_per_task, dtype=np.int32), len(task_list))
+    tid, iid = episode_grid(task_list, np.arange(episodes_per_task))
     n = len(tid)
     bs = n if batch_size is None else batch_size
     solved, diverged, steps = np.zeros(n, bool), np.zeros(n, bool), np.zeros(n, np.int32)
     where = np.zeros((n, 2), np.int32)   # the expert's (primitive, phase) when the episode ended
-    goals = np.zeros((n, 0), bool)       # each goal at the last step
+    goals = np.zeros((n, env.goals.kind.shape[1]), bool)   # each goal slot at the last step
     t0 = time.perf_counter()
-    for lo in range(0, n, bs):
-        sl = slice(lo, min(lo + bs, n))
-        t_ids, i_ids = tid[sl], iid[sl]
-        if len(t_ids) < bs:  # keep one compiled batch size: pad with repeats, drop them after
-            pad = bs - len(t_ids)
-            t_ids, i_ids = np.concatenate([t_ids, t_ids[:1].repeat(pad)]), np.concatenate([i_ids, i_ids[:1].repeat(pad)])
+    for lo, k, t_ids, i_ids in padded_batches(tid, iid, bs):
+        sl = slice(lo, lo + k)
         st = rollout_expert(env, t_ids, i_ids)
-        k = sl.stop - sl.start
         solved[sl] = np.asarray(st.solved)[:k]
         diverged[sl] = np.asarray(st.diverged)[:k]
         steps[sl] = np.asarray(st.t)[:k]
         where[sl] = np.stack([np.asarray(st.expert.prim), np.asarray(st.expert.phase)], -1)[:k]
-        g = np.asarray(env.goal_status(st))[:k]
-        goals = np.zeros((n, g.shape[1]), bool) if goals.shape[1] != g.shape[1] else goals
-        goals[sl] = g
+        goals[sl] = np.asarray(env.goal_status(st))[:k]
     wall = time.perf_counter() - t0
     rows = []
     for t in task_list:
