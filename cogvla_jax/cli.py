@@ -113,17 +113,14 @@ def cmd_experts(args) -> int:
     if any(s not in SUITES for s in suites):
         print(f"cogvla experts: --suite expects one of {list(SUITES)} or 'all'; got {args.suite!r}", file=sys.stderr)
         return 2
-    tasks = None
-    if args.tasks is not None:
-        try:
-            tasks = sorted({int(t) for t in args.tasks.split(",")})
-        except ValueError:
-            print(f"cogvla experts: --tasks expects comma-separated task indices like 0,4,9; got {args.tasks!r}",
-                  file=sys.stderr)
-            return 2
-        if len(suites) != 1 or not all(0 <= t < 10 for t in tasks):
-            print("cogvla experts: --tasks needs one --suite and indices in 0..9", file=sys.stderr)
-            return 2
+    try:
+        tasks = _parse_tasks(args.tasks)
+    except ValueError as e:
+        print(f"cogvla experts: {e}", file=sys.stderr)
+        return 2
+    if tasks is not None and len(suites) != 1:
+        print("cogvla experts: --tasks needs one --suite, not 'all'", file=sys.stderr)
+        return 2
     results = []
     for s in suites:
         try:
@@ -146,23 +143,22 @@ def cmd_experts(args) -> int:
     return 0
 
 
-def _parse_tasks(text, prog: str):
+def _parse_tasks(text):
+    """'0,4,9' -> [0, 4, 9] (None for None); ValueError with the form expected otherwise."""
     if text is None:
         return None
     try:
         tasks = sorted({int(t) for t in text.split(",")})
     except ValueError:
-        raise SystemExit(f"{prog}: --tasks expects comma-separated task indices like 0,4,9; got {text!r}") from None
+        raise ValueError(f"--tasks expects comma-separated task indices like 0,4,9; got {text!r}") from None
     if not all(0 <= t < 10 for t in tasks):
-        raise SystemExit(f"{prog}: --tasks expects indices in 0..9; got {text!r}")
+        raise ValueError(f"--tasks expects indices in 0..9; got {text!r}")
     return tasks
 
 
 def cmd_demos(args) -> int:
-    import numpy as np
-
     from envs.demos import collect_demos, init_ids_for
-    from envs.env import EnvInputError, make_env
+    from envs.env import EnvInputError, episode_grid, make_env
     from envs.tasks import SUITES
     from train.data import rlds
     from train.data.spec import DataError
@@ -170,19 +166,17 @@ def cmd_demos(args) -> int:
     if args.suite not in SUITES:
         print(f"cogvla demos: --suite expects one of {list(SUITES)}; got {args.suite!r}", file=sys.stderr)
         return 2
-    tasks = _parse_tasks(args.tasks, "cogvla demos")
     if os.path.exists(args.out) and not args.overwrite:
         print(f"cogvla demos: --out {args.out} exists; pass --overwrite to replace it", file=sys.stderr)
         return 2
     try:
+        tasks = _parse_tasks(args.tasks)
         iids = init_ids_for(args.episodes_per_task, args.seed)
         env = make_env(args.suite, physics=args.physics, resolution=args.resolution)
     except (ValueError, EnvInputError) as e:
         print(f"cogvla demos: {e}", file=sys.stderr)
         return 2
-    task_list = list(range(len(env.tasks))) if tasks is None else tasks
-    tid = np.repeat(np.asarray(task_list, np.int32), len(iids))
-    iid = np.tile(iids, len(task_list))
+    tid, iid = episode_grid(range(len(env.tasks)) if tasks is None else tasks, iids)
     with _stdout_to_stderr():
         demos = collect_demos(env, tid, iid, batch_size=args.batch_size, progress=not args.quiet)
         try:

@@ -32,13 +32,10 @@ def from_rollouts(suite: str, episodes_per_task: int, resolution: int = 128, tas
                   physics: str = "auto", batch_size: int | None = None, name: str | None = None) -> Episodes:
     """Roll the experts out on ``episodes_per_task`` initial states of each task and keep the result."""
     from envs.demos import collect_demos, init_ids_for
-    from envs.env import make_env
+    from envs.env import episode_grid, make_env
 
     env = make_env(suite, physics=physics, resolution=resolution)
-    task_list = list(range(len(env.tasks))) if tasks is None else list(tasks)
-    iids = init_ids_for(episodes_per_task, seed)
-    tid = np.repeat(np.asarray(task_list, np.int32), len(iids))
-    iid = np.tile(iids, len(task_list))
+    tid, iid = episode_grid(range(len(env.tasks)) if tasks is None else list(tasks), init_ids_for(episodes_per_task, seed))
     return from_demos(collect_demos(env, tid, iid, batch_size=batch_size), name=name)
 
 
