@@ -12,7 +12,6 @@ from typing import Protocol
 
 import numpy as np
 
-from train.data import stats as stats_lib
 from train.data.spec import CAMERAS, DataError
 
 
@@ -124,7 +123,6 @@ class Episodes:
     def get_statistics(self) -> dict:
         """This dataset's OpenVLA-layout statistics entry (computed once, then kept)."""
         if self.statistics is None:
-            from train.data.transforms import standardize
-            a, p = standardize(self.action, self.state)
-            self.statistics = stats_lib.compute(a, p, self.num_episodes)
+            from train.data.transforms import statistics
+            self.statistics = statistics(self.action, self.state, self.num_episodes)
         return self.statistics

@@ -24,6 +24,7 @@ import numpy as np
 from train.data import stats as stats_lib
 from train.data.episodes import Episodes, JpegImages
 from train.data.spec import CAMERAS, EPISODE_SPEC, STEP_SPEC, VERSION, DataError, describe, shape_matches
+from train.data.transforms import statistics
 
 NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
 
@@ -127,7 +128,7 @@ def write_demos(demos, out_dir: str, name: str | None = None, overwrite: bool = 
         b.download_and_prepare(download_config=tfds.download.DownloadConfig(try_download_gcs=False))
         built = os.path.join(staging, name)
         vdir = os.path.join(built, VERSION)
-        entry = demos_statistics(demos)
+        entry = statistics(demos.action, demos.state, demos.num_episodes)
         stats_lib.save(os.path.join(vdir, stats_lib.FILENAME), {os.path.basename(out_dir): entry})
         stats_lib.write_json_atomic(os.path.join(vdir, "summary.json"), demos.summary)
         if os.path.exists(out_dir):
@@ -137,12 +138,6 @@ def write_demos(demos, out_dir: str, name: str | None = None, overwrite: bool = 
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return os.path.join(out_dir, VERSION)
-
-
-def demos_statistics(demos) -> dict:
-    from train.data.transforms import standardize
-    a, p = standardize(demos.action, demos.state)
-    return stats_lib.compute(a, p, demos.num_episodes)
 
 
 # ----------------------------------------------------------------------------------- reader

@@ -32,6 +32,12 @@ def standardize(action, state, xp=np):
     return xp.concatenate([action[..., :6], grip], -1), xp.concatenate([eef, gripper], -1)
 
 
+def statistics(action, state, num_trajectories: int) -> dict:
+    """One dataset's OpenVLA-layout statistics entry from its raw (N, 7) actions and (N, 8) states:
+    computed on the standardized values, as OpenVLA does."""
+    return stats_lib.compute(*standardize(action, state), num_trajectories)
+
+
 def gripper_to_env(g, xp=np):
     """A predicted standardized gripper value (1 open, 0 closed) -> the environment's command
     (-1 open, +1 close), binarized as OpenVLA-OFT's LIBERO evaluation does."""
