@@ -43,7 +43,6 @@ BACKGROUND = {
     "data": ("test_data.py", "train.data.selfcheck", []),
 }
 JOBS: dict = {}
-SELFCHECK: dict = {}   # the "sim" job (tests/test_sim_rollouts.py reads it)
 
 
 def pytest_collection_finish(session):
@@ -65,8 +64,6 @@ def pytest_collection_finish(session):
         proc = subprocess.Popen([sys.executable, "-m", module, *args, "--out", out], stdout=subprocess.DEVNULL,
                                 stderr=log, env=env, cwd=root)
         JOBS[name] = {"proc": proc, "out": out}
-    if "sim" in JOBS:
-        SELFCHECK.update(JOBS["sim"])
 
 
 def background_result(name: str, timeout: float = 3600):

@@ -7,26 +7,21 @@ tests wait for its JSON and check it. All 40 tasks x 50 states run on the GPU (R
 
 from __future__ import annotations
 
-import json
 import os
 
 import pytest
 
-from conftest import SELFCHECK
+from conftest import JOBS, background_result
 
 SUITES = ("spatial", "object", "goal", "long")
 
 
 @pytest.fixture(scope="module")
 def report():
-    if "proc" not in SELFCHECK:
+    r = background_result("sim")
+    if r is None:
         pytest.skip("COGVLA_SKIP_SIM_ROLLOUTS is set: the MJX rollout checks were not started")
-    proc = SELFCHECK["proc"]
-    rc = proc.wait(timeout=3600)
-    log = open(SELFCHECK["out"] + ".log").read()[-4000:]
-    assert rc == 0, f"envs.selfcheck failed (rc={rc}); its log ends with:\n{log}"
-    with open(SELFCHECK["out"]) as f:
-        return json.load(f)
+    return r
 
 
 @pytest.mark.parametrize("suite", SUITES)
@@ -56,4 +51,4 @@ def test_render_two_cameras_upright_and_distinct(report):
 
 def test_selfcheck_json_is_complete(report):
     assert set(report["suites"]) == set(SUITES)
-    assert os.path.exists(SELFCHECK["out"])
+    assert os.path.exists(JOBS["sim"]["out"])
