@@ -8,6 +8,10 @@
   cogvla render --suite S --task I [--out PNG] [--resolution R]
   cogvla demos --suite S [--tasks 0,4] --episodes-per-task N --resolution R --out DIR [--seed S] [--name N]
   cogvla data inspect DIR [--json]
+  cogvla train --config NAME [--data DIR[:W],... | --in-memory SUITE] [--steps N] [--batch-size B] [--out DIR]
+               [--resume] [--set key.path=value ...]
+  cogvla export --ckpt DIR [--merge-lora] --out DIR
+  cogvla plot-train RUN_DIR [--out PNG]
 """
 
 from __future__ import annotations
@@ -20,8 +24,6 @@ import sys
 
 # Subcommands the project plans but has not built yet; each exits with a clear message.
 PLANNED = {
-    "train": "training (the training issue)",
-    "export": "exporting merged checkpoints (the training issue)",
     "eval": "batched closed-loop evaluation (the evaluation issue)",
     "grid": "ablation grids (the evaluation issue)",
     "convert": "importing OpenVLA / OFT / CogVLA weights (the weight-import issue)",
@@ -228,6 +230,111 @@ def cmd_data(args) -> int:
     return 0
 
 
+def _enable_compile_cache() -> None:
+    """XLA's persistent compilation cache (a 7B train step compiles for minutes): JAX's own
+    JAX_COMPILATION_CACHE_DIR if set, else ~/.cache/cogvla/xla."""
+    import jax
+
+    if not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        jax.config.update("jax_compilation_cache_dir", os.path.expanduser("~/.cache/cogvla/xla"))
+
+
+class UsageError(ValueError):
+    """A command-line argument of the wrong form; the message names it."""
+
+
+def _train_sources(args, cfg):
+    """-> (sources for the Loader, a description for run.json)."""
+    if bool(args.data) == bool(args.in_memory):
+        raise UsageError("give exactly one of --data DIR[:weight],... (RLDS datasets) and --in-memory SUITE (expert rollouts)")
+    if args.data:
+        from train.data import rlds
+        from train.data.loader import parse_mixture
+
+        mix = [(rlds.open_dataset(path, args.data_dir), w) for path, w in parse_mixture(args.data)]
+        return mix, {"data": [{"path": os.path.abspath(p) if os.path.exists(p) else p, "weight": w, "name": e.name,
+                               "episodes": int(len(e.lengths)), "steps": int(e.num_steps)}
+                              for (p, w), (e, _) in zip(parse_mixture(args.data), mix)]}
+    from envs.tasks import SUITES
+    from train.data import memory
+
+    if args.in_memory not in SUITES:
+        raise UsageError(f"--in-memory expects one of {list(SUITES)}; got {args.in_memory!r}")
+    try:
+        tasks = _parse_tasks(args.tasks)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    res = args.resolution or cfg.image_size
+    print(f"cogvla train: rolling out the {args.in_memory} experts ({args.episodes_per_task} episodes per task, "
+          f"{res}x{res} frames) for the in-memory dataset ...", file=sys.stderr)
+    with _stdout_to_stderr():
+        src = memory.from_rollouts(args.in_memory, args.episodes_per_task, resolution=res, tasks=tasks,
+                                   physics=args.physics)
+    return src, {"in_memory": {"suite": args.in_memory, "episodes_per_task": args.episodes_per_task,
+                               "tasks": tasks, "resolution": res, "episodes": int(len(src.lengths)),
+                               "steps": int(src.num_steps)}}
+
+
+def cmd_train(args) -> int:
+    from cogvla_jax.config import ConfigError
+    from envs.env import EnvInputError
+    from train import config as train_config
+    from train.checkpoint import CheckpointError
+    from train.data.spec import DataError
+    from train.mesh import maybe_initialize_distributed
+    from train.trainer import RunDirError, train
+
+    try:
+        sets = _parse_sets(args.set)
+        if args.steps is not None:
+            sets["train.steps"] = str(args.steps)
+        if args.batch_size is not None:
+            sets["train.batch_size"] = str(args.batch_size)
+        run = train_config.get(args.config, sets)
+    except ConfigError as e:
+        print(f"cogvla train: {e}", file=sys.stderr)
+        return 2
+    out = args.out or os.path.join("runs", args.config)
+    maybe_initialize_distributed()
+    _enable_compile_cache()
+    try:
+        sources, info = _train_sources(args, run.model)
+        summary = train(run, sources, out, resume=args.resume, progress=not args.quiet, data_info=info,
+                        log=lambda m: print(m, file=sys.stderr))
+    except (ConfigError, DataError, RunDirError, CheckpointError, EnvInputError, UsageError) as e:
+        print(f"cogvla train: {e}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"checkpoints in {summary['out']}: steps {summary['checkpoints']}; `cogvla plot-train {out}` draws the loss")
+    return 0
+
+
+def cmd_export(args) -> int:
+    from train.checkpoint import CheckpointError, export
+
+    try:
+        path = export(args.ckpt, args.out, merge_lora=args.merge_lora, step=args.step, overwrite=args.overwrite)
+    except CheckpointError as e:
+        print(f"cogvla export: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {path} ({'LoRA merged' if args.merge_lora else 'LoRA factors kept, if any'})")
+    return 0
+
+
+def cmd_plot_train(args) -> int:
+    from train.plot import PlotError, plot_run
+
+    try:
+        path = plot_run(args.run_dir, args.out)
+    except PlotError as e:
+        print(f"cogvla plot-train: {e}", file=sys.stderr)
+        return 2
+    print(f"wrote {path}")
+    return 0
+
+
 def cmd_bench(args) -> int:
     if args.what != "sim":
         print(f"cogvla bench: only 'sim' exists so far (model benchmarks arrive with the performance issue); "
@@ -315,6 +422,39 @@ def main(argv=None) -> int:
     pdd.add_argument("--data-dir", default=None)
     pdd.add_argument("--json", action="store_true")
     pdd.set_defaults(fn=cmd_data)
+
+    ptr = sub.add_parser("train", help="train a named config (LoRA or full) on RLDS data or in-memory expert rollouts")
+    ptr.add_argument("--config", required=True, help="a named config (see `cogvla configs`)")
+    ptr.add_argument("--data", default=None, help="RLDS dataset directories (or names with --data-dir), "
+                     "comma-separated, each with an optional :weight")
+    ptr.add_argument("--data-dir", default=None)
+    ptr.add_argument("--in-memory", default=None, metavar="SUITE", help="train on expert rollouts of this suite, kept in memory")
+    ptr.add_argument("--episodes-per-task", type=int, default=2, help="with --in-memory")
+    ptr.add_argument("--tasks", default=None, help="with --in-memory: comma-separated task indices (default: all 10)")
+    ptr.add_argument("--resolution", type=int, default=None, help="with --in-memory: frame size (default: the model's)")
+    ptr.add_argument("--physics", default="auto", choices=["auto", "jax", "warp"], help="with --in-memory")
+    ptr.add_argument("--steps", type=int, default=None)
+    ptr.add_argument("--batch-size", type=int, default=None)
+    ptr.add_argument("--out", default=None, help="run directory (default runs/<config>)")
+    ptr.add_argument("--resume", action="store_true", help="continue the run in --out from its newest checkpoint")
+    ptr.add_argument("--set", action="append", metavar="KEY=VALUE",
+                     help="override a field: train.optim.lr=1e-4, train.mode=full, lfp.eta=0.3, remat=true ...")
+    ptr.add_argument("--quiet", action="store_true", help="no progress bar")
+    ptr.add_argument("--json", action="store_true", help="print a JSON summary at the end")
+    ptr.set_defaults(fn=cmd_train)
+
+    pex = sub.add_parser("export", help="write a training run's checkpoint as a plain parameter checkpoint")
+    pex.add_argument("--ckpt", required=True, help="a training run directory (or a parameter checkpoint)")
+    pex.add_argument("--out", required=True)
+    pex.add_argument("--merge-lora", action="store_true", help="fold the LoRA factors into the kernels")
+    pex.add_argument("--step", type=int, default=None, help="which checkpoint (default: the newest)")
+    pex.add_argument("--overwrite", action="store_true")
+    pex.set_defaults(fn=cmd_export)
+
+    ppl = sub.add_parser("plot-train", help="PNG of a training run's loss curves")
+    ppl.add_argument("run_dir")
+    ppl.add_argument("--out", default=None, help="PNG path (default RUN_DIR/loss.png)")
+    ppl.set_defaults(fn=cmd_plot_train)
 
     for name, what in PLANNED.items():
         sp = sub.add_parser(name, help=f"not implemented yet: {what}", add_help=False)

@@ -15,9 +15,34 @@ def dtype_of(name: str):
     return jnp.dtype(name)
 
 
-def dense(features: int, name: str, dtype, param_dtype, use_bias: bool = True) -> nn.Dense:
-    return nn.Dense(features, use_bias=use_bias, dtype=dtype, param_dtype=param_dtype,
-                    kernel_init=nn.initializers.normal(INIT_STD), name=name)
+class Dense(nn.Module):
+    """``nn.Dense`` with the same parameters (``kernel`` (in, out), ``bias``) and numerics, plus
+    LoRA: when the variables passed to ``apply`` hold a ``lora`` collection with ``a`` (in, r) and
+    ``b`` (r, out) at this module's path, the output gains ``(x @ a) @ b``. The trainer passes ``b``
+    already multiplied by alpha / r (``train/lora.py``), so the frozen ``kernel`` never needs a
+    weight gradient and the merged kernel is ``kernel + a @ b``."""
+
+    features: int
+    use_bias: bool
+    dtype: object
+    param_dtype: object
+
+    @nn.compact
+    def __call__(self, x):
+        kernel = self.param("kernel", nn.initializers.normal(INIT_STD), (x.shape[-1], self.features), self.param_dtype)
+        bias = self.param("bias", nn.initializers.zeros, (self.features,), self.param_dtype) if self.use_bias else None
+        x, kernel, bias = nn.dtypes.promote_dtype(x, kernel, bias, dtype=self.dtype)
+        contract = (((x.ndim - 1,), (0,)), ((), ()))
+        y = jax.lax.dot_general(x, kernel, contract)
+        if self.has_variable("lora", "a"):
+            a = self.get_variable("lora", "a").astype(x.dtype)
+            b = self.get_variable("lora", "b").astype(x.dtype)
+            y = y + jax.lax.dot_general(jax.lax.dot_general(x, a, contract), b, contract)
+        return y if bias is None else y + bias
+
+
+def dense(features: int, name: str, dtype, param_dtype, use_bias: bool = True) -> Dense:
+    return Dense(features, use_bias, dtype, param_dtype, name=name)
 
 
 # Exact (erf) GELU, as timm, OpenVLA's projectors and the FiLM MLPs use; not the tanh approximation.

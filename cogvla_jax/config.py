@@ -280,3 +280,29 @@ def _override_one(obj: Any, parts: list[str], value: Any, path: str) -> Any:
 
 def to_dict(cfg: Any) -> dict:
     return dataclasses.asdict(cfg)
+
+
+def from_dict(cls: type, d: Any, where: str = "config") -> Any:
+    """The inverse of ``to_dict`` (e.g. a config read back from a checkpoint's JSON): nested
+    sections become their dataclasses, lists become tuples, and the dataclasses validate as usual.
+    An unknown or missing field raises ConfigError naming it."""
+    import typing
+
+    if not isinstance(d, Mapping):
+        raise ConfigError(f"{where}: expected a mapping of fields; got {type(d).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(d) - set(fields))
+    if unknown:
+        raise ConfigError(f"{where}: unknown field(s) {unknown}; '{cls.__name__}' has {sorted(fields)}")
+    hints = typing.get_type_hints(cls)
+    kw = {}
+    for name, v in d.items():
+        t = hints[name]
+        if dataclasses.is_dataclass(t):
+            kw[name] = from_dict(t, v, f"{where}.{name}")
+        else:
+            kw[name] = tuple(v) if isinstance(v, list) else v
+    try:
+        return cls(**kw)
+    except TypeError as e:
+        raise ConfigError(f"{where}: {e}") from None

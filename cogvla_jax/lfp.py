@@ -139,6 +139,9 @@ def pruned_layer(layer, x, h, key_valid, prompt_mask):
     vs = layout.span("visual")
     hv, s_vis, s_other = layer.route(h, prompt_mask)
     idx = select(s_vis, k)
+    # for the trainer's logs (kept only when "intermediates" is mutable): the router's mean keep
+    # score over all visual tokens and over the k it kept
+    layer.sow("intermediates", "keep_score", jnp.stack([s_vis.mean(), jnp.take_along_axis(s_vis, idx, axis=1).mean()]))
     take = lambda a: jnp.take_along_axis(a, idx[..., None], axis=1)
 
     x_vis = x[:, vs]

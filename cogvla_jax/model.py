@@ -85,6 +85,7 @@ class CogVLA(nn.Module):
             pd, ps = self.projector_dino(dino), self.projector_siglip(siglip)
             if cfg.efa.use_gate:
                 alpha = self.gate(t)
+                self.sow("intermediates", "gate_alpha", alpha.mean(0))  # (siglip, dino), read by the trainer's logs
             else:
                 alpha = jnp.full((b, 2), 0.5, jnp.float32)
             tokens = efa.mix(jnp.repeat(alpha, n, axis=0), ps, pd)

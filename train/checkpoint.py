@@ -1,0 +1,282 @@
+"""Run directories, orbax checkpoints, inference loading and export.
+
+A training run directory::
+
+    run.json                  the resolved RunConfig, the data sources, the LoRA scale
+    dataset_statistics.json   OpenVLA's layout, one entry per dataset (what unnormalizes actions)
+    tokenizer.model           with a SentencePiece tokenizer
+    frozen/                   the frozen parameters, written once at the start (absent when none)
+    checkpoints/<step>/       orbax CheckpointManager (async, keeps N): items
+                                params  trainable parameters and LoRA factors (fp32)
+                                opt     optimizer state, step, rng
+                                loader  the data iterator's state
+                                config  the resolved RunConfig
+    metrics.jsonl, tb/        per-step logs
+
+A parameter checkpoint (``cogvla export``, and what ``cogvla convert`` writes)::
+
+    checkpoint.json           {"format": "cogvla-params", "model": {...}, "lora": null | {rank, alpha}, ...}
+    params/                   every model parameter
+    lora/                     LoRA factors, only when kept unmerged
+    dataset_statistics.json, tokenizer.model
+
+``load(dir)`` takes either and returns what inference needs. Everything is written atomically:
+orbax writes to a temporary directory and renames it; JSON goes through a temporary file; an
+export is built beside its destination and renamed into place.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import tempfile
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import orbax.checkpoint as ocp
+
+from cogvla_jax.config import CogVLAConfig, ConfigError, from_dict, to_dict
+from train import lora as lora_lib
+from train.data import stats as stats_lib
+from train.data.stats import write_json_atomic
+
+RUN_FILE = "run.json"
+PARAMS_FILE = "checkpoint.json"
+PARAMS_FORMAT = "cogvla-params"
+STATS_FILE = "dataset_statistics.json"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint directory is missing, incomplete or of another form; the message says which."""
+
+
+# ----------------------------------------------------------------------------- training runs
+
+def steps_in(run_dir: str) -> list[int]:
+    """Finalized checkpoint steps of a run directory (orbax's temporary directories excluded)."""
+    d = os.path.join(run_dir, "checkpoints")
+    if not os.path.isdir(d):
+        return []
+    return sorted(int(n) for n in os.listdir(d) if n.isdigit() and os.path.isdir(os.path.join(d, n)))
+
+
+def manager(run_dir: str, keep: int, async_save: bool = True) -> ocp.CheckpointManager:
+    opts = ocp.CheckpointManagerOptions(max_to_keep=keep, enable_async_checkpointing=async_save, create=True)
+    return ocp.CheckpointManager(os.path.abspath(os.path.join(run_dir, "checkpoints")), options=opts)
+
+
+def save_step(mngr: ocp.CheckpointManager, step: int, state, loader_state: dict, run_dict: dict) -> None:
+    """Queue the checkpoint of ``step`` (async: returns once the arrays are copied off the device)."""
+    loader_json = {k: np.asarray(v).tolist() for k, v in loader_state.items()}
+    mngr.save(step, args=ocp.args.Composite(
+        params=ocp.args.StandardSave(state.trainable),
+        opt=ocp.args.StandardSave({"opt_state": state.opt_state, "step": state.step, "rng": state.rng}),
+        loader=ocp.args.JsonSave(loader_json),
+        config=ocp.args.JsonSave(run_dict)))
+
+
+def restore_step(mngr: ocp.CheckpointManager, step: int, abstract_state, state_cls):
+    """-> (TrainState with the abstract state's shardings, loader state dict)."""
+    r = mngr.restore(step, args=ocp.args.Composite(
+        params=ocp.args.StandardRestore(abstract_state.trainable),
+        opt=ocp.args.StandardRestore({"opt_state": abstract_state.opt_state, "step": abstract_state.step,
+                                      "rng": abstract_state.rng}),
+        loader=ocp.args.JsonRestore()))
+    o = r["opt"]
+    state = state_cls(step=o["step"], trainable=r["params"], opt_state=o["opt_state"], rng=o["rng"])
+    loader = {k: np.asarray(v, np.int64) for k, v in r["loader"].items()}
+    return state, loader
+
+
+def save_tree(path: str, tree) -> None:
+    """One PyTree as its own orbax checkpoint (temporary directory, then rename), waited for."""
+    ckptr = ocp.StandardCheckpointer()
+    ckptr.save(os.path.abspath(path), tree)
+    ckptr.wait_until_finished()
+
+
+def restore_tree(path: str, abstract=None):
+    ckptr = ocp.StandardCheckpointer()
+    return ckptr.restore(os.path.abspath(path), abstract) if abstract is not None else ckptr.restore(os.path.abspath(path))
+
+
+def read_json(path: str, what: str) -> dict:
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except FileNotFoundError:
+        raise CheckpointError(f"{what}: {path} does not exist") from None
+    except json.JSONDecodeError as e:
+        raise CheckpointError(f"{what}: {path} is not valid JSON ({e})") from None
+
+
+# ----------------------------------------------------------------------------- loading for inference
+
+@dataclasses.dataclass
+class Loaded:
+    """What a policy needs from a checkpoint directory."""
+
+    config: CogVLAConfig
+    params: dict                 # every model parameter (LoRA merged unless merge_lora=False)
+    lora: dict | None            # unmerged LoRA factors (merge_lora=False), else None
+    lora_scale: float | None
+    statistics: dict             # dataset name -> OpenVLA statistics entry
+    tokenizer_path: str | None   # tokenizer.model beside the checkpoint (SentencePiece configs)
+    step: int | None
+    source: str                  # "run" or "params"
+    path: str
+    augment_crop: bool = False   # trained with random-crop augmentation: evaluate with the center crop
+
+    def variables(self) -> dict:
+        v = {"params": self.params}
+        if self.lora is not None:
+            v["lora"] = lora_lib.scaled(self.lora, self.lora_scale)
+        return v
+
+
+def _cast_like(tree, dtype):
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, tree)
+
+
+def load(path: str, step: int | None = None, merge_lora: bool = True) -> Loaded:
+    """Load a training run directory (its newest checkpoint, or ``step``) or a parameter checkpoint."""
+    path = os.path.abspath(path)
+    if not os.path.isdir(path):
+        raise CheckpointError(f"--ckpt {path}: no such directory (expected a training run directory with "
+                              f"{RUN_FILE} or a parameter checkpoint with {PARAMS_FILE})")
+    if os.path.exists(os.path.join(path, RUN_FILE)):
+        return _load_run(path, step, merge_lora)
+    if os.path.exists(os.path.join(path, PARAMS_FILE)):
+        return _load_params(path, merge_lora)
+    raise CheckpointError(f"--ckpt {path}: holds neither {RUN_FILE} (a training run) nor {PARAMS_FILE} "
+                          f"(a parameter checkpoint); found {sorted(os.listdir(path))[:10]}")
+
+
+def _stats(path: str) -> dict:
+    p = os.path.join(path, STATS_FILE)
+    if not os.path.exists(p):
+        raise CheckpointError(f"checkpoint {path}: {STATS_FILE} is missing (actions cannot be unnormalized)")
+    return stats_lib.load(p)
+
+
+def _tokenizer(path: str, cfg: CogVLAConfig) -> str | None:
+    p = os.path.join(path, "tokenizer.model")
+    if cfg.tokenizer == "sentencepiece" and not os.path.exists(p):
+        raise CheckpointError(f"checkpoint {path}: config '{cfg.name}' uses a SentencePiece tokenizer but "
+                              f"tokenizer.model is missing")
+    return p if os.path.exists(p) else None
+
+
+def _load_run(path: str, step: int | None, merge_lora: bool) -> Loaded:
+    from train.config import RunConfig
+
+    meta = read_json(os.path.join(path, RUN_FILE), "training run")
+    try:
+        run = RunConfig.from_dict(meta["config"])
+    except (ConfigError, KeyError) as e:
+        raise CheckpointError(f"training run {path}: {RUN_FILE} holds no valid config ({e})") from None
+    steps = steps_in(path)
+    if not steps:
+        raise CheckpointError(f"training run {path}: no finished checkpoint under checkpoints/ yet")
+    if step is None:
+        step = steps[-1]
+    elif step not in steps:
+        raise CheckpointError(f"training run {path}: no checkpoint at step {step}; it has {steps}")
+    cfg = run.model
+    trainable = restore_tree(os.path.join(path, "checkpoints", str(step), "params"))
+    frozen_dir = os.path.join(path, "frozen")
+    frozen = restore_tree(frozen_dir) if os.path.isdir(frozen_dir) else {}
+    params = lora_lib.combine(frozen, trainable["params"])
+    lora = trainable.get("lora")
+    scale = run.train.lora.scale if lora is not None else None
+    if lora is not None and merge_lora:
+        params, lora = lora_lib.merge(params, lora, scale), None
+    return Loaded(config=cfg, params=params, lora=lora, lora_scale=scale, statistics=_stats(path),
+                  tokenizer_path=_tokenizer(path, cfg), step=step, source="run", path=path,
+                  augment_crop=bool(run.train.augment))
+
+
+def _load_params(path: str, merge_lora: bool) -> Loaded:
+    meta = read_json(os.path.join(path, PARAMS_FILE), "parameter checkpoint")
+    if meta.get("format") != PARAMS_FORMAT:
+        raise CheckpointError(f"parameter checkpoint {path}: {PARAMS_FILE} has format {meta.get('format')!r}; "
+                              f"expected {PARAMS_FORMAT!r}")
+    try:
+        cfg = from_dict(CogVLAConfig, meta["model"], "model")
+    except (ConfigError, KeyError) as e:
+        raise CheckpointError(f"parameter checkpoint {path}: no valid model config ({e})") from None
+    params = restore_tree(os.path.join(path, "params"))
+    lora, scale = None, None
+    if meta.get("lora"):
+        lora = restore_tree(os.path.join(path, "lora"))
+        scale = float(meta["lora"]["alpha"]) / int(meta["lora"]["rank"])
+        if merge_lora:
+            params, lora = lora_lib.merge(params, lora, scale), None
+    return Loaded(config=cfg, params=params, lora=lora, lora_scale=scale, statistics=_stats(path),
+                  tokenizer_path=_tokenizer(path, cfg), step=meta.get("step"), source="params", path=path,
+                  augment_crop=bool(meta.get("augment_crop", False)))
+
+
+def check_params(params, cfg: CogVLAConfig, where: str) -> None:
+    """Raise CheckpointError unless ``params`` has exactly the tree and shapes of ``cfg``'s model."""
+    from flax import traverse_util
+
+    from cogvla_jax.model import param_shapes
+
+    want = {k: tuple(v.shape) for k, v in traverse_util.flatten_dict(param_shapes(cfg)).items()}
+    got = {k: tuple(np.shape(v)) for k, v in traverse_util.flatten_dict(params).items()}
+    missing = sorted("/".join(k) for k in set(want) - set(got))
+    extra = sorted("/".join(k) for k in set(got) - set(want))
+    bad = sorted(f"{'/'.join(k)}: {got[k]} vs {want[k]}" for k in set(want) & set(got) if got[k] != want[k])
+    if missing or extra or bad:
+        raise CheckpointError(f"{where}: the parameters do not fit config '{cfg.name}': "
+                              + "; ".join(f"{n} {v[:5]}{' ...' if len(v) > 5 else ''}" for n, v in
+                                          (("missing", missing), ("unexpected", extra), ("shape mismatch", bad)) if v))
+
+
+# ----------------------------------------------------------------------------- export
+
+def write_params_checkpoint(out: str, cfg: CogVLAConfig, params, statistics: dict, *, lora=None,
+                            lora_cfg=None, tokenizer_path: str | None = None, step: int | None = None,
+                            source: str = "", augment_crop: bool = False, overwrite: bool = False) -> str:
+    """Write a parameter checkpoint at ``out``: built in a temporary directory beside it, then renamed."""
+    out = os.path.abspath(out)
+    if os.path.exists(out) and not overwrite:
+        raise CheckpointError(f"--out {out} exists; pass --overwrite to replace it")
+    parent = os.path.dirname(out)
+    os.makedirs(parent, exist_ok=True)
+    tmp = tempfile.mkdtemp(prefix=f".{os.path.basename(out)}.tmp-", dir=parent)
+    try:
+        save_tree(os.path.join(tmp, "params"), params)
+        if lora is not None:
+            save_tree(os.path.join(tmp, "lora"), lora)
+        stats_lib.save(os.path.join(tmp, STATS_FILE), statistics)
+        if tokenizer_path:
+            shutil.copy(tokenizer_path, os.path.join(tmp, "tokenizer.model"))
+        write_json_atomic(os.path.join(tmp, PARAMS_FILE), {
+            "format": PARAMS_FORMAT, "version": 1, "model": to_dict(cfg),
+            "lora": None if lora is None else {"rank": lora_cfg.rank, "alpha": lora_cfg.alpha},
+            "step": step, "source": source, "augment_crop": augment_crop})
+        if os.path.exists(out):
+            shutil.rmtree(out)
+        os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
+
+
+def export(ckpt: str, out: str, merge_lora: bool, step: int | None = None, overwrite: bool = False) -> str:
+    """``cogvla export``: a training run's checkpoint as a parameter checkpoint."""
+    from train.config import RunConfig
+
+    ld = load(ckpt, step=step, merge_lora=merge_lora)
+    lora_cfg = None
+    if ld.lora is not None:
+        lora_cfg = RunConfig.from_dict(read_json(os.path.join(ld.path, RUN_FILE), "training run")["config"]).train.lora
+    return write_params_checkpoint(out, ld.config, ld.params, ld.statistics, lora=ld.lora, lora_cfg=lora_cfg,
+                                   tokenizer_path=ld.tokenizer_path, step=ld.step, source=ld.path,
+                                   augment_crop=ld.augment_crop, overwrite=overwrite)

@@ -1,0 +1,102 @@
+"""``cogvla plot-train RUN_DIR``: the loss curves of a training run as one PNG (matplotlib, Agg).
+
+Panels: the L1 loss (log scale) with a moving average, the L1 per action dimension, the learning
+rate and gradient norm, and throughput. Written to a temporary file, then renamed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+
+import numpy as np
+
+DIMS = ("x", "y", "z", "roll", "pitch", "yaw", "gripper")
+
+
+class PlotError(ValueError):
+    """The run directory has no metrics to plot; the message says what is missing."""
+
+
+def read_metrics(run_dir: str) -> list[dict]:
+    path = os.path.join(run_dir, "metrics.jsonl")
+    if not os.path.exists(path):
+        raise PlotError(f"{run_dir}: no metrics.jsonl (expected a `cogvla train` run directory)")
+    rows = []
+    with open(path) as f:
+        for line in f:
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                break   # a last line cut short by a killed run
+    if not rows:
+        raise PlotError(f"{path}: no steps logged yet")
+    return rows
+
+
+def _smooth(y: np.ndarray, n: int) -> np.ndarray:
+    if len(y) < 3 or n <= 1:
+        return y
+    n = min(n, len(y))
+    c = np.cumsum(np.insert(y, 0, 0.0))
+    head = c[1:n] / np.arange(1, n)
+    return np.concatenate([head, (c[n:] - c[:-n]) / n])
+
+
+def plot_run(run_dir: str, out: str | None = None) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = read_metrics(run_dir)
+    step = np.asarray([r["step"] for r in rows])
+    loss = np.asarray([r["loss"] for r in rows], float)
+    per_dim = np.asarray([r.get("l1_per_dim") or [np.nan] * len(DIMS) for r in rows], float)
+    lr = np.asarray([r.get("lr", np.nan) for r in rows], float)
+    gn = np.asarray([r.get("grad_norm", np.nan) for r in rows], float)
+    sps = np.asarray([r.get("samples_per_s", np.nan) for r in rows], float)
+    title = os.path.basename(os.path.abspath(run_dir))
+    meta_path = os.path.join(run_dir, "run.json")
+    if os.path.exists(meta_path):
+        with open(meta_path) as f:
+            meta = json.load(f)
+        title = f"{meta['config']['model']['name']} ({meta['config']['train']['mode']}) on {meta.get('device', '?')}"
+
+    fig, ax = plt.subplots(2, 2, figsize=(12, 8))
+    win = max(1, len(step) // 50)
+    ax[0, 0].plot(step, loss, color="0.75", lw=0.8, label="L1 per step")
+    ax[0, 0].plot(step, _smooth(loss, win), color="C0", lw=1.6, label=f"moving mean ({win})")
+    ax[0, 0].set_yscale("log")
+    ax[0, 0].set_title("L1 loss (normalized actions)")
+    ax[0, 0].legend()
+    for i in range(per_dim.shape[1]):
+        ax[0, 1].plot(step, _smooth(per_dim[:, i], win), lw=1.2, label=DIMS[i] if i < len(DIMS) else str(i))
+    ax[0, 1].set_yscale("log")
+    ax[0, 1].set_title("L1 per action dimension")
+    ax[0, 1].legend(ncol=4, fontsize=8)
+    ax[1, 0].plot(step, lr, color="C2")
+    ax[1, 0].set_title("learning rate (green), gradient norm (red)")
+    tw = ax[1, 0].twinx()
+    tw.plot(step, gn, color="C3", lw=0.8)
+    ax[1, 1].plot(step, sps, color="C4", lw=0.8)
+    ax[1, 1].set_title("samples/s")
+    for a in ax.flat:
+        a.set_xlabel("step")
+        a.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    out = out or os.path.join(run_dir, "loss.png")
+    d = os.path.dirname(os.path.abspath(out))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=d)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, out)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return out

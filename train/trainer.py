@@ -1,0 +1,292 @@
+"""The training loop behind ``cogvla train``: one code path for one CPU, one GPU and many devices.
+
+    run = train.config.get("tiny", {"train.optim.lr": "3e-4"})
+    summary = train.trainer.train(run, sources, out="runs/tiny")       # sources: Episodes or a mixture
+
+Per step: the loader builds the batch (host + one jitted transform), ``mesh.put_batch`` splits it
+over (data, fsdp), the AOT-compiled step runs with the state donated, and the previous step's
+metrics are fetched while this one runs (no host sync inside a step). Checkpoints are asynchronous.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cogvla_jax.config import ConfigError, to_dict
+from cogvla_jax.lfp import schedule_for
+from cogvla_jax.model import init_params, seq_layout
+from train import checkpoint as ckpt_lib
+from train import lora as lora_lib
+from train import mesh as mesh_lib
+from train import metrics as metrics_lib
+from train.config import RunConfig
+from train.data import stats as stats_lib
+from train.data.loader import Loader, LoaderConfig
+from train.optim import make_optimizer
+from train.step import TrainState, apply_precision, jit_train_step, make_train_step, precision_dtypes, state_shardings
+
+
+class RunDirError(ValueError):
+    """The output directory holds another run, or a run that does not match; the message says how."""
+
+
+def _cast(tree, dtype):
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype) if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating) else x, tree)
+
+
+def _diff(a: dict, b: dict, prefix: str = "") -> list[str]:
+    out = []
+    for k in sorted(set(a) | set(b)):
+        va, vb = a.get(k), b.get(k)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out += _diff(va, vb, f"{prefix}{k}.")
+        elif va != vb:
+            out.append(f"{prefix}{k}: {vb!r} -> {va!r}")
+    return out
+
+
+def _check_run_dir(out: str, run_dict: dict, resume: bool) -> int:
+    """-> the step to resume from (0: a fresh run). Raises RunDirError for a clash."""
+    run_file = os.path.join(out, ckpt_lib.RUN_FILE)
+    steps = ckpt_lib.steps_in(out)
+    has_run = os.path.exists(run_file) or steps
+    if not has_run:
+        return 0
+    if not resume:
+        raise RunDirError(f"--out {out} already holds a training run (checkpoints at steps {steps or 'none yet'}); "
+                          f"pass --resume to continue it, or choose another --out")
+    old = ckpt_lib.read_json(run_file, "training run")["config"]
+    # a resumed run may change how long it runs and how it logs, not what it trains
+    free = ("steps", "log_every", "ckpt_every", "keep", "tensorboard", "async_checkpoints")
+    a = {**run_dict, "train": {k: v for k, v in run_dict["train"].items() if k not in free}}
+    b = {**old, "train": {k: v for k, v in old["train"].items() if k not in free}}
+    d = _diff(a, b)
+    if d:
+        raise RunDirError(f"--resume: the config differs from the run in {out}: " + "; ".join(d[:8])
+                          + (" ..." if len(d) > 8 else ""))
+    return steps[-1] if steps else 0
+
+
+def _tokenizer(cfg, init_dir: str | None):
+    from cogvla_jax.tokenizer import ByteTokenizer, SentencePieceTokenizer
+
+    if cfg.tokenizer == "byte":
+        return ByteTokenizer(), None
+    path = os.path.join(init_dir, "tokenizer.model") if init_dir else None
+    if not path or not os.path.exists(path):
+        raise ConfigError(f"config '{cfg.name}' uses the SentencePiece tokenizer: start from a checkpoint that has "
+                          f"tokenizer.model beside it (--set train.init=DIR), or use a byte-tokenizer config")
+    return SentencePieceTokenizer(path), path
+
+
+def _initial_params(cfg, tcfg):
+    if tcfg.init is None:
+        return init_params(cfg, jax.random.PRNGKey(tcfg.seed))
+    ld = ckpt_lib.load(tcfg.init)
+    ckpt_lib.check_params(ld.params, cfg, f"train.init={tcfg.init}")
+    return ld.params
+
+
+def _scalars(m: dict) -> dict:
+    out = {}
+    for k, v in m.items():
+        a = np.asarray(v)
+        out[k] = a.tolist() if a.ndim else float(a)
+    return out
+
+
+def split_params(params, tcfg) -> tuple[dict, dict]:
+    """-> (trainable {"params", "lora"?}, frozen) for ``train.mode`` (LoRA factors drawn from the seed)."""
+    train_p, frozen = lora_lib.partition(params, tcfg.mode)
+    trainable = {"params": train_p}
+    if tcfg.mode == "lora":
+        trainable["lora"] = lora_lib.init(params, tcfg.lora.rank, jax.random.fold_in(jax.random.PRNGKey(tcfg.seed), 1))
+    return trainable, frozen
+
+
+@dataclasses.dataclass
+class Shapes:
+    """Shapes and shardings of the train state and of the frozen parameters on one mesh."""
+
+    state: TrainState          # of ShapeDtypeStructs
+    state_sh: TrainState       # of NamedShardings
+    frozen: dict
+    frozen_sh: dict
+
+    @classmethod
+    def of(cls, trainable, frozen, optimizer, mesh, tcfg, frozen_dtype) -> "Shapes":
+        t_shapes = jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, jnp.float32), trainable)
+        st = jax.eval_shape(lambda t: TrainState(step=jnp.zeros((), jnp.int32), trainable=t, opt_state=optimizer.init(t),
+                                                 rng=jax.random.PRNGKey(0)), t_shapes)
+        f_shapes = jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, frozen_dtype), frozen)
+        return cls(state=st, state_sh=state_shardings(st, optimizer, mesh, tcfg.mesh.fsdp_min_size), frozen=f_shapes,
+                   frozen_sh=mesh_lib.param_shardings(f_shapes, mesh, tcfg.mesh.fsdp_min_size))
+
+    @staticmethod
+    def _abstract(shapes, shardings):
+        return jax.tree_util.tree_map(lambda s, sh: jax.ShapeDtypeStruct(s.shape, s.dtype, sharding=sh), shapes, shardings)
+
+    def abstract_state(self):
+        return self._abstract(self.state, self.state_sh)
+
+    def abstract_frozen(self):
+        return self._abstract(self.frozen, self.frozen_sh)
+
+    def place(self, trainable, frozen, optimizer, seed: int):
+        """Fresh state on the mesh: parameters cast and placed, optimizer state initialized sharded."""
+        trainable = jax.device_put(_cast(trainable, jnp.float32), self.state_sh.trainable)
+        frozen = jax.device_put(jax.tree_util.tree_map(lambda x, s: jnp.asarray(x, s.dtype), frozen, self.frozen),
+                                self.frozen_sh)
+        opt_state = jax.jit(optimizer.init, out_shardings=self.state_sh.opt_state)(trainable)
+        state = TrainState(step=jax.device_put(jnp.zeros((), jnp.int32), self.state_sh.step), trainable=trainable,
+                           opt_state=opt_state, rng=jax.device_put(jax.random.PRNGKey(seed), self.state_sh.rng))
+        return state, frozen
+
+
+def train(run: RunConfig, sources, out: str, resume: bool = False, progress: bool = True,
+          data_info: dict | None = None, log=print, devices=None) -> dict:
+    """Train ``run`` on ``sources`` (an Episodes store or a [(Episodes, weight)] mixture) into ``out``;
+    ``devices`` (default: every visible device) is what the mesh spans."""
+    t_start = time.perf_counter()
+    out = os.path.abspath(out)
+    tcfg = run.train
+    platform = jax.devices()[0].platform
+    cfg = apply_precision(run.model, tcfg, platform)
+    run = RunConfig(model=cfg, train=tcfg)
+    run_dict = json.loads(json.dumps(run.to_dict()))  # as it reads back from run.json
+    mesh = mesh_lib.make_mesh(tcfg.mesh.data, tcfg.mesh.fsdp, devices)
+    mesh_lib.check_batch(tcfg.batch_size, mesh, tcfg.optim.accum_steps)
+    start = _check_run_dir(out, run_dict, resume)
+
+    tokenizer, tok_path = _tokenizer(cfg, tcfg.init)
+    loader = Loader(sources, LoaderConfig.for_model(cfg, tcfg.batch_size, augment=tcfg.augment), tokenizer,
+                    seed=tcfg.seed)
+
+    # ---- parameters: trainable (fp32, optimized) and frozen (compute dtype, saved once)
+    optimizer, lr_schedule = make_optimizer(tcfg.optim, tcfg.steps)
+    _, frozen_dtype = precision_dtypes(tcfg, platform)
+    frozen_dir = os.path.join(out, "frozen")
+    if start:
+        # resuming: every value comes from the run directory; only shapes are needed here
+        from cogvla_jax.model import param_shapes
+        params = param_shapes(cfg)
+    else:
+        params = _initial_params(cfg, tcfg)
+    trainable, frozen = split_params(params, tcfg)
+    if start and frozen and not os.path.isdir(frozen_dir):
+        raise RunDirError(f"--resume: {out} has checkpoints but no frozen/ parameters (an incomplete run directory)")
+    del params
+    shapes = Shapes.of(trainable, frozen, optimizer, mesh, tcfg, frozen_dtype)
+
+    mngr = ckpt_lib.manager(out, tcfg.keep, tcfg.async_checkpoints)
+    if start:
+        state, loader_state = ckpt_lib.restore_step(mngr, start, shapes.abstract_state(), TrainState)
+        loader.set_state(loader_state)
+        if frozen:
+            frozen = ckpt_lib.restore_tree(frozen_dir, shapes.abstract_frozen())
+        log(f"resumed {out} at step {start}")
+    else:
+        os.makedirs(out, exist_ok=True)
+        stats_lib.save(os.path.join(out, ckpt_lib.STATS_FILE), loader.statistics)
+        if tok_path:
+            import shutil
+            shutil.copy(tok_path, os.path.join(out, "tokenizer.model"))
+        state, frozen = shapes.place(trainable, frozen, optimizer, tcfg.seed)
+        if frozen:
+            ckpt_lib.save_tree(frozen_dir, frozen)
+    layout = seq_layout(cfg)
+    counts = {"trainable": lora_lib.count(state.trainable["params"]), "lora": lora_lib.count(state.trainable.get("lora", {})),
+              "frozen": lora_lib.count(frozen)}
+    ckpt_lib.write_json_atomic(os.path.join(out, ckpt_lib.RUN_FILE), {
+        "config": run_dict, "data": data_info or {"datasets": loader.names}, "lora_scale": tcfg.lora.scale,
+        "parameters": counts, "mesh": dict(mesh.shape), "platform": platform,
+        "device": jax.devices()[0].device_kind, "num_devices": int(mesh.devices.size),
+        "sequence_length": layout.length})
+
+    # ---- compile once (AOT), with XLA's own FLOP count
+    step_fn = jit_train_step(make_train_step(cfg, tcfg, optimizer, lr_schedule), shapes.state_sh, shapes.frozen_sh, mesh)
+    batch = mesh_lib.put_batch(next(loader), mesh) if start < tcfg.steps else None
+    t0 = time.perf_counter()
+    compiled = step_fn.lower(state, frozen, batch).compile() if batch is not None else None
+    compile_s = time.perf_counter() - t0
+    xla_flops = None
+    if compiled is not None:
+        try:
+            ca = compiled.cost_analysis()
+            ca = ca[0] if isinstance(ca, (list, tuple)) else ca
+            xla_flops = float(ca.get("flops", 0.0)) or None
+        except Exception:  # noqa: BLE001 - cost analysis is informative only
+            xla_flops = None
+
+    flops_sample = metrics_lib.train_flops_per_sample(cfg, tcfg.mode)
+    kind = jax.devices()[0].device_kind
+    peak = metrics_lib.peak_flops(kind, cfg.dtype == "bfloat16")
+    n_dev = mesh.devices.size
+    kept = {f"lfp/kept_fraction/layer_{i}": k / cfg.num_visual_tokens for i, k in enumerate(schedule_for(cfg)) if k is not None}
+    log(f"training {cfg.name} ({tcfg.mode}, {cfg.dtype} compute) on {n_dev} x {kind}, mesh {dict(mesh.shape)}: "
+        f"{counts['trainable'] + counts['lora']:,} trainable parameters ({counts['lora']:,} LoRA), "
+        f"{counts['frozen']:,} frozen; batch {tcfg.batch_size}, steps {start}->{tcfg.steps}; step compiled in {compile_s:.1f} s")
+
+    writer = metrics_lib.Writer(out, start, tcfg.tensorboard)
+    if writer.tb_note:
+        log(writer.tb_note)
+    bar = metrics_lib.Progress(tcfg.steps, start, progress)
+    run_dict_saved = run_dict
+    pending = None      # (step number, metrics on device) of the step in flight
+    last = {"t": time.perf_counter(), "step": start}
+    history = []
+
+    def flush(pend, final=False):
+        step_no, m = pend
+        if step_no % tcfg.log_every and not final:
+            return
+        s = _scalars(jax.device_get(m))
+        now = time.perf_counter()
+        dt = (now - last["t"]) / max(step_no - last["step"], 1)
+        last["t"], last["step"] = now, step_no
+        sps = tcfg.batch_size / dt
+        rec = {**s, "step_time_s": dt, "samples_per_s": sps, "tokens_per_s": sps * layout.length,
+               "mfu": (sps * flops_sample / (peak * n_dev)) if peak else None, **kept}
+        writer.write(step_no, rec)
+        history.append((step_no, s["loss"]))
+        bar.update(0, loss=s["loss"], sps=round(sps, 1))
+        if not math.isfinite(s["loss"]):
+            raise FloatingPointError(f"step {step_no}: the loss is {s['loss']} (diverged); the last checkpoint is "
+                                     f"step {(ckpt_lib.steps_in(out) or ['none'])[-1]}")
+
+    try:
+        for s in range(start, tcfg.steps):
+            if batch is None:
+                batch = mesh_lib.put_batch(next(loader), mesh)
+            state, m = compiled(state, frozen, batch)
+            batch = None
+            if pending is not None:
+                flush(pending)
+            pending = (s + 1, m)
+            bar.update(1)
+            if (s + 1) % tcfg.ckpt_every == 0 or s + 1 == tcfg.steps:
+                ckpt_lib.save_step(mngr, s + 1, state, loader.get_state(), run_dict_saved)
+        if pending is not None:
+            flush(pending, final=True)
+    finally:
+        mngr.wait_until_finished()
+        mngr.close()
+        writer.close()
+        bar.close()
+    wall = time.perf_counter() - t_start
+    summary = {"out": out, "steps": tcfg.steps, "start": start, "final_loss": history[-1][1] if history else None,
+               "first_loss": history[0][1] if history else None, "compile_s": compile_s, "wall_s": wall,
+               "xla_flops_per_step": xla_flops, "model_flops_per_sample": flops_sample, "device": kind,
+               "devices": n_dev, "checkpoints": ckpt_lib.steps_in(out)}
+    log(f"done: {tcfg.steps - start} steps in {wall:.1f} s (compile {compile_s:.1f} s); loss "
+        f"{summary['first_loss'] if summary['first_loss'] is not None else float('nan'):.4f} -> "
+        f"{summary['final_loss'] if summary['final_loss'] is not None else float('nan'):.4f}; checkpoints {summary['checkpoints']}")
+    return summary
