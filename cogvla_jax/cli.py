@@ -282,7 +282,7 @@ def cmd_train(args) -> int:
     from train.checkpoint import CheckpointError
     from train.data.spec import DataError
     from train.mesh import maybe_initialize_distributed
-    from train.trainer import RunDirError, train
+    from train.trainer import RunDirError, preflight, train
 
     try:
         sets = _parse_sets(args.set)
@@ -298,6 +298,7 @@ def cmd_train(args) -> int:
     maybe_initialize_distributed()
     _enable_compile_cache()
     try:
+        preflight(run, out, args.resume)          # fail fast, before rolling out or reading any data
         sources, info = _train_sources(args, run.model)
         summary = train(run, sources, out, resume=args.resume, progress=not args.quiet, data_info=info,
                         log=lambda m: print(m, file=sys.stderr))

@@ -41,7 +41,10 @@ _ORIG_XLA_FLAGS = os.environ.get("XLA_FLAGS", "").replace("--xla_backend_optimiz
 BACKGROUND = {
     "sim": ("test_sim_rollouts.py", "envs.selfcheck", ["--render", "--json"]),
     "data": ("test_data.py", "train.data.selfcheck", []),
+    "train": ("test_train.py", "train.selfcheck", []),
 }
+# extra XLA flags per background check: the trainer's check shards over 8 virtual CPU devices
+BACKGROUND_XLA_FLAGS = {"train": "--xla_force_host_platform_device_count=8"}
 JOBS: dict = {}
 
 
@@ -59,7 +62,8 @@ def pytest_collection_finish(session):
         if test_file not in selected:
             continue
         out = os.path.join(tempfile.mkdtemp(prefix=f"cogvla-{name}-selfcheck-"), "selfcheck.json")
-        env = dict(os.environ, XLA_FLAGS=_ORIG_XLA_FLAGS, JAX_PLATFORMS=os.environ.get("JAX_PLATFORMS", "cpu"))
+        flags = (_ORIG_XLA_FLAGS + " " + BACKGROUND_XLA_FLAGS.get(name, "")).strip()
+        env = dict(os.environ, XLA_FLAGS=flags, JAX_PLATFORMS=os.environ.get("JAX_PLATFORMS", "cpu"))
         log = open(out + ".log", "w")
         proc = subprocess.Popen([sys.executable, "-m", module, *args, "--out", out], stdout=subprocess.DEVNULL,
                                 stderr=log, env=env, cwd=root)
@@ -92,6 +96,9 @@ def pytest_unconfigure(config):
 
 
 def pytest_collection_modifyitems(config, items):
+    # Tests that wait for a background check run last, so the model tests compile meanwhile
+    # instead of waiting behind them.
+    items.sort(key=lambda item: "background" in item.keywords)
     if _has_gpu():
         return
     skip = pytest.mark.skip(reason="GPU-only test: no NVIDIA GPU visible to JAX on this machine")

@@ -411,6 +411,7 @@ def demos_report():
     return r
 
 
+@pytest.mark.background
 def test_demos_cli_writes_a_dataset_that_reads_back(demos_report):
     r = demos_report
     assert r["rc"] == 0 and r["rc_exists"] == 2 and r["rc_inspect"] == 0
@@ -424,6 +425,7 @@ def test_demos_cli_writes_a_dataset_that_reads_back(demos_report):
     assert "steps/observation/joint_state" in r["stdout"] and "action mask" in r["stdout"]
 
 
+@pytest.mark.background
 def test_demos_are_deterministic_and_memory_matches_disk(demos_report):
     r = demos_report
     assert r["deterministic"]

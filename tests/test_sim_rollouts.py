@@ -13,6 +13,8 @@ import pytest
 
 from conftest import JOBS, background_result
 
+pytestmark = pytest.mark.background
+
 SUITES = ("spatial", "object", "goal", "long")
 
 

@@ -33,8 +33,6 @@ import os
 import shutil
 import tempfile
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 import orbax.checkpoint as ocp
 
@@ -135,10 +133,6 @@ class Loaded:
         if self.lora is not None:
             v["lora"] = lora_lib.scaled(self.lora, self.lora_scale)
         return v
-
-
-def _cast_like(tree, dtype):
-    return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x, tree)
 
 
 def load(path: str, step: int | None = None, merge_lora: bool = True) -> Loaded:

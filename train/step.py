@@ -97,7 +97,7 @@ def make_train_step(cfg: CogVLAConfig, tcfg: TrainConfig, optimizer, lr_schedule
             inter = jax.tree_util.tree_map(lambda x: x.mean(0), its)
         updates, opt_state = optimizer.update(grads, state.opt_state, state.trainable)
         trainable = optax.apply_updates(state.trainable, updates)
-        metrics = {"loss": loss, "l1_per_dim": per_dim, "grad_norm": optax.global_norm(grads),
+        metrics = {"loss": loss, "l1_per_dim": per_dim, "grad_norm": optax.tree.norm(grads),
                    "lr": lr_schedule(state.step), **inter}
         rng, _ = jax.random.split(state.rng)
         return TrainState(step=state.step + 1, trainable=trainable, opt_state=opt_state, rng=rng), metrics

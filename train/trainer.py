@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cogvla_jax.config import ConfigError, to_dict
+from cogvla_jax.config import ConfigError
 from cogvla_jax.lfp import schedule_for
 from cogvla_jax.model import init_params, seq_layout
 from train import checkpoint as ckpt_lib
@@ -151,20 +151,29 @@ class Shapes:
         return state, frozen
 
 
-def train(run: RunConfig, sources, out: str, resume: bool = False, progress: bool = True,
-          data_info: dict | None = None, log=print, devices=None) -> dict:
-    """Train ``run`` on ``sources`` (an Episodes store or a [(Episodes, weight)] mixture) into ``out``;
-    ``devices`` (default: every visible device) is what the mesh spans."""
-    t_start = time.perf_counter()
-    out = os.path.abspath(out)
+def preflight(run: RunConfig, out: str, resume: bool, devices=None):
+    """The checks that need no data and no compilation: precision resolved for this platform, the
+    mesh and the batch, and the output directory against ``--resume``.
+    -> (resolved run, its JSON dict, mesh, step to resume from)."""
     tcfg = run.train
-    platform = jax.devices()[0].platform
-    cfg = apply_precision(run.model, tcfg, platform)
+    cfg = apply_precision(run.model, tcfg, jax.devices()[0].platform)
     run = RunConfig(model=cfg, train=tcfg)
     run_dict = json.loads(json.dumps(run.to_dict()))  # as it reads back from run.json
     mesh = mesh_lib.make_mesh(tcfg.mesh.data, tcfg.mesh.fsdp, devices)
     mesh_lib.check_batch(tcfg.batch_size, mesh, tcfg.optim.accum_steps)
-    start = _check_run_dir(out, run_dict, resume)
+    return run, run_dict, mesh, _check_run_dir(os.path.abspath(out), run_dict, resume)
+
+
+def train(run: RunConfig, sources, out: str, resume: bool = False, progress: bool = True,
+          data_info: dict | None = None, log=print, devices=None, params: dict | None = None) -> dict:
+    """Train ``run`` on ``sources`` (an Episodes store or a [(Episodes, weight)] mixture) into ``out``;
+    ``devices`` (default: every visible device) is what the mesh spans; ``params`` (Python API only)
+    starts a fresh run from these parameters instead of ``train.init`` or a random initialization."""
+    t_start = time.perf_counter()
+    out = os.path.abspath(out)
+    run, run_dict, mesh, start = preflight(run, out, resume, devices)
+    tcfg, cfg = run.train, run.model
+    platform = jax.devices()[0].platform
 
     tokenizer, tok_path = _tokenizer(cfg, tcfg.init)
     loader = Loader(sources, LoaderConfig.for_model(cfg, tcfg.batch_size, augment=tcfg.augment), tokenizer,
@@ -178,6 +187,8 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
         # resuming: every value comes from the run directory; only shapes are needed here
         from cogvla_jax.model import param_shapes
         params = param_shapes(cfg)
+    elif params is not None:
+        ckpt_lib.check_params(params, cfg, "params")
     else:
         params = _initial_params(cfg, tcfg)
     trainable, frozen = split_params(params, tcfg)

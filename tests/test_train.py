@@ -1,0 +1,234 @@
+"""The trainer: configs and their errors, a two-step LoRA run (frozen weights untouched, checkpoints
+loadable, merged == unmerged, export), the run-directory guard, and the background checks
+(train/selfcheck.py): sharded equivalence on 8 CPU devices, overfitting 8 samples, and resuming
+after SIGKILL."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import jax
+import numpy as np
+import pytest
+from flax import traverse_util
+
+from cogvla_jax import cli
+from cogvla_jax.config import ConfigError
+from cogvla_jax.model import CogVLA
+from conftest import background_result, make_obs
+from train import checkpoint as ck
+from train import config as tc
+from train import lora as lora_lib
+from train import trainer
+from train.data.spec import DataError
+from train.selfcheck import synthetic_episodes
+
+LORA_RUN = {"train.mode": "lora", "train.lora.rank": "4", "train.steps": "2", "train.batch_size": "4",
+            "train.ckpt_every": "1", "train.keep": "2", "train.optim.warmup_steps": "1", "train.augment": "false"}
+
+
+def _flat(tree):
+    return {"/".join(k): np.asarray(v) for k, v in traverse_util.flatten_dict(tree).items()}
+
+
+# ----------------------------------------------------------------------------- configs
+
+@pytest.mark.parametrize("over, match", [
+    ({"train.optim.lrr": "1"}, "unknown config field 'train.optim.lrr'"),
+    ({"train.mode": "half"}, "train.mode"),
+    ({"train.batch_size": "0"}, "train.batch_size"),
+    ({"train.batch_size": "6", "train.optim.accum_steps": "4"}, "train.batch_size"),
+    ({"train.optim.lr": "fast"}, "train.optim.lr"),
+    ({"train.mesh.data": "-1", "train.mesh.fsdp": "-1"}, "train.mesh"),
+    ({"lfp.etaa": "0.3"}, "unknown config field 'lfp.etaa'"),
+])
+def test_run_config_errors_name_the_field(over, match):
+    with pytest.raises(ConfigError, match=match):
+        tc.get("tiny", over)
+
+
+def test_presets_and_roundtrip():
+    full = tc.get("openvla-7b")
+    assert (full.train.mode, full.train.optim.lr, full.train.optim.warmup_steps, full.train.optim.end_lr) == ("lora", 5e-4, 2000, 1e-8)
+    assert (full.train.lora.rank, full.train.lora.alpha) == (32, 16.0)
+    tiny = tc.get("tiny-no-lfp", {"train.optim.lr": "3e-4", "lfp.eta": "0.3"})
+    assert tiny.train.mode == "full" and tiny.train.optim.lr == 3e-4 and tiny.model.lfp.eta == 0.3
+    back = tc.RunConfig.from_dict(json.loads(json.dumps(tiny.to_dict())))
+    assert back == tiny
+    with pytest.raises(ConfigError, match="unknown field"):
+        tc.RunConfig.from_dict({"model": tiny.to_dict()["model"], "train": {**tiny.to_dict()["train"], "bogus": 1}})
+
+
+def test_mesh_must_cover_the_devices():
+    from train import mesh as mesh_lib
+
+    n = jax.device_count()
+    with pytest.raises(ConfigError, match="must equal"):
+        mesh_lib.make_mesh(n + 1, 1)
+    assert mesh_lib.spec_for((4096, 64), 8, 1) == jax.sharding.PartitionSpec("fsdp")
+    assert mesh_lib.spec_for((6, 64), 8, 1) == jax.sharding.PartitionSpec(None, "fsdp")
+    assert mesh_lib.spec_for((6, 5), 8, 1) == jax.sharding.PartitionSpec()
+    assert mesh_lib.spec_for((4096, 64), 8, 1 << 20) == jax.sharding.PartitionSpec()
+
+
+def test_lora_targets_and_trainable_modules(tiny):
+    _, params, _ = tiny
+    targets = {"/".join(p) for p in lora_lib.targets(params)}
+    assert "llm/layers_0/self_attn/q_proj/kernel" in targets and "llm/layers_3/mlp/down_proj/kernel" in targets
+    assert "dino/blocks_0/attn/qkv/kernel" in targets and "siglip/blocks_1/mlp/fc2/kernel" in targets
+    assert not any("router" in t or "film" in t or t.startswith(("projector", "action_head", "gate")) for t in targets)
+    train, frozen = lora_lib.partition(params, "lora")
+    tr, fr = set(_flat(train)), set(_flat(frozen))
+    assert not tr & fr and len(tr | fr) == len(_flat(params))
+    for name in ("action_head/fc1/kernel", "proprio_projector/fc1/kernel", "gate/fc1/kernel", "projector_dino/fc1/kernel",
+                 "llm/layers_1/router/score/kernel", "llm/layers_1/router/film_gamma/fc1/kernel",
+                 "dino/blocks_0/film/scale/kernel", "dino/agg_tokens", "siglip/agg_tokens"):
+        assert name in tr, name
+    for name in ("llm/embed_tokens/embedding", "llm/layers_0/self_attn/q_proj/kernel", "llm/norm/weight",
+                 "dino/patch_embed/proj/kernel", "dino/pos_embed", "dino/blocks_0/ls1/gamma"):
+        assert name in fr, name
+
+
+# ----------------------------------------------------------------------------- a two-step LoRA run
+
+@pytest.fixture(scope="module")
+def lora_run(tmp_path_factory, tiny):
+    out = str(tmp_path_factory.mktemp("train") / "lora")
+    run = tc.get("tiny", LORA_RUN)
+    # the session's tiny parameters are init_params(tiny, PRNGKey(0)), what the trainer draws for seed 0
+    summary = trainer.train(run, synthetic_episodes("synthetic", 3, 12, 56), out, progress=False, log=lambda m: None,
+                            params=tiny[1])
+    return run, out, summary
+
+
+def test_lora_run_trains_and_keeps_frozen_weights(lora_run, tiny):
+    run, out, summary = lora_run
+    _, params0, _ = tiny
+    assert summary["checkpoints"] == [1, 2] and np.isfinite(summary["final_loss"])
+    train0, frozen0 = lora_lib.partition(params0, "lora")
+    frozen = _flat(ck.restore_tree(os.path.join(out, "frozen")))
+    f0 = _flat(frozen0)
+    assert frozen.keys() == f0.keys()
+    for k in f0:
+        np.testing.assert_array_equal(frozen[k], f0[k], err_msg=k)
+    trained = ck.restore_tree(os.path.join(out, "checkpoints", "2", "params"))
+    t0, t2 = _flat(train0), _flat(trained["params"])
+    assert t0.keys() == t2.keys()
+    for top in ("action_head", "proprio_projector", "gate", "projector_dino", "projector_siglip", "llm/layers_2/router", "dino/blocks_0/film"):
+        moved = max(float(np.abs(t2[k] - t0[k]).max()) for k in t0 if k.startswith(top))
+        assert moved > 1e-6, top
+    b = [v for k, v in _flat(trained["lora"]).items() if k.endswith("/b")]
+    assert b and all(np.abs(x).max() > 0 for x in b)           # B starts at 0 and has moved
+    assert all(v.dtype == np.float32 for v in t2.values())
+    rows = [json.loads(line) for line in open(os.path.join(out, "metrics.jsonl"))]
+    assert [r["step"] for r in rows] == [1, 2]
+    for key in ("loss", "grad_norm", "lr", "samples_per_s", "tokens_per_s", "gate/siglip", "gate/dino",
+                "lfp/kept_fraction/layer_1", "lfp/keep_score_all/layer_1", "lfp/keep_score_kept/layer_1"):
+        assert key in rows[-1], key
+    assert len(rows[-1]["l1_per_dim"]) == 7 and rows[0]["lr"] > 0
+    assert abs(rows[-1]["gate/siglip"] + rows[-1]["gate/dino"] - 1) < 1e-5
+    assert any(n.startswith("events") for n in os.listdir(os.path.join(out, "tb")))
+    meta = json.load(open(os.path.join(out, "run.json")))
+    assert meta["parameters"]["frozen"] == sum(v.size for v in f0.values())
+
+
+def test_lora_merge_equals_unmerged_and_export(lora_run, tiny, tmp_path):
+    _, out, _ = lora_run
+    cfg, params0, apply = tiny
+    unmerged, merged = ck.load(out, merge_lora=False), ck.load(out)
+    assert unmerged.lora is not None and merged.lora is None and merged.step == 2
+    obs = make_obs(cfg, batch=2)
+    fwd = jax.jit(lambda v, o: CogVLA(cfg).apply(v, o))
+    with_lora = np.asarray(fwd(unmerged.variables(), obs))
+    without = np.asarray(fwd({"params": unmerged.params}, obs))
+    np.testing.assert_allclose(np.asarray(apply(merged.params, obs)), with_lora, rtol=1e-5, atol=1e-6)
+    assert np.abs(with_lora - without).max() > 1e-6          # the factors do change the output
+    exp = str(tmp_path / "exported")
+    assert cli.main(["export", "--ckpt", out, "--merge-lora", "--out", exp]) == 0
+    ex = ck.load(exp)
+    assert ex.source == "params" and ex.lora is None and ex.step == 2 and ex.statistics.keys() == merged.statistics.keys()
+    for k, v in _flat(merged.params).items():
+        np.testing.assert_array_equal(_flat(ex.params)[k], v, err_msg=k)
+    assert cli.main(["export", "--ckpt", out, "--merge-lora", "--out", exp]) == 2       # exists
+    kept = str(tmp_path / "kept")
+    assert cli.main(["export", "--ckpt", out, "--out", kept]) == 0
+    ld = ck.load(kept, merge_lora=False)
+    assert ld.lora is not None and ld.lora_scale == pytest.approx(16.0 / 4)
+    ck.check_params(ex.params, cfg, "export")
+
+
+def test_run_dir_guard_and_resume_mismatch(lora_run, capsys):
+    _, out, _ = lora_run
+    args = ["train", "--config", "tiny", "--in-memory", "spatial", "--out", out] + \
+        sum((["--set", f"{k}={v}"] for k, v in LORA_RUN.items()), [])
+    assert cli.main(args) == 2
+    assert "already holds a training run" in capsys.readouterr().err
+    assert cli.main(args + ["--resume", "--set", "train.optim.lr=0.5"]) == 2
+    err = capsys.readouterr().err
+    assert "differs from the run" in err and "optim.lr" in err
+
+
+def test_plot_train(lora_run, tmp_path):
+    _, out, _ = lora_run
+    png = str(tmp_path / "loss.png")
+    assert cli.main(["plot-train", out, "--out", png]) == 0
+    assert open(png, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+    assert cli.main(["plot-train", str(tmp_path)]) == 2
+
+
+def test_data_model_mismatch_and_bad_checkpoints(tmp_path, capsys):
+    with pytest.raises(DataError, match="action.dim=14"):
+        trainer.train(tc.get("tiny-aloha"), synthetic_episodes("synthetic", 1, 12, 28), str(tmp_path / "aloha"),
+                      progress=False, log=lambda m: None)
+    with pytest.raises(ck.CheckpointError, match="no such directory"):
+        ck.load(str(tmp_path / "missing"))
+    with pytest.raises(ck.CheckpointError, match="neither"):
+        ck.load(str(tmp_path))
+    assert cli.main(["train", "--config", "tiny", "--out", str(tmp_path / "x")]) == 2
+    assert "exactly one of --data" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- background checks
+
+def _check(name):
+    r = background_result("train")
+    if r is None:
+        pytest.skip("the train background check was not started (COGVLA_SKIP_SIM_ROLLOUTS is set)")
+    part = r[name]
+    assert "error" not in part, part.get("traceback", part.get("error"))
+    return part
+
+
+@pytest.mark.background
+def test_sharded_step_matches_one_device():
+    r = _check("sharded")
+    assert set(r["meshes"]) == {"8x1", "4x2", "1x8"}
+    for name, m in r["meshes"].items():
+        assert abs(m["loss"] - r["reference_loss"]) <= 1e-5 * abs(r["reference_loss"]), name
+        assert m["max_abs_param_diff"] <= 1e-5, (name, m)         # fp32 rounding after a 1e-3 step
+        assert m["update_size"] > 1e-4, name                  # the step did move the parameters
+    assert r["meshes"]["8x1"]["sharded_leaves"] == 0
+    assert r["meshes"]["1x8"]["sharded_leaves"] > 0 and r["meshes"]["4x2"]["sharded_leaves"] > 0
+    assert "must be divisible by the data x fsdp devices" in r["batch_error"]
+
+
+@pytest.mark.background
+def test_tiny_overfits_eight_samples():
+    r = _check("overfit")
+    assert r["last"] * 5 <= r["first"], r["curve"]
+
+
+@pytest.mark.background
+def test_resume_after_sigkill_matches_uninterrupted():
+    r = _check("resume")
+    assert r["victim_alive_at_kill"], "the run finished before it could be killed"
+    assert r["resume_rc"] == 0, r["resume_stderr"]
+    start = max(r["killed_checkpoints"])                    # what --resume restored
+    assert 4 <= start < 100
+    before, after = r["killed_losses"], r["resumed_losses"]
+    overlap = [s for s in map(int, before) if s > start]   # steps the killed run computed past its checkpoint
+    assert len(overlap) >= 1, (start, sorted(map(int, before)))
+    for s in overlap:
+        assert after[str(s)] == pytest.approx(before[str(s)], rel=1e-6, abs=1e-7), s
+    assert sorted(map(int, after)) == list(range(1, 11)) and r["resumed_checkpoints"][-1] == 10
