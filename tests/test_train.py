@@ -141,7 +141,7 @@ def test_lora_merge_equals_unmerged_and_export(lora_run, tiny, tmp_path):
     obs = make_obs(cfg, batch=2)
     fwd = jax.jit(lambda v, o: CogVLA(cfg).apply(v, o))
     with_lora = np.asarray(fwd(unmerged.variables(), obs))
-    without = np.asarray(fwd({"params": unmerged.params}, obs))
+    without = np.asarray(apply(unmerged.params, obs))
     np.testing.assert_allclose(np.asarray(apply(merged.params, obs)), with_lora, rtol=1e-5, atol=1e-6)
     assert np.abs(with_lora - without).max() > 1e-6          # the factors do change the output
     exp = str(tmp_path / "exported")

@@ -38,10 +38,6 @@ class RunDirError(ValueError):
     """The output directory holds another run, or a run that does not match; the message says how."""
 
 
-def _cast(tree, dtype):
-    return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype) if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating) else x, tree)
-
-
 def _diff(a: dict, b: dict, prefix: str = "") -> list[str]:
     out = []
     for k in sorted(set(a) | set(b)):
@@ -142,7 +138,9 @@ class Shapes:
 
     def place(self, trainable, frozen, optimizer, seed: int):
         """Fresh state on the mesh: parameters cast and placed, optimizer state initialized sharded."""
-        trainable = jax.device_put(_cast(trainable, jnp.float32), self.state_sh.trainable)
+        # a copy: the step donates the state, and the caller's arrays (e.g. params passed in) must survive
+        trainable = jax.device_put(jax.tree_util.tree_map(lambda x: jnp.array(x, jnp.float32, copy=True), trainable),
+                                   self.state_sh.trainable)
         frozen = jax.device_put(jax.tree_util.tree_map(lambda x, s: jnp.asarray(x, s.dtype), frozen, self.frozen),
                                 self.frozen_sh)
         opt_state = jax.jit(optimizer.init, out_shardings=self.state_sh.opt_state)(trainable)
