@@ -232,3 +232,29 @@ def test_resume_after_sigkill_matches_uninterrupted():
     for s in overlap:
         assert after[str(s)] == pytest.approx(before[str(s)], rel=1e-6, abs=1e-7), s
     assert sorted(map(int, after)) == list(range(1, 11)) and r["resumed_checkpoints"][-1] == 10
+
+
+def test_checkpoint_policy_preprocesses_like_the_loader(lora_run, tiny):
+    """Inference from the run directory alone: the policy's observation equals the training
+    loader's batch for the same steps, and its actions come back in the environment's convention."""
+    from cogvla_jax.tokenizer import ByteTokenizer
+    from eval.policy import CheckpointPolicy, PolicyError
+    from train.data.loader import Loader, LoaderConfig
+
+    _, out, _ = lora_run
+    cfg = tiny[0]
+    src = synthetic_episodes("synthetic", 3, 12, 56)            # the run's training data
+    idx = np.array([0, 17])
+    batch = Loader(src, LoaderConfig.for_model(cfg, 2, augment=False, shuffle=False), ByteTokenizer()).make_batch(
+        np.zeros(2, np.int64), idx, 0)
+    frames = np.stack([np.asarray(src.images[c].take(idx)) for c in ("image", "wrist_image")], 1)
+    instructions = [src.instruction[e] for e in src.episode_of_step()[idx]]
+    pol = CheckpointPolicy.from_dir(out)
+    obs = pol.observation(frames, src.state[idx], [s.upper() for s in instructions])   # lowercased like training
+    np.testing.assert_array_equal(np.asarray(obs.images), np.asarray(batch.observation.images))
+    np.testing.assert_array_equal(np.asarray(obs.prompt_tokens), np.asarray(batch.observation.prompt_tokens))
+    np.testing.assert_allclose(np.asarray(obs.proprio), np.asarray(batch.observation.proprio), atol=1e-6)
+    chunk = np.asarray(pol(frames, src.state[idx], instructions))
+    assert chunk.shape == (2, cfg.action.chunk, 7) and set(np.unique(chunk[..., 6])) <= {-1.0, 1.0}
+    with pytest.raises(PolicyError, match="state must be"):
+        pol(frames, src.state[idx][:, :7], instructions)

@@ -1,0 +1,117 @@
+"""Policies for closed-loop evaluation: a callable from one batch of observations to an action chunk.
+
+    policy = CheckpointPolicy.from_dir("runs/tiny")            # a training run or a parameter checkpoint
+    chunk = policy(frames, state, instructions)                  # (B, K, 7) environment actions
+
+``frames`` are the environment's rendered cameras, uint8 (B, 2, H, W, 3) (agentview, wrist);
+``state`` is its (B, 8) LIBERO state (eef position, axis-angle, finger joints); ``instructions``
+are the B task strings. Preprocessing is the training loader's, function for function
+(``train/data/transforms.py``): frames resized to the model resolution with the same resize, the
+0.9-area center crop when the model was trained with random crops (as OpenVLA evaluates), the
+state standardized and BOUNDS_Q99-normalized with the checkpoint's statistics, the instruction
+lowercased and tokenized into the same prompt bucket. The model's normalized chunk is
+unnormalized with the same statistics and its gripper mapped to the environment's command
+(-1 open, +1 close), binarized.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cogvla_jax.model import make_apply
+from cogvla_jax.tokenizer import ByteTokenizer, SentencePieceTokenizer, tokenize_instructions
+from cogvla_jax.types import Observation
+from train.data import augment
+from train.data import stats as stats_lib
+from train.data.transforms import gripper_to_env, standardize
+
+
+class PolicyError(ValueError):
+    """A policy cannot serve these observations (wrong shapes, unknown dataset); the message says why."""
+
+
+class CheckpointPolicy:
+    def __init__(self, loaded, dataset: str | None = None):
+        cfg = loaded.config
+        if loaded.lora is not None:
+            raise PolicyError("CheckpointPolicy takes merged parameters: load with merge_lora=True")
+        names = sorted(loaded.statistics)
+        if dataset is None:
+            if len(names) != 1:
+                raise PolicyError(f"the checkpoint has statistics for {names}; name the dataset whose "
+                                  f"normalization to use (--dataset)")
+            dataset = names[0]
+        if dataset not in loaded.statistics:
+            raise PolicyError(f"dataset {dataset!r}: the checkpoint's statistics have {names}")
+        self.cfg, self.params, self.dataset = cfg, loaded.params, dataset
+        self.center_crop = loaded.augment_crop
+        self.tokenizer = (ByteTokenizer() if cfg.tokenizer == "byte"
+                          else SentencePieceTokenizer(loaded.tokenizer_path))
+        st = loaded.statistics[dataset]
+        self._a = {k: jnp.asarray(v) for k, v in stats_lib.arrays(st, "action").items()}
+        self._p = {k: jnp.asarray(v) for k, v in stats_lib.arrays(st, "proprio").items()}
+        self._apply = make_apply(cfg)
+        self._prompts: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+    @classmethod
+    def from_dir(cls, path: str, dataset: str | None = None, step: int | None = None) -> "CheckpointPolicy":
+        from train.checkpoint import load
+
+        return cls(load(path, step=step), dataset)
+
+    @property
+    def chunk(self) -> int:
+        return self.cfg.action.chunk
+
+    def _tokens(self, instructions):
+        miss = sorted({s.lower() for s in instructions} - set(self._prompts))
+        if miss:
+            tok, msk = tokenize_instructions(self.tokenizer, miss, self.cfg.llm.max_prompt_tokens)
+            self._prompts.update({s: (tok[i], msk[i]) for i, s in enumerate(miss)})
+        rows = [self._prompts[s.lower()] for s in instructions]
+        return np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows])
+
+    def observation(self, frames, state, instructions) -> Observation:
+        """The model's Observation for these environment observations (the loader's preprocessing)."""
+        cfg = self.cfg
+        frames = jnp.asarray(frames)
+        b = frames.shape[0]
+        if frames.ndim != 5 or frames.shape[1] < cfg.num_images or frames.shape[-1] != 3 or frames.dtype != jnp.uint8:
+            raise PolicyError(f"frames must be uint8 (B, >= {cfg.num_images} cameras, H, W, 3); got {frames.dtype} {frames.shape}")
+        if np.shape(state) != (b, 8):
+            raise PolicyError(f"state must be (B={b}, 8) (eef position, axis-angle, 2 finger joints); got {np.shape(state)}")
+        if len(instructions) != b:
+            raise PolicyError(f"instructions: expected {b}, got {len(instructions)}")
+        images, proprio = _preprocess(frames[:, :cfg.num_images], jnp.asarray(state, jnp.float32), self._p,
+                                      cfg.image_size, self.center_crop)
+        tok, msk = self._tokens(instructions)
+        return Observation(images=images, prompt_tokens=jnp.asarray(tok), prompt_mask=jnp.asarray(msk), proprio=proprio)
+
+    def normalized(self, frames, state, instructions) -> jax.Array:
+        """The model's normalized (B, K, 7) chunk."""
+        return self._apply(self.params, self.observation(frames, state, instructions))
+
+    def __call__(self, frames, state, instructions) -> jax.Array:
+        """(B, K, 7) actions in the environment's convention."""
+        return _to_env(self.normalized(frames, state, instructions), self._a)
+
+
+@functools.partial(jax.jit, static_argnums=(3, 4))
+def _preprocess(frames, state, p, size: int, center_crop: bool):
+    b, n = frames.shape[:2]
+    x = augment.resize(frames.reshape(b * n, *frames.shape[2:]), size)
+    if center_crop:
+        x = augment.center_crop(x)
+    _, proprio = standardize(jnp.zeros(state.shape[:-1] + (7,), jnp.float32), state, jnp)
+    proprio = stats_lib.normalize(proprio, p["q01"], p["q99"], p["mask"], p["min"], p["max"], jnp)
+    return x.reshape(b, n, *x.shape[1:]), proprio.astype(jnp.float32)
+
+
+@jax.jit
+def _to_env(normalized, a):
+    act = stats_lib.unnormalize(normalized, a["q01"], a["q99"], a["mask"], jnp)
+    return act.at[..., 6].set(gripper_to_env(act[..., 6], jnp))
