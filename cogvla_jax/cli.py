@@ -248,13 +248,13 @@ def _train_sources(args, cfg):
     if bool(args.data) == bool(args.in_memory):
         raise UsageError("give exactly one of --data DIR[:weight],... (RLDS datasets) and --in-memory SUITE (expert rollouts)")
     if args.data:
-        from train.data import rlds
-        from train.data.loader import parse_mixture
+        from train.data.loader import open_mixture, parse_mixture
 
-        mix = [(rlds.open_dataset(path, args.data_dir), w) for path, w in parse_mixture(args.data)]
+        items = parse_mixture(args.data)
+        mix = open_mixture(items, args.data_dir)
         return mix, {"data": [{"path": os.path.abspath(p) if os.path.exists(p) else p, "weight": w, "name": e.name,
                                "episodes": int(len(e.lengths)), "steps": int(e.num_steps)}
-                              for (p, w), (e, _) in zip(parse_mixture(args.data), mix)]}
+                              for (p, w), (e, _) in zip(items, mix)]}
     from envs.tasks import SUITES
     from train.data import memory
 

@@ -23,11 +23,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from cogvla_jax.model import make_apply
-from cogvla_jax.tokenizer import ByteTokenizer, SentencePieceTokenizer, tokenize_instructions
+from cogvla_jax.tokenizer import load_tokenizer, tokenize_instructions
 from cogvla_jax.types import Observation
 from train.data import augment
 from train.data import stats as stats_lib
-from train.data.transforms import gripper_to_env, standardize
+from train.data.transforms import gripper_to_env, proprio_of
 
 
 class PolicyError(ValueError):
@@ -49,8 +49,7 @@ class CheckpointPolicy:
             raise PolicyError(f"dataset {dataset!r}: the checkpoint's statistics have {names}")
         self.cfg, self.params, self.dataset = cfg, loaded.params, dataset
         self.center_crop = loaded.augment_crop
-        self.tokenizer = (ByteTokenizer() if cfg.tokenizer == "byte"
-                          else SentencePieceTokenizer(loaded.tokenizer_path))
+        self.tokenizer = load_tokenizer(cfg.tokenizer, loaded.path)   # checkpoint.load checked tokenizer.model
         st = loaded.statistics[dataset]
         self._a = {k: jnp.asarray(v) for k, v in stats_lib.arrays(st, "action").items()}
         self._p = {k: jnp.asarray(v) for k, v in stats_lib.arrays(st, "proprio").items()}
@@ -106,8 +105,7 @@ def _preprocess(frames, state, p, size: int, center_crop: bool):
     x = augment.resize(frames.reshape(b * n, *frames.shape[2:]), size)
     if center_crop:
         x = augment.center_crop(x)
-    _, proprio = standardize(jnp.zeros(state.shape[:-1] + (7,), jnp.float32), state, jnp)
-    proprio = stats_lib.normalize(proprio, p["q01"], p["q99"], p["mask"], p["min"], p["max"], jnp)
+    proprio = stats_lib.normalize(proprio_of(state, jnp), p["q01"], p["q99"], p["mask"], p["min"], p["max"], jnp)
     return x.reshape(b, n, *x.shape[1:]), proprio.astype(jnp.float32)
 
 

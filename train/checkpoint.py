@@ -120,7 +120,7 @@ class Loaded:
     config: CogVLAConfig
     params: dict                 # every model parameter (LoRA merged unless merge_lora=False)
     lora: dict | None            # unmerged LoRA factors (merge_lora=False), else None
-    lora_scale: float | None
+    lora_config: object | None   # train.config.LoRAConfig (rank, alpha) of a LoRA checkpoint, merged or not
     statistics: dict             # dataset name -> OpenVLA statistics entry
     tokenizer_path: str | None   # tokenizer.model beside the checkpoint (SentencePiece configs)
     step: int | None
@@ -128,11 +128,12 @@ class Loaded:
     path: str
     augment_crop: bool = False   # trained with random-crop augmentation: evaluate with the center crop
 
+    @property
+    def lora_scale(self) -> float | None:
+        return None if self.lora_config is None else self.lora_config.scale
+
     def variables(self) -> dict:
-        v = {"params": self.params}
-        if self.lora is not None:
-            v["lora"] = lora_lib.scaled(self.lora, self.lora_scale)
-        return v
+        return lora_lib.variables(self.params, self.lora, self.lora_scale)
 
 
 def load(path: str, step: int | None = None, merge_lora: bool = True) -> Loaded:
@@ -185,15 +186,17 @@ def _load_run(path: str, step: int | None, merge_lora: bool) -> Loaded:
     frozen = restore_tree(frozen_dir) if os.path.isdir(frozen_dir) else {}
     params = lora_lib.combine(frozen, trainable["params"])
     lora = trainable.get("lora")
-    scale = run.train.lora.scale if lora is not None else None
+    lora_cfg = run.train.lora if lora is not None else None
     if lora is not None and merge_lora:
-        params, lora = lora_lib.merge(params, lora, scale), None
-    return Loaded(config=cfg, params=params, lora=lora, lora_scale=scale, statistics=_stats(path),
+        params, lora = lora_lib.merge(params, lora, lora_cfg.scale), None
+    return Loaded(config=cfg, params=params, lora=lora, lora_config=lora_cfg, statistics=_stats(path),
                   tokenizer_path=_tokenizer(path, cfg), step=step, source="run", path=path,
                   augment_crop=bool(run.train.augment))
 
 
 def _load_params(path: str, merge_lora: bool) -> Loaded:
+    from train.config import LoRAConfig
+
     meta = read_json(os.path.join(path, PARAMS_FILE), "parameter checkpoint")
     if meta.get("format") != PARAMS_FORMAT:
         raise CheckpointError(f"parameter checkpoint {path}: {PARAMS_FILE} has format {meta.get('format')!r}; "
@@ -203,13 +206,16 @@ def _load_params(path: str, merge_lora: bool) -> Loaded:
     except (ConfigError, KeyError) as e:
         raise CheckpointError(f"parameter checkpoint {path}: no valid model config ({e})") from None
     params = restore_tree(os.path.join(path, "params"))
-    lora, scale = None, None
+    lora, lora_cfg = None, None
     if meta.get("lora"):
         lora = restore_tree(os.path.join(path, "lora"))
-        scale = float(meta["lora"]["alpha"]) / int(meta["lora"]["rank"])
+        try:
+            lora_cfg = LoRAConfig(rank=int(meta["lora"]["rank"]), alpha=float(meta["lora"]["alpha"]))
+        except (ConfigError, KeyError, TypeError, ValueError) as e:
+            raise CheckpointError(f"parameter checkpoint {path}: {PARAMS_FILE} 'lora' must be {{rank, alpha}} ({e})") from None
         if merge_lora:
-            params, lora = lora_lib.merge(params, lora, scale), None
-    return Loaded(config=cfg, params=params, lora=lora, lora_scale=scale, statistics=_stats(path),
+            params, lora = lora_lib.merge(params, lora, lora_cfg.scale), None
+    return Loaded(config=cfg, params=params, lora=lora, lora_config=lora_cfg, statistics=_stats(path),
                   tokenizer_path=_tokenizer(path, cfg), step=meta.get("step"), source="params", path=path,
                   augment_crop=bool(meta.get("augment_crop", False)))
 
@@ -265,12 +271,7 @@ def write_params_checkpoint(out: str, cfg: CogVLAConfig, params, statistics: dic
 
 def export(ckpt: str, out: str, merge_lora: bool, step: int | None = None, overwrite: bool = False) -> str:
     """``cogvla export``: a training run's checkpoint as a parameter checkpoint."""
-    from train.config import RunConfig
-
     ld = load(ckpt, step=step, merge_lora=merge_lora)
-    lora_cfg = None
-    if ld.lora is not None:
-        lora_cfg = RunConfig.from_dict(read_json(os.path.join(ld.path, RUN_FILE), "training run")["config"]).train.lora
-    return write_params_checkpoint(out, ld.config, ld.params, ld.statistics, lora=ld.lora, lora_cfg=lora_cfg,
+    return write_params_checkpoint(out, ld.config, ld.params, ld.statistics, lora=ld.lora, lora_cfg=ld.lora_config,
                                    tokenizer_path=ld.tokenizer_path, step=ld.step, source=ld.path,
                                    augment_crop=ld.augment_crop, overwrite=overwrite)

@@ -12,7 +12,6 @@ appendix says alpha=64 and batch 64; the issue's 16 is what OFT's released code 
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -184,12 +183,3 @@ def get(model_name: str, overrides: dict[str, str] | None = None) -> RunConfig:
     for k, v in train_over.items():
         train = _override_one(train, k.split("."), v, "train." + k)
     return RunConfig(model=model, train=train)
-
-
-def with_steps(run: RunConfig, steps: int | None = None, batch_size: int | None = None) -> RunConfig:
-    t = run.train
-    if steps is not None:
-        t = dataclasses.replace(t, steps=steps)
-    if batch_size is not None:
-        t = dataclasses.replace(t, batch_size=batch_size)
-    return dataclasses.replace(run, train=t)

@@ -95,6 +95,14 @@ def scaled(lora: dict, scale: float) -> dict:
     return traverse_util.unflatten_dict({p: (v * scale if p[-1] == "b" else v) for p, v in flat.items()})
 
 
+def variables(params: dict, lora: dict | None, scale: float | None) -> dict:
+    """The model's variables: ``{"params": params}``, plus the scaled factors when there are any."""
+    v = {"params": params}
+    if lora is not None:
+        v["lora"] = scaled(lora, scale)
+    return v
+
+
 def merge(params: dict, lora: dict, scale: float) -> dict:
     """Plain parameters: every target kernel replaced by ``kernel + a @ (scale * b)`` (computed in
     fp32, stored in the kernel's dtype)."""

@@ -90,7 +90,7 @@ class Writer:
                 if isinstance(v, list):
                     for i, x in enumerate(v):
                         self.tb.add_scalar(f"{k}/{i}", x, step)
-                elif isinstance(v, (int, float)) and v is not None:
+                elif isinstance(v, (int, float)):
                     self.tb.add_scalar(k, v, step)
 
     def close(self) -> None:

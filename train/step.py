@@ -35,11 +35,8 @@ class TrainState:
 
 
 def variables(trainable: dict, frozen: dict, lora_scale: float) -> dict:
-    """The model's variables: every parameter, and the scaled LoRA factors when there are any."""
-    v = {"params": lora_lib.combine(frozen, trainable["params"])}
-    if "lora" in trainable:
-        v["lora"] = lora_lib.scaled(trainable["lora"], lora_scale)
-    return v
+    """The model's variables from the trainer's split: every parameter, and the scaled LoRA factors."""
+    return lora_lib.variables(lora_lib.combine(frozen, trainable["params"]), trainable.get("lora"), lora_scale)
 
 
 def _intermediate_metrics(inter: dict) -> dict:

@@ -72,15 +72,16 @@ def _check_run_dir(out: str, run_dict: dict, resume: bool) -> int:
 
 
 def _tokenizer(cfg, init_dir: str | None):
-    from cogvla_jax.tokenizer import ByteTokenizer, SentencePieceTokenizer
+    """-> (tokenizer, the tokenizer.model to copy into the run, or None)."""
+    from cogvla_jax.tokenizer import load_tokenizer
 
     if cfg.tokenizer == "byte":
-        return ByteTokenizer(), None
+        return load_tokenizer("byte"), None
     path = os.path.join(init_dir, "tokenizer.model") if init_dir else None
     if not path or not os.path.exists(path):
         raise ConfigError(f"config '{cfg.name}' uses the SentencePiece tokenizer: start from a checkpoint that has "
                           f"tokenizer.model beside it (--set train.init=DIR), or use a byte-tokenizer config")
-    return SentencePieceTokenizer(path), path
+    return load_tokenizer(cfg.tokenizer, init_dir), path
 
 
 def _initial_params(cfg, tcfg):
@@ -171,7 +172,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     out = os.path.abspath(out)
     run, run_dict, mesh, start = preflight(run, out, resume, devices)
     tcfg, cfg = run.train, run.model
-    platform = jax.devices()[0].platform
+    platform, kind = jax.devices()[0].platform, jax.devices()[0].device_kind
 
     tokenizer, tok_path = _tokenizer(cfg, tcfg.init)
     loader = Loader(sources, LoaderConfig.for_model(cfg, tcfg.batch_size, augment=tcfg.augment), tokenizer,
@@ -217,7 +218,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     ckpt_lib.write_json_atomic(os.path.join(out, ckpt_lib.RUN_FILE), {
         "config": run_dict, "data": data_info or {"datasets": loader.names}, "lora_scale": tcfg.lora.scale,
         "parameters": counts, "mesh": dict(mesh.shape), "platform": platform,
-        "device": jax.devices()[0].device_kind, "num_devices": int(mesh.devices.size),
+        "device": kind, "num_devices": int(mesh.devices.size),
         "sequence_length": layout.length})
 
     # ---- compile once (AOT), with XLA's own FLOP count
@@ -236,7 +237,6 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
             xla_flops = None
 
     flops_sample = metrics_lib.train_flops_per_sample(cfg, tcfg.mode)
-    kind = jax.devices()[0].device_kind
     peak = metrics_lib.peak_flops(kind, cfg.dtype == "bfloat16")
     n_dev = mesh.devices.size
     kept = {f"lfp/kept_fraction/layer_{i}": k / cfg.num_visual_tokens for i, k in enumerate(schedule_for(cfg)) if k is not None}
@@ -248,10 +248,9 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     if writer.tb_note:
         log(writer.tb_note)
     bar = metrics_lib.Progress(tcfg.steps, start, progress)
-    run_dict_saved = run_dict
     pending = None      # (step number, metrics on device) of the step in flight
     last = {"t": time.perf_counter(), "step": start}
-    history = []
+    losses = {}         # first and last logged loss
 
     def flush(pend, final=False):
         step_no, m = pend
@@ -265,7 +264,8 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
         rec = {**s, "step_time_s": dt, "samples_per_s": sps, "tokens_per_s": sps * layout.length,
                "mfu": (sps * flops_sample / (peak * n_dev)) if peak else None, **kept}
         writer.write(step_no, rec)
-        history.append((step_no, s["loss"]))
+        losses.setdefault("first", s["loss"])
+        losses["last"] = s["loss"]
         bar.update(0, loss=s["loss"], sps=round(sps, 1))
         if not math.isfinite(s["loss"]):
             raise FloatingPointError(f"step {step_no}: the loss is {s['loss']} (diverged); the last checkpoint is "
@@ -282,7 +282,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
             pending = (s + 1, m)
             bar.update(1)
             if (s + 1) % tcfg.ckpt_every == 0 or s + 1 == tcfg.steps:
-                ckpt_lib.save_step(mngr, s + 1, state, loader.get_state(), run_dict_saved)
+                ckpt_lib.save_step(mngr, s + 1, state, loader.get_state(), run_dict)
         if pending is not None:
             flush(pending, final=True)
     finally:
@@ -291,8 +291,8 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
         writer.close()
         bar.close()
     wall = time.perf_counter() - t_start
-    summary = {"out": out, "steps": tcfg.steps, "start": start, "final_loss": history[-1][1] if history else None,
-               "first_loss": history[0][1] if history else None, "compile_s": compile_s, "wall_s": wall,
+    summary = {"out": out, "steps": tcfg.steps, "start": start, "final_loss": losses.get("last"),
+               "first_loss": losses.get("first"), "compile_s": compile_s, "wall_s": wall,
                "xla_flops_per_step": xla_flops, "model_flops_per_sample": flops_sample, "device": kind,
                "devices": n_dev, "checkpoints": ckpt_lib.steps_in(out)}
     log(f"done: {tcfg.steps - start} steps in {wall:.1f} s (compile {compile_s:.1f} s); loss "

@@ -25,11 +25,16 @@ def split_state(state, xp=np):
     return state[..., :6], state[..., 6:8]
 
 
+def proprio_of(state, xp=np):
+    """(…, 8) LIBERO state -> the 8-D proprio: EEF (6) and gripper (2), concatenated."""
+    eef, gripper = split_state(state, xp)
+    return xp.concatenate([eef, gripper], -1)
+
+
 def standardize(action, state, xp=np):
     """Raw LIBERO action and state -> (standardized action, proprio), OpenVLA's LIBERO transform."""
     grip = 1 - xp.clip(action[..., 6:7], 0, 1)
-    eef, gripper = split_state(state, xp)
-    return xp.concatenate([action[..., :6], grip], -1), xp.concatenate([eef, gripper], -1)
+    return xp.concatenate([action[..., :6], grip], -1), proprio_of(state, xp)
 
 
 def statistics(action, state, num_trajectories: int) -> dict:
