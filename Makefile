@@ -19,7 +19,7 @@ $(STAMP): pyproject.toml
 	@rm -f $(VENV)/.installed-* && touch $@
 
 demo: $(STAMP)
-	$(VENV)/bin/cogvla info --config tiny --forward --xla-flops
+	$(VENV)/bin/cogvla demo
 
 test: $(STAMP)
 	$(VENV)/bin/python -m pytest -q

@@ -16,12 +16,13 @@ import os
 import platform
 import re
 import sys
-import tempfile
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from cogvla_jax.atomic import write_json
 
 
 def _device_name() -> str:
@@ -133,12 +134,7 @@ def table(result: dict) -> str:
 
 
 def write_json_atomic(obj, path: str) -> None:
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)), prefix=".tmp-", suffix=".json")
-    with os.fdopen(fd, "w") as f:
-        json.dump(obj, f, indent=2)
-        f.write("\n")
-    os.replace(tmp, path)
+    write_json(path, obj)
 
 
 def main(argv=None, quiet_stdout=None) -> int:

@@ -12,6 +12,10 @@
                [--resume] [--set key.path=value ...]
   cogvla export --ckpt DIR [--merge-lora] --out DIR
   cogvla plot-train RUN_DIR [--out PNG]
+  cogvla grid --base tiny --variants 1x8,8x1,2x4,no-stage1,no-tg,no-catten (--data ... | --in-memory S) --steps N --out DIR
+  cogvla demo [--preset cpu|gpu-reference]   the README's main job: demos -> train tiny -> eval -> report
+  cogvla eval (--ckpt DIR | --policy expert|random) [--suites spatial,object,goal,long] [--tasks 0,3]
+              [--episodes-per-task 50] [--nenv auto] [--seed S] [--replan K] --out DIR
 """
 
 from __future__ import annotations
@@ -24,8 +28,6 @@ import sys
 
 # Subcommands the project plans but has not built yet; each exits with a clear message.
 PLANNED = {
-    "eval": "batched closed-loop evaluation (the evaluation issue)",
-    "grid": "ablation grids (the evaluation issue)",
     "convert": "importing OpenVLA / OFT / CogVLA weights (the weight-import issue)",
 }
 
@@ -336,6 +338,94 @@ def cmd_plot_train(args) -> int:
     return 0
 
 
+def cmd_eval(args) -> int:
+    from envs.env import EnvInputError
+    from eval.evaluate import EvalConfig, EvalError, command_line, evaluate
+    from eval.policy import PolicyError
+    from train.checkpoint import CheckpointError
+
+    try:
+        policy = "ckpt" if args.ckpt else (args.policy or "ckpt")
+        if args.ckpt and args.policy not in (None, "ckpt"):
+            raise UsageError(f"give either --ckpt DIR or --policy {args.policy}, not both")
+        nenv = None if args.nenv in (None, "auto") else _int_arg("--nenv", args.nenv)
+        tasks = _parse_tasks(args.tasks)
+        cfg = EvalConfig(policy=policy, ckpt=args.ckpt, step=args.step, dataset=args.dataset,
+                         suites=tuple(x for x in args.suites.split(",") if x), tasks=None if tasks is None else tuple(tasks),
+                         episodes_per_task=args.episodes_per_task, seed=args.seed, nenv=nenv, replan=args.replan,
+                         max_steps=args.max_steps, resolution=args.resolution, physics=args.physics,
+                         videos=not args.no_videos, out=args.out, overwrite=args.overwrite)
+    except (UsageError, ValueError) as e:
+        print(f"cogvla eval: {e}", file=sys.stderr)
+        return 2
+    _enable_compile_cache()
+    try:
+        with _stdout_to_stderr():
+            res = evaluate(cfg, progress=not args.quiet, command=command_line(args.argv),
+                           log=lambda m: print(m, file=sys.stderr))
+    except (EvalError, CheckpointError, PolicyError, EnvInputError) as e:
+        print(f"cogvla eval: {e}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps({k: v for k, v in res.items() if k != "per_episode"}, indent=2))
+    else:
+        from eval.report import markdown
+
+        print(markdown(res))
+        print(f"report: {', '.join(res['files'].values())}; videos: {len(res['videos'])} under {os.path.join(cfg.out, 'videos')}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from eval.demo import main_args
+
+    _enable_compile_cache()
+    return main_args(args)
+
+
+def cmd_grid(args) -> int:
+    from cogvla_jax.config import ConfigError
+    from envs.env import EnvInputError
+    from eval.evaluate import EvalError, command_line
+    from eval.grid import GridConfig, run_grid
+    from train.checkpoint import CheckpointError
+    from train.data.spec import DataError
+    from train.trainer import RunDirError
+
+    try:
+        if bool(args.data) == bool(args.in_memory):
+            raise UsageError("give exactly one of --data DIR[:weight],... and --in-memory SUITE")
+        tasks = _parse_tasks(args.eval_tasks)
+        cfg = GridConfig(base=args.base, variants=tuple(v for v in args.variants.split(",") if v), steps=args.steps,
+                         batch_size=args.batch_size, eval_suites=tuple(args.eval_suites.split(",")) if args.eval_suites else None,
+                         eval_tasks=None if tasks is None else tuple(tasks),
+                         eval_episodes_per_task=args.eval_episodes_per_task, eval_max_steps=args.eval_max_steps,
+                         seed=args.seed, sets=tuple(_parse_sets(args.set).items()), out=args.out)
+        info = {"in_memory": {"suite": args.in_memory}} if args.in_memory else {"data": args.data}
+        _enable_compile_cache()
+        with _stdout_to_stderr():
+            import configs
+
+            g = run_grid(cfg, lambda: _train_sources(args, configs.get(args.base)), info,
+                         log=lambda m: print(m, file=sys.stderr, flush=True), progress=not args.quiet,
+                         command=command_line(args.argv))
+    except (UsageError, ValueError, ConfigError, EvalError, CheckpointError, DataError, RunDirError, EnvInputError) as e:
+        print(f"cogvla grid: {e}", file=sys.stderr)
+        return 2
+    from eval.grid import markdown
+
+    print(markdown(g))
+    print(f"wrote {os.path.join(args.out, 'grid.json')}, grid.md and grid.png")
+    return 0
+
+
+def _int_arg(name: str, text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise UsageError(f"{name} expects an int or 'auto'; got {text!r}") from None
+
+
 def cmd_bench(args) -> int:
     if args.what != "sim":
         print(f"cogvla bench: only 'sim' exists so far (model benchmarks arrive with the performance issue); "
@@ -457,10 +547,73 @@ def main(argv=None) -> int:
     ppl.add_argument("--out", default=None, help="PNG path (default RUN_DIR/loss.png)")
     ppl.set_defaults(fn=cmd_plot_train)
 
+    pev = sub.add_parser("eval", help="closed-loop success rates of a checkpoint (or the expert / random policy) "
+                         "on the MJX suites, with a report")
+    pev.add_argument("--ckpt", default=None, help="a training run directory or a parameter checkpoint")
+    pev.add_argument("--policy", default=None, choices=["ckpt", "expert", "random"],
+                     help="a built-in policy instead of --ckpt: the scripted expert or uniform random actions")
+    pev.add_argument("--step", type=int, default=None, help="a training run's checkpoint step (default: the newest)")
+    pev.add_argument("--dataset", default=None, help="whose statistics unnormalize actions (a multi-dataset checkpoint)")
+    pev.add_argument("--suites", default="spatial,object,goal,long")
+    pev.add_argument("--tasks", default=None, help="comma-separated task indices, in every suite (default: all 10)")
+    pev.add_argument("--episodes-per-task", type=int, default=50)
+    pev.add_argument("--nenv", default="auto", help="episodes per lockstep batch (auto: a suite at once on a GPU, 64 on a CPU)")
+    pev.add_argument("--seed", type=int, default=0, help="initial states (0: the first N) and the random policy's draws")
+    pev.add_argument("--replan", type=int, default=None, help="actions run per query (default: the whole chunk)")
+    pev.add_argument("--max-steps", type=int, default=None, help="override the suites' max steps (smoke runs only; not LIBERO's protocol)")
+    pev.add_argument("--resolution", type=int, default=None, help="render size (default: the training data's)")
+    pev.add_argument("--physics", default="auto", choices=["auto", "jax", "warp"])
+    pev.add_argument("--no-videos", action="store_true")
+    pev.add_argument("--out", default="runs/eval")
+    pev.add_argument("--overwrite", action="store_true", help="replace an earlier report in --out")
+    pev.add_argument("--quiet", action="store_true", help="no progress bar")
+    pev.add_argument("--json", action="store_true", help="print the results JSON instead of the table")
+    pev.set_defaults(fn=cmd_eval)
+
+    pdm = sub.add_parser("demo", help="the whole loop: expert demos in memory -> train tiny -> batched eval -> report")
+    pdm.add_argument("--preset", default="cpu", choices=["cpu", "gpu-reference"],
+                     help="cpu: two spatial tasks, minutes on a CPU (make demo); gpu-reference: all of spatial")
+    pdm.add_argument("--suite", default=None)
+    pdm.add_argument("--tasks", default=None, help="comma-separated task indices, or 'all'")
+    pdm.add_argument("--demo-episodes-per-task", type=int, default=None)
+    pdm.add_argument("--resolution", type=int, default=None)
+    pdm.add_argument("--config", default=None, help="a named config to train (default tiny)")
+    pdm.add_argument("--steps", type=int, default=None)
+    pdm.add_argument("--batch-size", type=int, default=None)
+    pdm.add_argument("--eval-episodes-per-task", type=int, default=None)
+    pdm.add_argument("--seed", type=int, default=None)
+    pdm.add_argument("--out", default=None)
+    pdm.add_argument("--quiet", action="store_true", help="no progress bars")
+    pdm.set_defaults(fn=cmd_demo)
+
+    pg = sub.add_parser("grid", help="train and evaluate ablation / sparsity-allocation variants with the same data and seeds")
+    pg.add_argument("--base", default="tiny", help="the base config (tiny, cogvla-7b, ...)")
+    pg.add_argument("--variants", default="base,1x8,8x1,2x4,4x2,2x2,4x4",
+                    help="comma-separated: base, S1xS2 allocations, no-stage1, no-stage2, no-tg, no-catten, or any config variant")
+    pg.add_argument("--data", default=None, help="RLDS datasets, as for cogvla train")
+    pg.add_argument("--data-dir", default=None)
+    pg.add_argument("--in-memory", default=None, metavar="SUITE", help="expert rollouts of this suite, generated once")
+    pg.add_argument("--episodes-per-task", type=int, default=2, help="with --in-memory")
+    pg.add_argument("--tasks", default=None, help="with --in-memory: task indices to train on")
+    pg.add_argument("--resolution", type=int, default=None, help="with --in-memory: frame size")
+    pg.add_argument("--physics", default="auto", choices=["auto", "jax", "warp"])
+    pg.add_argument("--steps", type=int, default=2000)
+    pg.add_argument("--batch-size", type=int, default=None)
+    pg.add_argument("--seed", type=int, default=0)
+    pg.add_argument("--set", action="append", metavar="KEY=VALUE", help="an override for every variant")
+    pg.add_argument("--eval-suites", default=None, help="default: the --in-memory suite, else spatial")
+    pg.add_argument("--eval-tasks", default=None)
+    pg.add_argument("--eval-episodes-per-task", type=int, default=50)
+    pg.add_argument("--eval-max-steps", type=int, default=None, help="smoke runs only")
+    pg.add_argument("--out", default="runs/grid")
+    pg.add_argument("--quiet", action="store_true")
+    pg.set_defaults(fn=cmd_grid)
+
     for name, what in PLANNED.items():
         sp = sub.add_parser(name, help=f"not implemented yet: {what}", add_help=False)
         sp.set_defaults(fn=lambda a, name=name, what=what: _planned(name, what))
     args, extra = p.parse_known_args(argv)
+    args.argv = sys.argv[1:] if argv is None else list(argv)
     if extra and args.cmd not in PLANNED:
         p.error(f"unrecognized arguments: {' '.join(extra)}")
     return args.fn(args)

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import os
 import struct
-import tempfile
 import zlib
 
 import numpy as np
+
+from cogvla_jax.atomic import write_bytes
 
 
 def png_bytes(img: np.ndarray) -> bytes:
@@ -25,9 +25,4 @@ def png_bytes(img: np.ndarray) -> bytes:
 
 
 def save_png(path: str, img: np.ndarray) -> None:
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=".png")
-    with os.fdopen(fd, "wb") as f:
-        f.write(png_bytes(img))
-    os.replace(tmp, path)
+    write_bytes(path, png_bytes(img))

@@ -42,27 +42,30 @@ def check_suite(suite: str, tasks=None) -> dict:
     return out
 
 
-def check_divergence(suite: str = "spatial") -> dict:
-    """Poison env 0 with NaN velocities: it must be marked diverged and frozen; env 1 runs on."""
+def check_divergence(suite: str = "spatial", env=None, step=None) -> dict:
+    """Poison env 0 with NaN velocities: it must be marked diverged and frozen; env 1 runs on.
+    ``env`` and ``step(state, action) -> state`` default to the suite's Env and ``env.step``."""
     from envs.env import make_env
 
-    env = make_env(suite, physics="jax")
+    env = env or make_env(suite, physics="jax")
+    step = step or env.step
     tids = np.asarray(SAMPLE[suite], np.int32)
     st = env.reset(jax.random.PRNGKey(0), tids, np.zeros(2, np.int32))
     st = st.replace(data=st.data.replace(qvel=st.data.qvel.at[0].set(jnp.nan)))
     q0 = np.asarray(st.data.qpos)
     act = jnp.zeros((2, 7), jnp.float32).at[:, 0].set(0.5)
-    st = env.step(st, act)
+    st = step(st, act)
     return {"diverged": np.asarray(st.diverged).tolist(), "finite": bool(np.isfinite(np.asarray(st.data.qpos)).all()),
             "env0_frozen": bool(np.allclose(np.asarray(st.data.qpos)[0], q0[0])),
             "env1_moved": bool(not np.allclose(np.asarray(st.data.qpos)[1], q0[1])),
             "success": np.asarray(env.success(st)).tolist()}
 
 
-def check_render(suite: str = "object", resolution: int = 64) -> dict:
+def check_render(suite: str = "object", resolution: int = 64, env=None) -> dict:
     from envs.env import make_env
 
-    env = make_env(suite, physics="jax", resolution=resolution)
+    env = env or make_env(suite, physics="jax", resolution=resolution)
+    resolution = env.cfg.resolution
     tids = np.asarray(SAMPLE[suite], np.int32)
     st = env.reset(jax.random.PRNGKey(0), tids, np.zeros(2, np.int32))
     f = np.asarray(env.render(st))
@@ -90,12 +93,8 @@ def main(argv=None) -> int:
         res["render"] = check_render()
     text = json.dumps(res, indent=2)
     if a.out:
-        import os
-        import tempfile
-        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(a.out)) or ".", suffix=".json")
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, a.out)
+        from cogvla_jax.atomic import write_text
+        write_text(a.out, text)
     print(text if a.json else "\n".join(f"{k}: {v}" for k, v in res.items()))
     return 0
 

@@ -3,6 +3,17 @@
     policy = CheckpointPolicy.from_dir("runs/tiny")            # a training run or a parameter checkpoint
     chunk = policy(frames, state, instructions)                  # (B, K, 7) environment actions
 
+The episode loop (``eval/rollout.py``) talks to every policy through one interface, ``Policy``:
+``reset(task_ids=, init_ids=, seed=)`` when a batch of episodes starts, and ``act(PolicyInput)``
+-> (B, K, 7) environment actions, with ``chunk`` (K) and ``needs_frames`` (render the cameras
+for it, or not). Four kinds go through the same loop:
+
+* ``CheckpointPolicy``: a CogVLA checkpoint (below);
+* ``FunctionPolicy(fn, chunk)``: any callable ``fn(frames, state, instructions) -> (B, K, 7)``;
+* ``ExpertPolicy(env)``: the scripted expert, which reads the simulator state (privileged) and
+  keeps its phase machine's memory between queries;
+* ``RandomPolicy(chunk, seed)``: uniform actions in [-1, 1] and a random gripper, a floor.
+
 ``frames`` are the environment's rendered cameras, uint8 (B, 2, H, W, 3) (agentview, wrist);
 ``state`` is its (B, 8) LIBERO state (eef position, axis-angle, finger joints); ``instructions``
 are the B task strings. Preprocessing is the training loader's, function for function
@@ -16,6 +27,7 @@ unnormalized with the same statistics and its gripper mapped to the environment'
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
@@ -34,7 +46,95 @@ class PolicyError(ValueError):
     """A policy cannot serve these observations (wrong shapes, unknown dataset); the message says why."""
 
 
-class CheckpointPolicy:
+@dataclasses.dataclass(frozen=True)
+class PolicyInput:
+    """One query: what the policy may look at."""
+
+    frames: jax.Array | None     # (B, 2, H, W, 3) uint8 agentview + wrist; None unless needs_frames
+    state: jax.Array             # (B, 8) eef position, eef axis-angle, finger joints (LIBERO's state)
+    instructions: list[str]      # (B,)
+    task_ids: np.ndarray         # (B,) within the suite
+    env_state: object            # envs.env.State: the full simulator state (privileged policies only)
+
+
+class Policy:
+    """The interface of ``eval.rollout``; subclasses set ``name``, ``chunk`` and ``needs_frames``."""
+
+    name = "policy"
+    chunk = 1
+    needs_frames = True
+
+    def reset(self, *, task_ids: np.ndarray, init_ids: np.ndarray, seed: int) -> None:
+        """A new batch of episodes starts (stateless policies ignore it)."""
+
+    def act(self, inp: PolicyInput) -> jax.Array:
+        raise NotImplementedError(f"{type(self).__name__}.act is not implemented")
+
+    def describe(self) -> dict:
+        return {"name": self.name, "chunk": self.chunk}
+
+
+class FunctionPolicy(Policy):
+    """Any callable ``fn(frames, state, instructions) -> (B, K, 7)`` environment actions."""
+
+    def __init__(self, fn, chunk: int, name: str = "function", needs_frames: bool = True):
+        if not callable(fn):
+            raise PolicyError(f"FunctionPolicy: fn must be callable, got {type(fn).__name__}")
+        self.fn, self.chunk, self.name, self.needs_frames = fn, int(chunk), name, needs_frames
+
+    def act(self, inp: PolicyInput) -> jax.Array:
+        return self.fn(inp.frames, inp.state, inp.instructions)
+
+
+class ExpertPolicy(Policy):
+    """The scripted expert (``envs/experts.py``) as a policy: one action per query, from the
+    simulator state. Its memory (primitive, phase, timer) is kept here between queries."""
+
+    name, chunk, needs_frames = "expert", 1, False
+
+    def __init__(self, env):
+        self.env, self._memory = env, None
+
+    def reset(self, *, task_ids, init_ids, seed):
+        from envs.experts import ExpertState
+
+        self._memory = ExpertState.zeros(len(task_ids))
+
+    def act(self, inp: PolicyInput) -> jax.Array:
+        if self._memory is None:
+            raise PolicyError("ExpertPolicy.act before reset")
+        a, st = self.env.expert_action(inp.env_state.replace(expert=self._memory))
+        self._memory = st.expert
+        return a[:, None]
+
+
+class RandomPolicy(Policy):
+    """Uniform arm actions in [-1, 1] and a random open/close gripper, seeded per batch."""
+
+    name, needs_frames = "random", False
+
+    def __init__(self, chunk: int = 8, seed: int = 0):
+        self.chunk, self.seed, self._key = int(chunk), int(seed), None
+
+    def reset(self, *, task_ids, init_ids, seed):
+        self._key = jax.random.PRNGKey(np.uint32(self.seed * 1_000_003 + seed))
+
+    def act(self, inp: PolicyInput) -> jax.Array:
+        self._key, k = jax.random.split(self._key)
+        return _random_chunk(k, len(inp.instructions), self.chunk)
+
+
+@functools.partial(jax.jit, static_argnums=(1, 2))
+def _random_chunk(key, b: int, k: int):
+    ka, kg = jax.random.split(key)
+    arm = jax.random.uniform(ka, (b, k, 6), jnp.float32, -1.0, 1.0)
+    grip = jnp.where(jax.random.bernoulli(kg, 0.5, (b, k, 1)), 1.0, -1.0)
+    return jnp.concatenate([arm, grip], -1)
+
+
+class CheckpointPolicy(Policy):
+    needs_frames = True
+
     def __init__(self, loaded, dataset: str | None = None):
         cfg = loaded.config
         if loaded.lora is not None:
@@ -47,7 +147,10 @@ class CheckpointPolicy:
             dataset = names[0]
         if dataset not in loaded.statistics:
             raise PolicyError(f"dataset {dataset!r}: the checkpoint's statistics have {names}")
-        self.cfg, self.params, self.dataset = cfg, loaded.params, dataset
+        # one device, plainly placed: restored arrays carry the training mesh's NamedSharding, and
+        # mixing it with the simulator's single-device arrays would recompile per query
+        dev = jax.devices()[0]
+        self.cfg, self.params, self.dataset = cfg, jax.device_put(loaded.params, dev), dataset
         self.center_crop = loaded.augment_crop
         self.tokenizer = load_tokenizer(cfg.tokenizer, loaded.path)   # checkpoint.load checked tokenizer.model
         st = loaded.statistics[dataset]
@@ -55,6 +158,8 @@ class CheckpointPolicy:
         self._p = {k: jnp.asarray(v) for k, v in stats_lib.arrays(st, "proprio").items()}
         self._apply = make_apply(cfg)
         self._prompts: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self.name = f"{cfg.name} ({loaded.source}{'' if loaded.step is None else f', step {loaded.step}'})"
+        self.loaded = loaded
 
     @classmethod
     def from_dir(cls, path: str, dataset: str | None = None, step: int | None = None) -> "CheckpointPolicy":
@@ -65,6 +170,14 @@ class CheckpointPolicy:
     @property
     def chunk(self) -> int:
         return self.cfg.action.chunk
+
+    def describe(self) -> dict:
+        ld = self.loaded
+        return {"name": self.name, "chunk": self.chunk, "config": self.cfg.name, "checkpoint": ld.path,
+                "source": ld.source, "step": ld.step, "dataset": self.dataset, "center_crop": self.center_crop}
+
+    def act(self, inp: PolicyInput) -> jax.Array:
+        return self(inp.frames, inp.state, inp.instructions)
 
     def _tokens(self, instructions):
         miss = sorted({s.lower() for s in instructions} - set(self._prompts))

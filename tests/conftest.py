@@ -35,13 +35,14 @@ def _has_gpu() -> bool:
 
 
 _ORIG_XLA_FLAGS = os.environ.get("XLA_FLAGS", "").replace("--xla_backend_optimization_level=0", "").strip()
-# Background checks: {name: (test file that reads it, module run as `python -m MODULE ... --out JSON`, args)}.
+# Background checks: {name: (test files that read it, module run as `python -m MODULE ... --out JSON`, args)}.
 # They run in subprocesses alongside the model tests, with XLA's default optimisation (at level 0 MJX
-# steps ~60x slower), and only when a selected test reads them.
+# steps ~60x slower), and only when a selected test reads them. "eval" holds every closed-loop MJX
+# check (the suites under the expert, divergence, rendering) as well as cogvla eval's own.
 BACKGROUND = {
-    "sim": ("test_sim_rollouts.py", "envs.selfcheck", ["--render", "--json"]),
-    "data": ("test_data.py", "train.data.selfcheck", []),
-    "train": ("test_train.py", "train.selfcheck", []),
+    "eval": (("test_sim_rollouts.py", "test_eval.py"), "eval.selfcheck", []),
+    "data": (("test_data.py",), "train.data.selfcheck", []),
+    "train": (("test_train.py",), "train.selfcheck", []),
 }
 # extra XLA flags per background check: the trainer's check shards over 8 virtual CPU devices
 BACKGROUND_XLA_FLAGS = {"train": "--xla_force_host_platform_device_count=8"}
@@ -49,7 +50,7 @@ JOBS: dict = {}
 
 
 def pytest_collection_finish(session):
-    """Start the background checks (envs/selfcheck.py, train/data/selfcheck.py) once collection is done."""
+    """Start the background checks (eval/selfcheck.py, train/data/selfcheck.py, train/selfcheck.py) once collection is done."""
     import subprocess
     import sys
     import tempfile
@@ -58,8 +59,8 @@ def pytest_collection_finish(session):
         return
     selected = {item.path.name for item in session.items}
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    for name, (test_file, module, args) in BACKGROUND.items():
-        if test_file not in selected:
+    for name, (test_files, module, args) in BACKGROUND.items():
+        if not selected & set(test_files):
             continue
         out = os.path.join(tempfile.mkdtemp(prefix=f"cogvla-{name}-selfcheck-"), "selfcheck.json")
         flags = (_ORIG_XLA_FLAGS + " " + BACKGROUND_XLA_FLAGS.get(name, "")).strip()

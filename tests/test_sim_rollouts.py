@@ -1,8 +1,9 @@
 """Closed-loop MJX checks: every suite builds, compiles and steps; a sample of expert rollouts per
 suite succeeds; divergence is contained; both cameras render upright, non-blank frames.
 
-The work runs in the subprocess conftest.py starts after collection (envs/selfcheck.py); these
-tests wait for its JSON and check it. All 40 tasks x 50 states run on the GPU (README).
+The work runs in the subprocess conftest.py starts after collection (eval/selfcheck.py: the expert
+goes through the evaluation loop, ``cogvla eval``'s own); these tests wait for its JSON and check
+it. All 40 tasks x 50 states run on the GPU (README).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ SUITES = ("spatial", "object", "goal", "long")
 
 @pytest.fixture(scope="module")
 def report():
-    r = background_result("sim")
+    r = background_result("eval")
     if r is None:
         pytest.skip("COGVLA_SKIP_SIM_ROLLOUTS is set: the MJX rollout checks were not started")
     return r
@@ -31,8 +32,9 @@ def test_suite_builds_steps_and_expert_sample_succeeds(report, suite):
     r = report["suites"][suite]
     assert r["proprio_shape"] == [2, 8]
     assert r["success_at_reset"] == [False, False], "a task is already solved in its initial state"
-    assert r["finite"] and r["diverged"] == [False, False]
-    assert r["solved"] == [True, True], f"{suite}: expert failed on tasks {r['tasks']} (steps {r['steps']})"
+    assert r["diverged"] == [False, False]
+    assert r["solved"] == [True, True], f"{suite}: expert failed on its sample tasks (steps {r['steps']})"
+    assert all(0 < n < r["report"]["protocol"]["max_steps"][suite] for n in r["steps"]), r["steps"]
 
 
 def test_divergence_is_contained(report):
@@ -53,4 +55,4 @@ def test_render_two_cameras_upright_and_distinct(report):
 
 def test_selfcheck_json_is_complete(report):
     assert set(report["suites"]) == set(SUITES)
-    assert os.path.exists(JOBS["sim"]["out"])
+    assert os.path.exists(JOBS["eval"]["out"])

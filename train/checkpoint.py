@@ -127,6 +127,7 @@ class Loaded:
     source: str                  # "run" or "params"
     path: str
     augment_crop: bool = False   # trained with random-crop augmentation: evaluate with the center crop
+    data: dict | None = None     # run.json's description of the training data (resolution of in-memory demos)
 
     @property
     def lora_scale(self) -> float | None:
@@ -136,18 +137,32 @@ class Loaded:
         return lora_lib.variables(self.params, self.lora, self.lora_scale)
 
 
-def load(path: str, step: int | None = None, merge_lora: bool = True) -> Loaded:
-    """Load a training run directory (its newest checkpoint, or ``step``) or a parameter checkpoint."""
+def load_config(path: str) -> CogVLAConfig:
+    """The model config of a checkpoint directory, read from its JSON alone (no arrays restored):
+    for checks that must fail before anything is loaded or compiled."""
+    path = _checkpoint_dir(path)
+    if os.path.exists(os.path.join(path, RUN_FILE)):
+        return _run_meta(path)[1].model
+    return _params_meta(path)[1]
+
+
+def _checkpoint_dir(path: str) -> str:
     path = os.path.abspath(path)
     if not os.path.isdir(path):
         raise CheckpointError(f"--ckpt {path}: no such directory (expected a training run directory with "
                               f"{RUN_FILE} or a parameter checkpoint with {PARAMS_FILE})")
+    if not (os.path.exists(os.path.join(path, RUN_FILE)) or os.path.exists(os.path.join(path, PARAMS_FILE))):
+        raise CheckpointError(f"--ckpt {path}: holds neither {RUN_FILE} (a training run) nor {PARAMS_FILE} "
+                              f"(a parameter checkpoint); found {sorted(os.listdir(path))[:10]}")
+    return path
+
+
+def load(path: str, step: int | None = None, merge_lora: bool = True) -> Loaded:
+    """Load a training run directory (its newest checkpoint, or ``step``) or a parameter checkpoint."""
+    path = _checkpoint_dir(path)
     if os.path.exists(os.path.join(path, RUN_FILE)):
         return _load_run(path, step, merge_lora)
-    if os.path.exists(os.path.join(path, PARAMS_FILE)):
-        return _load_params(path, merge_lora)
-    raise CheckpointError(f"--ckpt {path}: holds neither {RUN_FILE} (a training run) nor {PARAMS_FILE} "
-                          f"(a parameter checkpoint); found {sorted(os.listdir(path))[:10]}")
+    return _load_params(path, merge_lora)
 
 
 def _stats(path: str) -> dict:
@@ -165,14 +180,29 @@ def _tokenizer(path: str, cfg: CogVLAConfig) -> str | None:
     return p if os.path.exists(p) else None
 
 
-def _load_run(path: str, step: int | None, merge_lora: bool) -> Loaded:
+def _run_meta(path: str):
     from train.config import RunConfig
 
     meta = read_json(os.path.join(path, RUN_FILE), "training run")
     try:
-        run = RunConfig.from_dict(meta["config"])
+        return meta, RunConfig.from_dict(meta["config"])
     except (ConfigError, KeyError) as e:
         raise CheckpointError(f"training run {path}: {RUN_FILE} holds no valid config ({e})") from None
+
+
+def _params_meta(path: str):
+    meta = read_json(os.path.join(path, PARAMS_FILE), "parameter checkpoint")
+    if meta.get("format") != PARAMS_FORMAT:
+        raise CheckpointError(f"parameter checkpoint {path}: {PARAMS_FILE} has format {meta.get('format')!r}; "
+                              f"expected {PARAMS_FORMAT!r}")
+    try:
+        return meta, from_dict(CogVLAConfig, meta["model"], "model")
+    except (ConfigError, KeyError) as e:
+        raise CheckpointError(f"parameter checkpoint {path}: no valid model config ({e})") from None
+
+
+def _load_run(path: str, step: int | None, merge_lora: bool) -> Loaded:
+    meta, run = _run_meta(path)
     steps = steps_in(path)
     if not steps:
         raise CheckpointError(f"training run {path}: no finished checkpoint under checkpoints/ yet")
@@ -191,20 +221,13 @@ def _load_run(path: str, step: int | None, merge_lora: bool) -> Loaded:
         params, lora = lora_lib.merge(params, lora, lora_cfg.scale), None
     return Loaded(config=cfg, params=params, lora=lora, lora_config=lora_cfg, statistics=_stats(path),
                   tokenizer_path=_tokenizer(path, cfg), step=step, source="run", path=path,
-                  augment_crop=bool(run.train.augment))
+                  augment_crop=bool(run.train.augment), data=meta.get("data"))
 
 
 def _load_params(path: str, merge_lora: bool) -> Loaded:
     from train.config import LoRAConfig
 
-    meta = read_json(os.path.join(path, PARAMS_FILE), "parameter checkpoint")
-    if meta.get("format") != PARAMS_FORMAT:
-        raise CheckpointError(f"parameter checkpoint {path}: {PARAMS_FILE} has format {meta.get('format')!r}; "
-                              f"expected {PARAMS_FORMAT!r}")
-    try:
-        cfg = from_dict(CogVLAConfig, meta["model"], "model")
-    except (ConfigError, KeyError) as e:
-        raise CheckpointError(f"parameter checkpoint {path}: no valid model config ({e})") from None
+    meta, cfg = _params_meta(path)
     params = restore_tree(os.path.join(path, "params"))
     lora, lora_cfg = None, None
     if meta.get("lora"):
@@ -217,7 +240,7 @@ def _load_params(path: str, merge_lora: bool) -> Loaded:
             params, lora = lora_lib.merge(params, lora, lora_cfg.scale), None
     return Loaded(config=cfg, params=params, lora=lora, lora_config=lora_cfg, statistics=_stats(path),
                   tokenizer_path=_tokenizer(path, cfg), step=meta.get("step"), source="params", path=path,
-                  augment_crop=bool(meta.get("augment_crop", False)))
+                  augment_crop=bool(meta.get("augment_crop", False)), data=meta.get("data"))
 
 
 def check_params(params, cfg: CogVLAConfig, where: str) -> None:
@@ -241,7 +264,8 @@ def check_params(params, cfg: CogVLAConfig, where: str) -> None:
 
 def write_params_checkpoint(out: str, cfg: CogVLAConfig, params, statistics: dict, *, lora=None,
                             lora_cfg=None, tokenizer_path: str | None = None, step: int | None = None,
-                            source: str = "", augment_crop: bool = False, overwrite: bool = False) -> str:
+                            source: str = "", augment_crop: bool = False, data: dict | None = None,
+                            overwrite: bool = False) -> str:
     """Write a parameter checkpoint at ``out``: built in a temporary directory beside it, then renamed."""
     out = os.path.abspath(out)
     if os.path.exists(out) and not overwrite:
@@ -259,7 +283,7 @@ def write_params_checkpoint(out: str, cfg: CogVLAConfig, params, statistics: dic
         write_json_atomic(os.path.join(tmp, PARAMS_FILE), {
             "format": PARAMS_FORMAT, "version": 1, "model": to_dict(cfg),
             "lora": None if lora is None else {"rank": lora_cfg.rank, "alpha": lora_cfg.alpha},
-            "step": step, "source": source, "augment_crop": augment_crop})
+            "step": step, "source": source, "augment_crop": augment_crop, "data": data})
         if os.path.exists(out):
             shutil.rmtree(out)
         os.replace(tmp, out)
@@ -274,4 +298,4 @@ def export(ckpt: str, out: str, merge_lora: bool, step: int | None = None, overw
     ld = load(ckpt, step=step, merge_lora=merge_lora)
     return write_params_checkpoint(out, ld.config, ld.params, ld.statistics, lora=ld.lora, lora_cfg=ld.lora_config,
                                    tokenizer_path=ld.tokenizer_path, step=ld.step, source=ld.path,
-                                   augment_crop=ld.augment_crop, overwrite=overwrite)
+                                   augment_crop=ld.augment_crop, data=ld.data, overwrite=overwrite)

@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 
 import numpy as np
+
+from cogvla_jax.atomic import atomic_path
 
 DIMS = ("x", "y", "z", "roll", "pitch", "yaw", "gripper")
 
@@ -88,15 +89,16 @@ def plot_run(run_dir: str, out: str | None = None) -> str:
     fig.suptitle(title)
     fig.tight_layout()
     out = out or os.path.join(run_dir, "loss.png")
-    d = os.path.dirname(os.path.abspath(out))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=d)
-    os.close(fd)
+    save_figure(fig, out)
+    return out
+
+
+def save_figure(fig, out: str, dpi: int = 110) -> None:
+    """Save a matplotlib figure atomically and close it."""
+    import matplotlib.pyplot as plt
+
     try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, out)
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, dpi=dpi, format=os.path.splitext(out)[1][1:] or "png")
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return out

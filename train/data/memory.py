@@ -29,14 +29,15 @@ def from_demos(demos, name: str | None = None, device: bool = True) -> Episodes:
 
 
 def from_rollouts(suite: str, episodes_per_task: int, resolution: int = 128, tasks=None, seed: int = 0,
-                  physics: str = "auto", batch_size: int | None = None, name: str | None = None) -> Episodes:
+                  physics: str = "auto", batch_size: int | None = None, name: str | None = None,
+                  progress: bool | None = None) -> Episodes:
     """Roll the experts out on ``episodes_per_task`` initial states of each task and keep the result."""
     from envs.demos import collect_demos, init_ids_for
     from envs.env import episode_grid, make_env
 
     env = make_env(suite, physics=physics, resolution=resolution)
     tid, iid = episode_grid(range(len(env.tasks)) if tasks is None else list(tasks), init_ids_for(episodes_per_task, seed))
-    return from_demos(collect_demos(env, tid, iid, batch_size=batch_size), name=name)
+    return from_demos(collect_demos(env, tid, iid, batch_size=batch_size, progress=progress), name=name)
 
 
 def from_arrays(name: str, lengths, action, state, joint_state, instruction, file_path, image, wrist_image) -> Episodes:

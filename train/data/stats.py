@@ -17,12 +17,11 @@ Both take ``xp`` (numpy or jax.numpy), so the host reference and the jitted pipe
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from typing import Mapping
 
 import numpy as np
 
+from cogvla_jax.atomic import write_json
 from train.data.spec import ACTION_DIM, STATE_DIM, DataError
 
 STAT_KEYS = ("mean", "std", "max", "min", "q01", "q99")
@@ -51,17 +50,7 @@ def compute(actions: np.ndarray, proprio: np.ndarray, num_trajectories: int,
 
 def write_json_atomic(path: str, obj) -> None:
     """Write JSON to a temporary file beside ``path``, then rename it into place."""
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=d)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=2)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_json(path, obj)
 
 
 def save(path: str, stats: Mapping[str, dict]) -> None:

@@ -1,0 +1,279 @@
+"""``cogvla eval``: closed-loop success rates of a policy on the MJX suites, with the report.
+
+    res = evaluate(EvalConfig(policy="ckpt", ckpt="runs/tiny", suites=("spatial",), out="runs/eval"))
+
+Protocol (LIBERO's, as OpenVLA-OFT evaluates): for each task, ``episodes_per_task`` seeded initial
+states (``envs.demos.init_ids_for``: the first N for seed 0); 10 wait steps with the gripper open;
+then the policy is queried on the rendered frames and the robot state, and the first ``replan``
+actions of its chunk run open loop; an episode ends at success or at the suite's max steps
+(spatial 220, object 280, goal 300, long 520). Every check on the arguments and the checkpoint's
+config runs before anything is built or compiled (``preflight``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shlex
+import sys
+import time
+
+import numpy as np
+
+from envs import tasks as tasks_lib
+
+POLICIES = ("ckpt", "expert", "random")
+ACTION_DIM, STATE_DIM, NUM_CAMERAS = 7, 8, 2
+
+
+class EvalError(ValueError):
+    """A bad evaluation argument or a checkpoint that cannot serve the suites; the message says which."""
+
+
+@dataclasses.dataclass(frozen=True)
+class EvalConfig:
+    policy: str = "ckpt"                    # ckpt | expert | random
+    ckpt: str | None = None                 # a training run or a parameter checkpoint (policy=ckpt)
+    step: int | None = None                 # a training run's checkpoint step (default: the newest)
+    dataset: str | None = None              # which of the checkpoint's statistics unnormalize actions
+    suites: tuple[str, ...] = ("spatial", "object", "goal", "long")
+    tasks: tuple[int, ...] | dict | None = None   # task indices (every suite), or {suite: indices}; None: all
+    episodes_per_task: int = tasks_lib.NUM_INIT_STATES
+    seed: int = 0
+    nenv: int | None = None                 # episodes per lockstep batch; None: auto
+    replan: int | None = None               # actions run per query; None: the policy's chunk
+    max_steps: int | None = None            # None: the suite's (LIBERO's); shorter only for smoke runs
+    resolution: int | None = None           # render size; None: the training data's (see resolution_for)
+    physics: str = "auto"
+    videos: bool = True
+    random_chunk: int = 8
+    out: str = "runs/eval"
+    overwrite: bool = False
+
+
+def _check(ok: bool, field: str, expected: str, got) -> None:
+    if not ok:
+        raise EvalError(f"{field}: expected {expected}, got {got!r}")
+
+
+def preflight(cfg: EvalConfig):
+    """Every argument check, and the checkpoint's config against the suites, before any build or
+    compile. Returns the checkpoint's model config (None for built-in policies)."""
+    _check(cfg.policy in POLICIES, "--policy", f"one of {list(POLICIES)}", cfg.policy)
+    _check(bool(cfg.suites), "--suites", "a comma-separated list of suites", cfg.suites)
+    for s in cfg.suites:
+        _check(s in tasks_lib.SUITES, "--suites", f"names from {list(tasks_lib.SUITES)}", s)
+    _check(len(set(cfg.suites)) == len(cfg.suites), "--suites", "each suite once", cfg.suites)
+    for s in cfg.suites:
+        t = tasks_for(cfg, s)
+        _check(len(t) > 0 and all(isinstance(i, (int, np.integer)) and 0 <= i < 10 for i in t), "--tasks",
+               "task indices in 0..9 (every suite has 10)", cfg.tasks)
+    _check(1 <= cfg.episodes_per_task <= tasks_lib.NUM_INIT_STATES, "--episodes-per-task",
+           f"1..{tasks_lib.NUM_INIT_STATES} (initial states per task)", cfg.episodes_per_task)
+    _check(cfg.nenv is None or cfg.nenv >= 1, "--nenv", "a positive int or 'auto'", cfg.nenv)
+    _check(cfg.max_steps is None or cfg.max_steps >= 1, "--max-steps", "a positive int", cfg.max_steps)
+    _check(cfg.resolution is None or cfg.resolution >= 8, "--resolution", "an int >= 8", cfg.resolution)
+    _check(cfg.physics in ("auto", "jax", "warp"), "--physics", "auto, jax or warp", cfg.physics)
+    if os.path.exists(os.path.join(cfg.out, "results.json")) and not cfg.overwrite:
+        raise EvalError(f"--out {cfg.out}: holds results.json from an earlier evaluation; pass --overwrite "
+                        f"to replace it, or choose another --out")
+    model = None
+    chunk = {"expert": 1, "random": cfg.random_chunk}.get(cfg.policy)
+    if cfg.policy == "ckpt":
+        from train.checkpoint import CheckpointError, load_config
+
+        _check(cfg.ckpt is not None, "--ckpt", "a checkpoint directory (or --policy expert|random)", cfg.ckpt)
+        try:
+            model = load_config(cfg.ckpt)
+        except CheckpointError as e:
+            raise EvalError(str(e)) from None
+        a = model.action
+        if a.dim != ACTION_DIM or a.proprio_dim != STATE_DIM:
+            raise EvalError(f"--ckpt {cfg.ckpt}: config '{model.name}' predicts {a.dim}-D actions from "
+                            f"{a.proprio_dim}-D proprio; the LIBERO suites need action.dim={ACTION_DIM} "
+                            f"(dpos, drot, gripper) and action.proprio_dim={STATE_DIM}")
+        if model.num_images > NUM_CAMERAS:
+            raise EvalError(f"--ckpt {cfg.ckpt}: config '{model.name}' takes {model.num_images} images; the "
+                            f"suites render {NUM_CAMERAS} cameras (agentview, wrist)")
+        chunk = a.chunk
+    shortest = min(cfg.max_steps or tasks_lib.MAX_STEPS[s] for s in cfg.suites)
+    if chunk > shortest:
+        raise EvalError(f"the policy's action chunk is {chunk} steps, longer than the shortest episode "
+                        f"({shortest} steps)")
+    if cfg.replan is not None:
+        _check(1 <= cfg.replan <= chunk, "--replan", f"1..{chunk} (the policy's chunk size)", cfg.replan)
+    return model
+
+
+def tasks_for(cfg: EvalConfig, suite: str) -> list[int]:
+    if cfg.tasks is None:
+        return list(range(10))
+    if isinstance(cfg.tasks, dict):
+        if suite not in cfg.tasks:
+            raise EvalError(f"tasks: no entry for suite {suite!r} (have {sorted(cfg.tasks)})")
+        return [int(t) for t in cfg.tasks[suite]]
+    return [int(t) for t in cfg.tasks]
+
+
+def resolution_for(cfg: EvalConfig, loaded) -> int:
+    """Render size: --resolution; else the in-memory training data's; else 256 for 224-pixel models
+    (LIBERO renders 256 and OpenVLA resizes to 224), the model's size below that; 128 without a model."""
+    if cfg.resolution:
+        return cfg.resolution
+    if loaded is None:
+        return 128
+    data = loaded.data or {}
+    if isinstance(data.get("in_memory"), dict) and data["in_memory"].get("resolution"):
+        return int(data["in_memory"]["resolution"])
+    return 256 if loaded.config.image_size >= 224 else loaded.config.image_size
+
+
+def auto_nenv(episodes: int) -> int:
+    """Every episode of a suite in one batch on a GPU (up to 512); 64 at a time on a CPU."""
+    from envs.env import has_nvidia_gpu
+
+    return min(episodes, 512 if has_nvidia_gpu() else 64)
+
+
+class _Bar:
+    def __init__(self, total: int, enabled: bool):
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="ep", desc="episodes", file=sys.stderr, dynamic_ncols=True)
+
+    def update(self, k: int) -> None:
+        if self.bar is not None and k:
+            self.bar.update(k)
+
+    def note(self, text: str) -> None:
+        if self.bar is not None:
+            self.bar.set_postfix_str(text)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = None, policy=None,
+             log=None) -> dict:
+    """Run the evaluation and write the report under ``cfg.out``. ``policy``: a ``Policy`` or a
+    factory ``env -> Policy`` to evaluate instead of ``cfg.policy`` (library use)."""
+    import jax
+
+    from envs.demos import init_ids_for
+    from envs.env import episode_grid, make_env
+    from eval import policy as policy_lib
+    from eval.report import latency_stats, suite_results, write_gif, write_report
+    from eval.rollout import run_episodes
+
+    log = log or (lambda m: None)
+    preflight(cfg)
+    t_all = time.perf_counter()
+    loaded = None
+    if policy is None and cfg.policy == "ckpt":
+        from train.checkpoint import load
+
+        loaded = load(cfg.ckpt, step=cfg.step)
+        ckpt_policy = policy_lib.CheckpointPolicy(loaded, cfg.dataset)
+    res_px = resolution_for(cfg, loaded)
+    init_ids = init_ids_for(cfg.episodes_per_task, cfg.seed)
+    setup = time.perf_counter() - t_all
+    total = sum(len(tasks_for(cfg, s)) for s in cfg.suites) * len(init_ids)
+    bar = _Bar(total, progress)
+    suites, episodes, videos = {}, [], []
+    wall = dict(sim=0.0, render=0.0, policy=0.0, videos=0.0)
+    latency, batch, physics, described = [], 0, None, None
+    try:
+        for suite in cfg.suites:
+            t0 = time.perf_counter()
+            env = make_env(suite, physics=cfg.physics, resolution=res_px)
+            physics = env.physics
+            if policy is not None:
+                pol = policy(env) if not isinstance(policy, policy_lib.Policy) else policy
+            elif cfg.policy == "ckpt":
+                pol = ckpt_policy
+            elif cfg.policy == "expert":
+                pol = policy_lib.ExpertPolicy(env)
+            else:
+                pol = policy_lib.RandomPolicy(cfg.random_chunk, cfg.seed)
+            described = pol.describe()
+            tid, iid = episode_grid(tasks_for(cfg, suite), init_ids)
+            nenv = cfg.nenv or auto_nenv(len(tid))
+            setup += time.perf_counter() - t0
+            bar.note(suite)
+            log(f"cogvla eval: {suite}: {len(tid)} episodes, {nenv} at a time, {env.physics} physics, "
+                f"{res_px}px, policy {pol.name}")
+            ep = run_episodes(env, pol, tid, iid, replan=cfg.replan or pol.chunk, batch_size=nenv,
+                              max_steps=cfg.max_steps, seed=cfg.seed, videos=cfg.videos, on_done=bar.update)
+            for k in ("sim", "render", "policy"):
+                wall[k] += ep.timing[k]
+            latency += ep.timing["latency"]
+            batch = max(batch, ep.timing["batch"])
+            suites[suite] = suite_results(suite, env.tasks, ep)
+            episodes += [{"suite": suite, "task": int(t), "init": int(i), "success": bool(s), "length": int(n),
+                          "diverged": bool(d), "final_state": [float(x) for x in f]}
+                         for t, i, s, n, d, f in zip(ep.task_id, ep.init_id, ep.success, ep.length, ep.diverged,
+                                                     ep.final_state)]
+            if cfg.videos:
+                t0 = time.perf_counter()
+                for task, rec in sorted(ep.videos.items()):
+                    path = os.path.join(cfg.out, "videos", f"{suite}_task{task:02d}.gif")
+                    frames = _render_poses(env, *rec[:3], batch=ep.timing["batch"])
+                    outcome = "success" if rec[3] else "failure"
+                    write_gif(path, _upscale(frames), f"{suite}/{task} init {rec[4]} ({outcome}): "
+                              f"{env.tasks[task].instruction}")
+                    videos.append(os.path.relpath(path, cfg.out))
+                wall["videos"] += time.perf_counter() - t0
+    finally:
+        bar.close()
+    wall.update(setup=setup, total=time.perf_counter() - t_all)
+    res = {
+        "command": command or "eval.evaluate.evaluate(...)",
+        "policy": described, "device": str(jax.devices()[0].device_kind), "platform": jax.devices()[0].platform,
+        "physics": physics, "render": env.render_backend, "resolution": res_px, "episodes": len(episodes),
+        "protocol": {"seed": cfg.seed, "episodes_per_task": cfg.episodes_per_task, "init_ids": init_ids.tolist(),
+                     "tasks": {s: tasks_for(cfg, s) for s in cfg.suites}, "wait_steps": tasks_lib.NUM_WAIT_STEPS,
+                     "replan": cfg.replan or described["chunk"],
+                     "max_steps": {s: cfg.max_steps or tasks_lib.MAX_STEPS[s] for s in cfg.suites},
+                     "libero_max_steps": cfg.max_steps is None},
+        **_overall(episodes), "suites": suites,
+        "policy_latency": latency_stats(latency, batch),
+        "wall_s": {k: round(v, 2) for k, v in wall.items()},
+        "videos": videos, "per_episode": episodes,
+    }
+    res["files"] = write_report(res, cfg.out)
+    return res
+
+
+def _overall(episodes: list[dict]) -> dict:
+    from eval.report import rate
+
+    r = rate(np.asarray([e["success"] for e in episodes], bool))
+    return {"success_rate": r["success_rate"], "ci95": r["ci95"], "successes": r["successes"],
+            "diverged": int(sum(e["diverged"] for e in episodes))}
+
+
+def _render_poses(env, qpos, mocap_pos, mocap_quat, batch: int) -> np.ndarray:
+    """Frames (T, 2, H, W, 3) of recorded poses, rendered ``batch`` at a time (the episode batch's
+    renderer, already compiled for a policy that looks); at most 250 frames (longer is subsampled)."""
+    stride = -(-len(qpos) // 250)
+    qpos, mocap_pos, mocap_quat = qpos[::stride], mocap_pos[::stride], mocap_quat[::stride]
+    T = len(qpos)
+    out = []
+    for lo in range(0, T, batch):
+        hi = min(lo + batch, T)
+        pad = batch - (hi - lo)
+        args = [np.concatenate([x[lo:hi], np.repeat(x[hi - 1:hi], pad, 0)]) for x in (qpos, mocap_pos, mocap_quat)]
+        out.append(np.asarray(env.render_poses(*args))[: hi - lo])
+    return np.concatenate(out)
+
+
+def _upscale(frames: np.ndarray, min_size: int = 128) -> np.ndarray:
+    f = -(-min_size // frames.shape[2])
+    return frames.repeat(f, 2).repeat(f, 3) if f > 1 else frames
+
+
+def command_line(argv) -> str:
+    return "cogvla " + " ".join(shlex.quote(a) for a in argv)

@@ -1,0 +1,132 @@
+"""End-to-end closed-loop checks on the CPU, in one process, reported as JSON: the MJX suites
+under the scripted expert, and ``cogvla eval`` itself.
+
+    python -m eval.selfcheck --out result.json
+
+Everything goes through ``eval.evaluate.evaluate`` (what ``cogvla eval`` runs), two episodes
+(two tasks, one initial state each) per suite, and each suite's runs share one compiled chunk
+program (same Env, batch and video slots):
+
+* ``suites``: every suite builds and steps; its two tasks are not solved at reset, and the
+  scripted expert solves both through the evaluation loop (report and videos written);
+* ``divergence``: a NaN in one environment marks only that one diverged, through the loop's
+  compiled chunk (``envs.selfcheck.check_divergence``);
+* ``render``: both cameras render upright, distinct, non-blank frames (``envs.selfcheck.check_render``);
+* ``random``: uniform random actions for spatial's full 220 steps;
+* ``determinism``: the random policy twice more with the same seed (and once with another), short;
+* ``checkpoint``: tiny trained for two steps by ``train.trainer.train`` into a run directory and
+  evaluated from that directory, short.
+
+The test suite runs this in the background (tests/conftest.py) and checks the JSON
+(tests/test_sim_rollouts.py, tests/test_eval.py). All 40 tasks x 50 states run on the GPU (README).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+
+# Two representative tasks per suite for the CPU sample.
+SAMPLE = {"spatial": (0, 3), "object": (0, 6), "goal": (0, 8), "long": (3, 5)}
+CKPT_RES = 28                  # the tiny checkpoint's frames; spatial's runs all render at it (one Env)
+RES = {"spatial": CKPT_RES, "object": 64, "goal": 64, "long": 64}
+MODEL = {"image_size": str(CKPT_RES), "train.tensorboard": "false"}
+
+
+def _eval(root: str, name: str, suite: str = "spatial", **kw) -> dict:
+    from eval.evaluate import EvalConfig, evaluate
+
+    cfg = EvalConfig(suites=(suite,), tasks={suite: SAMPLE[suite]}, episodes_per_task=1, resolution=RES[suite],
+                     physics="jax", out=os.path.join(root, name), **kw)
+    t0 = time.perf_counter()
+    res = evaluate(cfg, command=f"eval.selfcheck {name}")
+    res["check_wall_s"] = round(time.perf_counter() - t0, 1)
+    print(f"eval selfcheck {name}: success {res['success_rate']} in {res['check_wall_s']} s", file=sys.stderr, flush=True)
+    return res
+
+
+def check_suite(root: str, suite: str) -> dict:
+    """The expert on the suite's two sample tasks through ``evaluate``, and the state at reset."""
+    import jax
+    import numpy as np
+
+    from envs.env import make_env
+
+    env = make_env(suite, physics="jax", resolution=RES[suite])
+    tids = np.asarray(SAMPLE[suite], np.int32)
+    st = env.reset(jax.random.PRNGKey(0), tids, np.zeros(2, np.int32))
+    out = {"qpos_shape": list(st.data.qpos.shape), "proprio_shape": list(env.proprio(st).shape),
+           "success_at_reset": np.asarray(env.success(st)).tolist()}
+    res = _eval(root, f"expert-{suite}", suite, policy="expert", videos=suite == "spatial")
+    out.update(solved=[e["success"] for e in res["per_episode"]], diverged=[e["diverged"] for e in res["per_episode"]],
+               steps=[e["length"] for e in res["per_episode"]], wall_s=res["check_wall_s"], report=res)
+    return out
+
+
+def _loop_step(env):
+    """One control step through the evaluation loop's compiled chunk program (batch 2, two slots)."""
+    import jax.numpy as jnp
+
+    from eval.rollout import CHUNK_SLOTS, _chunk_fn
+
+    run = _chunk_fn(env, CHUNK_SLOTS)
+    carry = (jnp.zeros(2, bool), jnp.full(2, env.max_steps, jnp.int32), jnp.zeros(2, bool))
+
+    def step(state, action):
+        acts = jnp.zeros((2, CHUNK_SLOTS, 7), jnp.float32).at[:, 0].set(action)
+        return run(state, acts, jnp.int32(1), jnp.int32(env.max_steps), carry, jnp.arange(2, dtype=jnp.int32))[0]
+
+    return step
+
+
+def _tiny_run(root: str) -> str:
+    """Two full-training steps of tiny (28-pixel frames) on synthetic episodes: a run directory."""
+    from train import config as train_config
+    from train.selfcheck import synthetic_episodes
+    from train.trainer import train
+
+    run = train_config.get("tiny", {**MODEL, "train.steps": "2", "train.batch_size": "2", "train.ckpt_every": "2"})
+    out = os.path.join(root, "run-tiny")
+    train(run, [(synthetic_episodes("synthetic_libero", 4, 12, CKPT_RES), 1.0)], out, progress=False,
+          data_info={"in_memory": {"suite": "synthetic", "resolution": CKPT_RES}}, log=lambda m: None)
+    return out
+
+
+def main(argv=None) -> int:
+    from envs import selfcheck as env_checks
+    from envs.env import make_env
+
+    p = argparse.ArgumentParser(prog="python -m eval.selfcheck")
+    p.add_argument("--out", required=True)
+    p.add_argument("--suites", default="spatial,object,goal,long")
+    a = p.parse_args(argv)
+    root = tempfile.mkdtemp(prefix="cogvla-eval-selfcheck-")
+    res: dict = {"root": root, "suites": {}}
+    t0 = time.perf_counter()
+    for suite in [s for s in a.suites.split(",") if s]:
+        res["suites"][suite] = check_suite(root, suite)
+    spatial = make_env("spatial", physics="jax", resolution=RES["spatial"])
+    res["divergence"] = env_checks.check_divergence("spatial", env=spatial, step=_loop_step(spatial))
+    res["render"] = env_checks.check_render("object", env=make_env("object", physics="jax", resolution=RES["object"]))
+    res["random"] = _eval(root, "random", policy="random", seed=0)
+    res["random_again"] = _eval(root, "random_again", policy="random", seed=0, max_steps=40, videos=False)
+    res["random_again2"] = _eval(root, "random_again2", policy="random", seed=0, max_steps=40, videos=False)
+    res["random_seed1"] = _eval(root, "random_seed1", policy="random", seed=1, max_steps=40, videos=False)
+    t1 = time.perf_counter()
+    ckpt = _tiny_run(root)
+    res["train_wall_s"] = round(time.perf_counter() - t1, 1)
+    res["checkpoint"] = _eval(root, "checkpoint", policy="ckpt", ckpt=ckpt, max_steps=24)
+    res["wall_s"] = round(time.perf_counter() - t0, 1)
+    from cogvla_jax.atomic import write_json
+
+    write_json(a.out, res)
+    print(json.dumps({"wall_s": res["wall_s"], **{s: r["solved"] for s, r in res["suites"].items()}}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,155 @@
+"""``cogvla eval``: argument and checkpoint errors before anything compiles (here), and the closed-loop
+runs of eval/selfcheck.py (in the background: the expert, the random policy, determinism under a
+seed, a tiny checkpoint from the trainer) with their report files."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from cogvla_jax.cli import main as cli
+from conftest import background_result
+from eval.evaluate import EvalConfig, EvalError, preflight
+from eval.report import PUBLISHED, markdown, wilson
+
+
+# ----------------------------------------------------------------------------- no compilation
+
+def test_wilson_interval():
+    lo, hi = wilson(0, 10)
+    assert lo == 0.0 and abs(hi - 0.2775) < 1e-3
+    lo, hi = wilson(5, 10)
+    assert abs(lo - 0.2366) < 1e-3 and abs(hi - 0.7634) < 1e-3
+    lo, hi = wilson(50, 50)
+    assert hi == 1.0 and abs(lo - 0.9287) < 1e-3
+
+
+@pytest.fixture
+def no_build(monkeypatch):
+    """Fail loudly if an error path builds an environment or loads arrays (it must fail before)."""
+    import envs.env
+    import train.checkpoint
+
+    def refuse(*a, **k):
+        raise AssertionError("built or loaded before the argument checks")
+
+    monkeypatch.setattr(envs.env, "make_env", refuse)
+    monkeypatch.setattr(train.checkpoint, "load", refuse)
+
+
+def _params_dir(tmp_path, config: str) -> str:
+    """A parameter checkpoint directory with only its JSON (enough for the config checks)."""
+    import configs
+    from cogvla_jax.config import to_dict
+
+    d = tmp_path / config
+    d.mkdir()
+    (d / "checkpoint.json").write_text(json.dumps({"format": "cogvla-params", "version": 1,
+                                                   "model": to_dict(configs.get(config))}))
+    return str(d)
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--policy", "expert", "--suites", "spatial,kitchen"], "--suites: expected names from"),
+    (["--policy", "expert", "--episodes-per-task", "51"], "--episodes-per-task: expected 1..50"),
+    (["--policy", "expert", "--replan", "2"], "--replan: expected 1..1"),
+    (["--policy", "random", "--tasks", "0,12"], "--tasks expects indices in 0..9"),
+    (["--policy", "random", "--nenv", "many"], "--nenv expects an int or 'auto'"),
+    (["--ckpt", "/nonexistent/run"], "no such directory"),
+])
+def test_cli_errors_before_compiling(no_build, capsys, tmp_path, args, needle):
+    assert cli(["eval", *args, "--out", str(tmp_path / "ev")]) == 2
+    assert needle in capsys.readouterr().err
+
+
+def test_checkpoint_with_other_action_space_is_refused(no_build, capsys, tmp_path):
+    ckpt = _params_dir(tmp_path, "tiny-aloha")
+    assert cli(["eval", "--ckpt", ckpt, "--suites", "spatial", "--out", str(tmp_path / "ev")]) == 2
+    err = capsys.readouterr().err
+    assert "predicts 14-D actions" in err and "action.dim=7" in err
+    with pytest.raises(EvalError, match="takes 3 images"):
+        preflight(EvalConfig(ckpt=_params_dir(tmp_path, "tiny-3img"), suites=("spatial",), out=str(tmp_path / "e")))
+    with pytest.raises(EvalError, match="holds neither run.json"):
+        preflight(EvalConfig(ckpt=str(tmp_path), out=str(tmp_path / "e")))
+
+
+def test_existing_report_is_kept(no_build, tmp_path):
+    out = tmp_path / "ev"
+    out.mkdir()
+    (out / "results.json").write_text("{}")
+    with pytest.raises(EvalError, match="--overwrite"):
+        preflight(EvalConfig(policy="expert", out=str(out)))
+    assert preflight(EvalConfig(policy="expert", out=str(out), overwrite=True)) is None
+
+
+# ----------------------------------------------------------------------------- closed loop (background)
+
+@pytest.fixture(scope="module")
+def report():
+    r = background_result("eval")
+    if r is None:
+        pytest.skip("COGVLA_SKIP_SIM_ROLLOUTS is set: the evaluation checks were not started")
+    return r
+
+
+def _files_parse(res: dict) -> None:
+    from PIL import Image
+
+    root = os.path.dirname(res["files"]["json"])
+    with open(res["files"]["json"]) as f:
+        on_disk = json.load(f)
+    assert on_disk["success_rate"] == res["success_rate"] and on_disk["per_episode"] == res["per_episode"]
+    md = open(res["files"]["md"]).read()
+    assert "| Method | Spatial | Object | Goal | Long | Average |" in md and "(this run)" in md
+    assert all(label in md for label in PUBLISHED)
+    assert open(res["files"]["plot"], "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+    for v in res["videos"]:
+        with Image.open(os.path.join(root, v)) as im:
+            assert im.format == "GIF" and im.n_frames >= 2 and im.size[0] == 2 * 128
+    assert not [n for n in os.listdir(root) if n.startswith(".tmp-")], "a temporary file was left behind"
+
+
+pytestmark_bg = pytest.mark.background
+
+
+@pytestmark_bg
+def test_expert_policy_reaches_expert_success(report):
+    res = report["suites"]["spatial"]["report"]
+    assert res["policy"]["name"] == "expert" and res["episodes"] == 2
+    assert res["success_rate"] == 1.0, res["per_episode"]
+    assert res["suites"]["spatial"]["tasks"][0]["instruction"].startswith("pick up the black bowl")
+    assert len(res["videos"]) == 2
+    _files_parse(res)
+
+
+@pytestmark_bg
+def test_random_policy_gets_nothing(report):
+    res = report["random"]
+    assert res["success_rate"] == 0.0
+    assert all(e["length"] == 220 for e in res["per_episode"]), "random episodes must run to the max steps"
+    assert res["protocol"]["libero_max_steps"] and res["protocol"]["replan"] == 8
+    assert res["wall_s"]["sim"] > 0 and res["wall_s"]["render"] == 0.0     # a blind policy renders no frames
+    _files_parse(res)
+
+
+@pytestmark_bg
+def test_same_seed_same_results(report):
+    a, b, c = report["random_again"], report["random_again2"], report["random_seed1"]
+    assert a["per_episode"] == b["per_episode"] and a["suites"] == b["suites"]
+    fa, fc = np.asarray([e["final_state"] for e in a["per_episode"]]), np.asarray([e["final_state"] for e in c["per_episode"]])
+    assert np.abs(fa - fc).max() > 1e-3, "another seed gave the same trajectories"
+    assert markdown(a).split("## Time")[0] == markdown(b).split("## Time")[0]
+
+
+@pytestmark_bg
+def test_trained_tiny_checkpoint_evaluates(report):
+    res = report["checkpoint"]
+    pol = res["policy"]
+    assert pol["config"] == "tiny" and pol["step"] == 2 and pol["source"] == "run"
+    assert res["resolution"] == 28 and res["episodes"] == 2
+    assert res["wall_s"]["render"] > 0 and res["policy_latency"]["queries"] >= 3
+    assert all(np.isfinite(e["final_state"]).all() for e in res["per_episode"])
+    _files_parse(res)
