@@ -1,6 +1,9 @@
-"""Batched closed-loop evaluation, reports and ablation grids (the evaluation issue).
+"""Batched closed-loop evaluation, reports and ablation grids (docs/eval.md).
 
-Built so far: ``policy.CheckpointPolicy``, which serves a training run or parameter checkpoint
-directory as a batch -> action-chunk callable with the training loader's preprocessing. The
-rollout loop, ``cogvla eval``, the reports and ``cogvla grid`` are not built yet.
+* ``policy``: the Policy interface, and checkpoint, function, expert and random policies;
+* ``rollout``: the lockstep episode loop over one compiled chunk program;
+* ``evaluate``: ``cogvla eval`` (EvalConfig, preflight, evaluate);
+* ``report``: results.json, results.md (Table 1's layout), the bar chart, GIFs;
+* ``grid``: ``cogvla grid``; ``demo``: ``cogvla demo`` (make demo and the GPU reference run);
+* ``selfcheck``: the closed-loop checks the tests run in the background.
 """

@@ -15,7 +15,9 @@ program (same Env, batch and video slots):
 * ``random``: uniform random actions for spatial's full 220 steps;
 * ``determinism``: the random policy twice more with the same seed (and once with another), short;
 * ``checkpoint``: tiny trained for two steps by ``train.trainer.train`` into a run directory and
-  evaluated from that directory, short.
+  evaluated from that directory, short;
+* ``grid``: ``cogvla grid``'s driver over that run placed as a finished variant: it is evaluated
+  and tabled, and a second call skips it.
 
 The test suite runs this in the background (tests/conftest.py) and checks the JSON
 (tests/test_sim_rollouts.py, tests/test_eval.py). All 40 tasks x 50 states run on the GPU (README).
@@ -96,6 +98,27 @@ def _tiny_run(root: str) -> str:
     return out
 
 
+def check_grid(root: str, ckpt: str) -> dict:
+    """The grid driver on a finished variant (no training: the trainer is checked above)."""
+    import shutil
+
+    from eval.grid import GridConfig, run_grid
+
+    out = os.path.join(root, "grid")
+    shutil.copytree(ckpt, os.path.join(out, "base", "run"))
+    cfg = GridConfig(base="tiny", variants=("base",), steps=2, eval_suites=("spatial",), eval_tasks=SAMPLE["spatial"],
+                     eval_episodes_per_task=1, eval_max_steps=16, sets=tuple(MODEL.items()), out=out)
+    logs: list[str] = []
+
+    def no_data():
+        raise AssertionError("the grid asked for training data although every variant had finished training")
+
+    first = run_grid(cfg, no_data, {"in_memory": {"suite": "spatial"}}, log=logs.append, progress=False)
+    again = run_grid(cfg, no_data, {"in_memory": {"suite": "spatial"}}, log=logs.append, progress=False)
+    return {"first": first, "again": again, "logs": logs, "files": sorted(os.listdir(out)),
+            "eval_files": sorted(os.listdir(os.path.join(out, "base", "eval")))}
+
+
 def main(argv=None) -> int:
     from envs import selfcheck as env_checks
     from envs.env import make_env
@@ -112,7 +135,7 @@ def main(argv=None) -> int:
     spatial = make_env("spatial", physics="jax", resolution=RES["spatial"])
     res["divergence"] = env_checks.check_divergence("spatial", env=spatial, step=_loop_step(spatial))
     res["render"] = env_checks.check_render("object", env=make_env("object", physics="jax", resolution=RES["object"]))
-    res["random"] = _eval(root, "random", policy="random", seed=0)
+    res["random"] = _eval(root, "random", policy="random", seed=0, videos=False)
     res["random_again"] = _eval(root, "random_again", policy="random", seed=0, max_steps=40, videos=False)
     res["random_again2"] = _eval(root, "random_again2", policy="random", seed=0, max_steps=40, videos=False)
     res["random_seed1"] = _eval(root, "random_seed1", policy="random", seed=1, max_steps=40, videos=False)
@@ -120,6 +143,7 @@ def main(argv=None) -> int:
     ckpt = _tiny_run(root)
     res["train_wall_s"] = round(time.perf_counter() - t1, 1)
     res["checkpoint"] = _eval(root, "checkpoint", policy="ckpt", ckpt=ckpt, max_steps=24)
+    res["grid"] = check_grid(root, ckpt)
     res["wall_s"] = round(time.perf_counter() - t0, 1)
     from cogvla_jax.atomic import write_json
 

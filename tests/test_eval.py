@@ -132,6 +132,7 @@ def test_random_policy_gets_nothing(report):
     assert all(e["length"] == 220 for e in res["per_episode"]), "random episodes must run to the max steps"
     assert res["protocol"]["libero_max_steps"] and res["protocol"]["replan"] == 8
     assert res["wall_s"]["sim"] > 0 and res["wall_s"]["render"] == 0.0     # a blind policy renders no frames
+    assert res["videos"] == []
     _files_parse(res)
 
 
@@ -153,3 +154,27 @@ def test_trained_tiny_checkpoint_evaluates(report):
     assert res["wall_s"]["render"] > 0 and res["policy_latency"]["queries"] >= 3
     assert all(np.isfinite(e["final_state"]).all() for e in res["per_episode"])
     _files_parse(res)
+
+
+@pytestmark_bg
+def test_grid_evaluates_finished_variants_then_skips_them(report):
+    g = report["grid"]
+    assert any("base (tiny): evaluating" in m for m in g["logs"])
+    assert any("evaluated already, skipped" in m for m in g["logs"])
+    row = g["first"]["rows"][0]
+    assert row["variant"] == "base" and row["config"] == "tiny" and row["episodes"] == 2
+    assert row["flops_per_sample"] > 0 and 0 < row["mean_kept_fraction"] <= 1
+    assert g["again"]["rows"] == g["first"]["rows"]
+    assert {"grid.json", "grid.md", "grid.png", "base"} <= set(g["files"])
+    assert "results.json" in g["eval_files"]
+
+
+def test_grid_variant_names():
+    from eval.grid import config_name
+
+    assert config_name("tiny", "2x4") == "tiny-alloc2x4"
+    assert config_name("openvla-7b", "no-tg") == "openvla-7b-untargeted-pruning"
+    assert config_name("tiny", "no-catten") == "tiny-causal" and config_name("tiny", "base") == "tiny"
+    assert config_name("tiny", "no-stage1") == "tiny-no-stage1"
+    with pytest.raises(ValueError, match="unknown variant 'fast'"):
+        config_name("tiny", "fast")
