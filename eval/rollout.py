@@ -90,10 +90,11 @@ def settle(run, state: State, K: int, wait_steps: int, carry, video) -> State:
 
 def run_batch(env: Env, policy: Policy, task_ids: np.ndarray, init_ids: np.ndarray, *, replan: int,
               max_steps: int, wait_steps: int = tasks_lib.NUM_WAIT_STEPS, seed: int = 0, video=(),
-              video_slots: int = 0, on_done=None) -> dict:
+              video_slots: int = 0, real: int | None = None, on_done=None) -> dict:
     """One lockstep batch. ``video``: batch indices whose poses are kept every step (for videos),
     padded to ``video_slots`` (a fixed count keeps one compilation across batches).
-    ``on_done(k)`` is called with the number of episodes that finished since the last call."""
+    ``on_done(k)`` is called with the number of episodes that finished since the last call, of the
+    first ``real`` (the rest pad the batch)."""
     B = len(task_ids)
     tm = dict(sim=0.0, render=0.0, policy=0.0, queries=0, latency=[])
     video = [int(v) for v in video]
@@ -143,8 +144,8 @@ def run_batch(env: Env, policy: Policy, task_ids: np.ndarray, init_ids: np.ndarr
         t = int(np.asarray(state.t)[0])
         done = succ | div | (t >= max_steps)
         if on_done is not None:
-            on_done(int(done.sum()) - finished)
-        finished = int(done.sum())
+            on_done(int(done[:real].sum()) - finished)
+        finished = int(done[:real].sum())
         if done.all():
             break
     rec = {}
@@ -175,7 +176,8 @@ def run_episodes(env: Env, policy: Policy, task_ids, init_ids, *, replan: int, b
                 if int(t_ids[j]) not in recorded and int(t_ids[j]) not in want:
                     want[int(t_ids[j])] = j
         out = run_batch(env, policy, t_ids, i_ids, replan=replan, max_steps=T, wait_steps=wait_steps,
-                        seed=seed + b, video=tuple(want.values()), video_slots=slots, on_done=on_done)
+                        seed=seed + b, video=tuple(want.values()), video_slots=slots, real=k,
+                        on_done=on_done)
         sl = slice(lo, lo + k)
         succ[sl], length[sl], div[sl] = out["success"][:k], out["length"][:k], out["diverged"][:k]
         final[sl] = out["final_state"][:k]

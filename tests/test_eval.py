@@ -108,7 +108,7 @@ def _files_parse(res: dict) -> None:
     assert open(res["files"]["plot"], "rb").read(8) == b"\x89PNG\r\n\x1a\n"
     for v in res["videos"]:
         with Image.open(os.path.join(root, v)) as im:
-            assert im.format == "GIF" and im.n_frames >= 2 and im.size[0] == 2 * 128
+            assert im.format == "GIF" and im.n_frames >= 2 and im.size[0] >= 2 * 128   # upscaled to >= 128 a camera
     assert not [n for n in os.listdir(root) if n.startswith(".tmp-")], "a temporary file was left behind"
 
 

@@ -1,24 +1,46 @@
 #!/usr/bin/env bash
-# Device call: the README's GPU reference run (cogvla demo --preset gpu-reference: spatial expert demos in
-# memory -> tiny trained -> all 500 spatial episodes evaluated) into $OUT/reference, then, time permitting,
-# the expert through `cogvla eval` on every suite into $OUT/experts.
+# Device calls for the README's GPU reference run, in two stages so that each fits one call:
+#   train:  spatial expert demos in memory (20 initial states per task, 128x128) -> tiny trained
+#           3000 steps at batch 64, into /tmp/ref/run (kept on the warm machine) and logs into $OUT
+#   eval:   all 500 spatial episodes of that run (cogvla eval) into $OUT/eval, then the scripted
+#           expert through cogvla eval on every suite into $OUT/experts, within the time left
+# `cogvla demo --preset gpu-reference` runs the same three stages in one command.
 # Usage (after ../shared/gpu/README.md's two-call install, with .gpu/a/wheels staged in call 1):
-#   source .gpu/b/install.sh && tools/gpu_reference.sh [reference|experts|both]
+#   source .gpu/b/install.sh && tools/gpu_reference.sh train      (then, on the same warm machine)
+#   source .gpu/b/install.sh && tools/gpu_reference.sh eval [SECONDS_FOR_EXPERTS]
 set -u
 export PYTHONPATH=$PWD:${PYTHONPATH:-} PYTHONUNBUFFERED=1
-ls /tmp/gpu-stage/wheels/*.whl >/dev/null 2>&1 && python3 -m pip install -q --no-index --no-deps --target /tmp/site /tmp/gpu-stage/wheels/*.whl
+python3 -c "import tensorboardX" 2>/dev/null || python3 -m pip install -q --no-index --no-deps --target /tmp/site /tmp/gpu-stage/wheels/*.whl
 nvidia-smi -L
-what=${1:-both}
-if [[ $what == reference || $what == both ]]; then
+case ${1:-train} in
+train)
+  rm -rf /tmp/ref && mkdir -p /tmp/ref
+  t0=$(date +%s.%N)
+  python3 -m cogvla_jax.cli train --config tiny --in-memory spatial --episodes-per-task 20 --resolution 128 \
+    --steps 3000 --batch-size 64 --out /tmp/ref/run --set train.keep=1 --set train.ckpt_every=3000 --quiet --json \
+    > "$OUT/train-summary.json" 2> "$OUT/train.log"
+  rc=$?; t1=$(date +%s.%N)
+  echo "train rc=$rc total $(python3 -c "print(round($t1-$t0,1))") s (expert rollouts + rendering + training)"
+  grep -v "^Module" "$OUT/train.log" | tail -4
+  python3 -m cogvla_jax.cli plot-train /tmp/ref/run --out "$OUT/loss.png" 2>&1 | tail -1
+  cp /tmp/ref/run/metrics.jsonl /tmp/ref/run/run.json "$OUT/"
+  python3 -c "import json;s=json.load(open('$OUT/train-summary.json'));print({k:s[k] for k in ('wall_s','compile_s','first_loss','final_loss','device')}, 'rollouts+render ~', round($t1-$t0-s['wall_s'],1),'s')"
+  ;;
+eval)
   t0=$(date +%s)
-  python3 -m cogvla_jax.cli demo --preset gpu-reference --out "$OUT/reference" --quiet > "$OUT/reference.txt" 2> "$OUT/reference.log"
-  echo "reference rc=$? $(( $(date +%s) - t0 )) s"; tail -3 "$OUT/reference.txt"; grep -v "^Module" "$OUT/reference.log" | tail -5
-  rm -rf "$OUT/reference/run/checkpoints"/*/opt    # keep the parameters, not the optimizer state
-fi
-if [[ $what == experts || $what == both ]]; then
-  t0=$(date +%s)
-  python3 -m cogvla_jax.cli eval --policy expert --suites spatial,object,goal,long --episodes-per-task 50 \
-    --out "$OUT/experts" --quiet --json > "$OUT/experts.json" 2> "$OUT/experts.log"
-  echo "experts rc=$? $(( $(date +%s) - t0 )) s"
-  python3 -c "import json;r=json.load(open('$OUT/experts.json'));print(r['success_rate'],r['wall_s'],{s:(v['success_rate'],[round(t['success_rate'],2) for t in v['tasks']]) for s,v in r['suites'].items()})" 2>/dev/null || tail -5 "$OUT/experts.log"
-fi
+  python3 -m cogvla_jax.cli eval --ckpt /tmp/ref/run --suites spatial --episodes-per-task 50 --out "$OUT/eval" \
+    --quiet --json > "$OUT/eval.json" 2> "$OUT/eval.log"
+  echo "eval rc=$? $(( $(date +%s) - t0 )) s"; grep -v "^Module" "$OUT/eval.log" | tail -3
+  python3 -c "import json;r=json.load(open('$OUT/eval.json'));print(r['success_rate'],r['ci95'],r['wall_s'],r['policy_latency'],[round(t['success_rate'],2) for t in r['suites']['spatial']['tasks']])"
+  end=$(( $(date +%s) + ${2:-0} ))
+  for suite in spatial object goal long; do      # one suite per report, so a cut-off run keeps the finished ones
+    left=$(( end - $(date +%s) ))
+    (( left > 45 )) || break
+    t0=$(date +%s)
+    timeout "$left" python3 -m cogvla_jax.cli eval --policy expert --suites $suite --episodes-per-task 50 \
+      --out "$OUT/experts-$suite" --quiet --json --no-videos > "$OUT/experts-$suite.json" 2> "$OUT/experts-$suite.log"
+    echo "experts $suite rc=$? $(( $(date +%s) - t0 )) s"
+    python3 -c "import json;r=json.load(open('$OUT/experts-$suite.json'));v=r['suites']['$suite'];print(v['success_rate'],r['wall_s'],[round(t['success_rate'],2) for t in v['tasks']])" 2>/dev/null || grep -v "^Module" "$OUT/experts-$suite.log" | tail -3
+  done
+  ;;
+esac

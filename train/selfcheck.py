@@ -143,7 +143,8 @@ def overfit(steps: int = 200) -> dict:
     with tempfile.TemporaryDirectory(prefix="cogvla-overfit-") as d:
         s = train(run, src, os.path.join(d, "run"), progress=False, devices=jax.devices()[:1], log=lambda m: None)
         losses = [json.loads(line)["loss"] for line in open(os.path.join(d, "run", "metrics.jsonl"))]
-    return {"steps": steps, "first": losses[0], "last": losses[-1], "min": min(losses), "curve": losses[::10],
+    return {"steps": steps, "first": losses[0], "last": losses[-1], "min": min(losses),
+            "tail_mean": float(np.mean(losses[-20:])), "curve": losses[::10],
             "compile_s": s["compile_s"], "wall_s": s["wall_s"]}
 
 
