@@ -66,6 +66,7 @@ def run_demo(cfg: DemoConfig, overrides: dict | None = None, log=print, progress
     ecfg = EvalConfig(policy="ckpt", ckpt=run_dir, suites=(cfg.suite,), tasks=cfg.tasks,
                       episodes_per_task=cfg.eval_episodes_per_task, seed=cfg.seed, out=eval_dir, overwrite=True)
     train_preflight(run, run_dir, resume=False)
+    preflight(dataclasses.replace(ecfg, policy="random", ckpt=None))   # the evaluation's arguments, now
     device = str(jax.devices()[0].device_kind)
     times = {}
 
