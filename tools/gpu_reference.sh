@@ -6,7 +6,9 @@
 #           expert through cogvla eval on every suite into $OUT/experts, within the time left
 # `cogvla demo --preset gpu-reference` runs the same three stages in one command.
 # Usage (after ../shared/gpu/README.md's two-call install, with .gpu/a/wheels staged in call 1):
-#   source .gpu/b/install.sh && tools/gpu_reference.sh train      (then, on the same warm machine)
+#   source .gpu/b/install.sh && tools/gpu_reference.sh train [SECONDS]   (then, on the same warm machine)
+# The train stage stops itself after SECONDS (default 520), so that its logs and its newest
+# checkpoint (one every 500 steps) come back even when 3000 steps do not fit one call.
 #   source .gpu/b/install.sh && tools/gpu_reference.sh eval [SECONDS_FOR_EXPERTS]
 set -u
 export PYTHONPATH=$PWD:${PYTHONPATH:-} PYTHONUNBUFFERED=1
@@ -16,14 +18,15 @@ case ${1:-train} in
 train)
   rm -rf /tmp/ref && mkdir -p /tmp/ref
   t0=$(date +%s.%N)
-  python3 -m cogvla_jax.cli train --config tiny --in-memory spatial --episodes-per-task 20 --resolution 128 \
-    --steps 3000 --batch-size 64 --out /tmp/ref/run --set train.keep=1 --set train.ckpt_every=3000 --quiet --json \
-    > "$OUT/train-summary.json" 2> "$OUT/train.log"
+  timeout -s INT "${2:-520}" python3 -m cogvla_jax.cli train --config tiny --in-memory spatial --episodes-per-task 20 \
+    --resolution 128 --steps 3000 --batch-size 64 --out /tmp/ref/run --set train.keep=1 --set train.ckpt_every=500 \
+    --json > "$OUT/train-summary.json" 2> "$OUT/train.log"
   rc=$?; t1=$(date +%s.%N)
+  tr '\r' '\n' < "$OUT/train.log" | grep -E "expert rollouts|rendering|train:" | awk 'NR%25==1' > "$OUT/train-progress.txt"
   echo "train rc=$rc total $(python3 -c "print(round($t1-$t0,1))") s (expert rollouts + rendering + training)"
   grep -v "^Module" "$OUT/train.log" | tail -4
   python3 -m cogvla_jax.cli plot-train /tmp/ref/run --out "$OUT/loss.png" 2>&1 | tail -1
-  cp /tmp/ref/run/metrics.jsonl /tmp/ref/run/run.json "$OUT/"
+  cp /tmp/ref/run/metrics.jsonl /tmp/ref/run/run.json "$OUT/" 2>/dev/null; ls /tmp/ref/run/checkpoints
   python3 -c "import json;s=json.load(open('$OUT/train-summary.json'));print({k:s[k] for k in ('wall_s','compile_s','first_loss','final_loss','device')}, 'rollouts+render ~', round($t1-$t0-s['wall_s'],1),'s')"
   ;;
 eval)
