@@ -8,7 +8,8 @@ Everything goes through ``eval.evaluate.evaluate`` (what ``cogvla eval`` runs), 
 program (same Env, batch and video slots):
 
 * ``suites``: every suite builds and steps; its two tasks are not solved at reset, and the
-  scripted expert solves both through the evaluation loop (report and videos written);
+  scripted expert solves both through the evaluation loop (report and videos written); on spatial
+  also through ``envs.env.rollout_expert``, the fully jitted rollout behind ``cogvla experts``;
 * ``divergence``: a NaN in one environment marks only that one diverged, through the loop's
   compiled chunk (``envs.selfcheck.check_divergence``);
 * ``render``: both cameras render upright, distinct, non-blank frames (``envs.selfcheck.check_render``);
@@ -64,6 +65,14 @@ def check_suite(root: str, suite: str) -> dict:
     out = {"qpos_shape": list(st.data.qpos.shape), "proprio_shape": list(env.proprio(st).shape),
            "success_at_reset": np.asarray(env.success(st)).tolist()}
     res = _eval(root, f"expert-{suite}", suite, policy="expert", videos=suite == "spatial")
+    if suite == "spatial":
+        # the fully jitted rollout behind `cogvla experts` and tools/gpu_experts.sh, on the same episodes
+        from envs.env import rollout_expert
+
+        t0 = time.perf_counter()
+        st = rollout_expert(env, tids, np.zeros(2, np.int32))
+        out["jitted_rollout"] = {"solved": np.asarray(st.solved).tolist(), "diverged": np.asarray(st.diverged).tolist(),
+                                 "steps": np.asarray(st.t).tolist(), "wall_s": round(time.perf_counter() - t0, 1)}
     out.update(solved=[e["success"] for e in res["per_episode"]], diverged=[e["diverged"] for e in res["per_episode"]],
                steps=[e["length"] for e in res["per_episode"]], wall_s=res["check_wall_s"], report=res)
     return out

@@ -37,6 +37,13 @@ def test_suite_builds_steps_and_expert_sample_succeeds(report, suite):
     assert all(0 < n < r["report"]["protocol"]["max_steps"][suite] for n in r["steps"]), r["steps"]
 
 
+def test_jitted_expert_rollout_agrees(report):
+    """`cogvla experts` rolls the expert out in one jitted scan: it must solve what the loop solved."""
+    r = report["suites"]["spatial"]["jitted_rollout"]
+    assert r["solved"] == report["suites"]["spatial"]["solved"] == [True, True]
+    assert r["diverged"] == [False, False] and r["steps"] == [220, 220]
+
+
 def test_divergence_is_contained(report):
     r = report["divergence"]
     assert r["diverged"] == [True, False]
