@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Device call: expert success on every suite (50 initial states per task), one JSON per suite in $OUT.
-# Usage (after ../shared/gpu/README.md's two-call install): source .gpu/b/install.sh && tools/gpu_experts.sh [suites...]
+# Usage (after ../shared/gpu/README.md's two-call install): source tools/gpu_install.sh && tools/gpu_experts.sh [suites...]
 set -u
 export PYTHONPATH=$PWD:${PYTHONPATH:-} PYTHONUNBUFFERED=1
 nvidia-smi -L

@@ -5,11 +5,11 @@
 #   eval:   all 500 spatial episodes of that run (cogvla eval) into $OUT/eval, then the scripted
 #           expert through cogvla eval on every suite into $OUT/experts, within the time left
 # `cogvla demo --preset gpu-reference` runs the same three stages in one command.
-# Usage (after ../shared/gpu/README.md's two-call install, with .gpu/a/wheels staged in call 1):
-#   source .gpu/b/install.sh && tools/gpu_reference.sh train [SECONDS]   (then, on the same warm machine)
+# Usage (after the two-call install of tools/gpu_install.sh, with .gpu/a/wheels staged in call 1):
+#   source tools/gpu_install.sh && tools/gpu_reference.sh train [SECONDS]   (then, on the same warm machine)
 # The train stage stops itself after SECONDS (default 520), so that its logs and its newest
 # checkpoint (one every 500 steps) come back even when 3000 steps do not fit one call.
-#   source .gpu/b/install.sh && tools/gpu_reference.sh eval [SECONDS_FOR_EXPERTS]
+#   source tools/gpu_install.sh && tools/gpu_reference.sh eval [SECONDS_FOR_EXPERTS]
 set -u
 export PYTHONPATH=$PWD:${PYTHONPATH:-} PYTHONUNBUFFERED=1
 python3 -c "import tensorboardX" 2>/dev/null || python3 -m pip install -q --no-index --no-deps --target /tmp/site /tmp/gpu-stage/wheels/*.whl

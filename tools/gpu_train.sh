@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Device call: `cogvla train` of tiny on in-memory spatial expert demos; the run's logs into $OUT.
 # Usage (after ../shared/gpu/README.md's two-call install, with .gpu/wheels staged in call 1):
-#   source .gpu/b/install.sh && tools/gpu_train.sh [STEPS] [BATCH] [EPISODES_PER_TASK]
+#   source tools/gpu_install.sh && tools/gpu_train.sh [STEPS] [BATCH] [EPISODES_PER_TASK]
 set -u
 export PYTHONPATH=$PWD:${PYTHONPATH:-} PYTHONUNBUFFERED=1
 ls /tmp/gpu-stage/wheels/*.whl >/dev/null 2>&1 && python3 -m pip install -q --no-index --no-deps --target /tmp/site /tmp/gpu-stage/wheels/*.whl
