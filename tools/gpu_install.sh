@@ -1,6 +1,8 @@
 # Sourced on the GPU machine in the second device call, in place of .gpu/b/install.sh (which
 # ../shared/gpu/bundle.sh writes): the same install of mujoco, mujoco-mjx and warp-lang into
 # /tmp/site, but unpacking with Python's zipfile, since the GPU image has no `unzip`.
+# Before: ../shared/gpu/bundle.sh, then `pip download tensorboardX==2.6.5 --no-deps -d .gpu/a/wheels`
+# (the trainer logs to TensorBoard; the GPU image lacks tensorboardX).
 #   call 1: carry [".gpu/a"], mkdir -p /tmp/gpu-stage && cp -r .gpu/a/* /tmp/gpu-stage/
 #   call 2: carry [".gpu/b"], source tools/gpu_install.sh && tools/gpu_reference.sh train ...
 _b=${GPU_BUNDLE_B:-$PWD/.gpu/b}
