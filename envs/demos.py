@@ -23,7 +23,6 @@ import sys
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from envs import tasks as tasks_lib
@@ -144,15 +143,9 @@ def collect_demos(env: Env, task_ids, init_ids, *, batch_size: int | None = None
            for key in ("qpos", "mocap_pos", "mocap_quat", "state", "joint_state", "action")}
     N = int(lengths.sum())
     res = env.cfg.resolution
-    frames = np.zeros((N, 2, res, res, 3), np.uint8)
     rbar = _Progress(f"{env.cfg.suite}: rendering", N, progress)
-    for lo in range(0, N, render_batch):
-        hi = min(lo + render_batch, N)
-        pad = render_batch - (hi - lo)
-        args = [np.concatenate([cat[key][lo:hi], np.repeat(cat[key][hi - 1:hi], pad, 0)]) for key in
-                ("qpos", "mocap_pos", "mocap_quat")]
-        frames[lo:hi] = np.asarray(env.render_poses(*args))[: hi - lo]
-        rbar.update(hi - lo)
+    frames = (env.render_poses_batched(cat["qpos"], cat["mocap_pos"], cat["mocap_quat"], render_batch, rbar.update)
+              if N else np.zeros((0, 2, res, res, 3), np.uint8))
     kept = np.bincount(np.asarray([e[0] for e in eps], np.int64), weights=lengths, minlength=len(env.tasks))
     summary = {"suite": env.cfg.suite, "physics": env.physics, "render": env.render_backend, "resolution": res,
                "episodes_attempted": int(n), "episodes_kept": len(eps), "steps": N,

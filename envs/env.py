@@ -30,6 +30,7 @@ from envs.scene import GRIPPER_OPEN, HOME_QPOS, Scene, build_scene
 CAMERAS = ("agentview", "wrist")
 CONTROL_HZ = 20
 MAX_QVEL = 1e3
+WAIT_ACTION = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0)   # LIBERO's settle action: still, gripper open
 
 
 class EnvInputError(ValueError):
@@ -213,6 +214,20 @@ class Env:
                         jnp.asarray(mocap_quat, jnp.float32))
         return self._renderer(B)(d)
 
+    def render_poses_batched(self, qpos, mocap_pos, mocap_quat, batch: int, on_batch=None) -> np.ndarray:
+        """Host (T, 2, H, W, 3) uint8 frames of T recorded poses, rendered ``batch`` at a time: one
+        compiled size, the last batch padded with its last pose. ``on_batch(k)`` after each batch."""
+        T, res = len(qpos), self.cfg.resolution
+        frames = np.zeros((T, len(CAMERAS), res, res, 3), np.uint8)
+        for lo in range(0, T, batch):
+            hi = min(lo + batch, T)
+            pad = batch - (hi - lo)
+            args = [np.concatenate([x[lo:hi], np.repeat(x[hi - 1:hi], pad, 0)]) for x in (qpos, mocap_pos, mocap_quat)]
+            frames[lo:hi] = np.asarray(self.render_poses(*args))[: hi - lo]
+            if on_batch is not None:
+                on_batch(hi - lo)
+        return frames
+
     def _renderer(self, batch: int):
         """The renderer for batches of ``batch`` (built once per batch size)."""
         from envs import render as render_lib
@@ -345,7 +360,7 @@ def rollout_expert(env: Env, task_ids, init_ids, num_steps: int | None = None, w
 def settle(env: Env, state: State, wait_steps: int) -> State:
     """LIBERO's wait before an episode: ``wait_steps`` still steps with the gripper open, after which
     the step count and ``solved`` restart (traceable; used inside jitted rollouts)."""
-    wait = jnp.broadcast_to(jnp.array([0, 0, 0, 0, 0, 0, -1.0], jnp.float32), (state.t.shape[0], 7))
+    wait = jnp.broadcast_to(jnp.asarray(WAIT_ACTION, jnp.float32), (state.t.shape[0], 7))
     state, _ = jax.lax.scan(lambda s, _: (env._step_impl(s, wait), None), state, None, length=wait_steps)
     return state.replace(t=jnp.zeros_like(state.t), solved=jnp.zeros_like(state.solved))
 

@@ -91,7 +91,6 @@ def run_demo(cfg: DemoConfig, overrides: dict | None = None, log=print, progress
     loss_png = plot_run(run_dir, os.path.join(cfg.out, "loss.png"))
 
     log(f"[3/3] evaluating: {cfg.eval_episodes_per_task} episodes per task, batched")
-    preflight(ecfg)
     t0 = time.perf_counter()
     res = evaluate(ecfg, progress=progress, command=command)
     times["evaluation_s"] = round(time.perf_counter() - t0, 1)

@@ -15,7 +15,6 @@ from __future__ import annotations
 import dataclasses
 import os
 import shlex
-import sys
 import time
 
 import numpy as np
@@ -135,27 +134,6 @@ def auto_nenv(episodes: int) -> int:
     return min(episodes, 512 if has_nvidia_gpu() else 64)
 
 
-class _Bar:
-    def __init__(self, total: int, enabled: bool):
-        self.bar = None
-        if enabled:
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, unit="ep", desc="episodes", file=sys.stderr, dynamic_ncols=True)
-
-    def update(self, k: int) -> None:
-        if self.bar is not None and k:
-            self.bar.update(k)
-
-    def note(self, text: str) -> None:
-        if self.bar is not None:
-            self.bar.set_postfix_str(text)
-
-    def close(self):
-        if self.bar is not None:
-            self.bar.close()
-
-
 def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = None, policy=None,
              log=None) -> dict:
     """Run the evaluation and write the report under ``cfg.out``. ``policy``: a ``Policy`` or a
@@ -167,6 +145,7 @@ def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = N
     from eval import policy as policy_lib
     from eval.report import latency_stats, suite_results, write_gif, write_report
     from eval.rollout import run_episodes
+    from train.metrics import Progress
 
     log = log or (lambda m: None)
     preflight(cfg)
@@ -181,7 +160,7 @@ def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = N
     init_ids = init_ids_for(cfg.episodes_per_task, cfg.seed)
     setup = time.perf_counter() - t_all
     total = sum(len(tasks_for(cfg, s)) for s in cfg.suites) * len(init_ids)
-    bar = _Bar(total, progress)
+    bar = Progress(total, 0, progress, desc="episodes", unit="ep")
     suites, episodes, videos = {}, [], []
     wall = dict(sim=0.0, render=0.0, policy=0.0, videos=0.0)
     latency, batch, physics, described = [], 0, None, None
@@ -202,7 +181,7 @@ def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = N
             tid, iid = episode_grid(tasks_for(cfg, suite), init_ids)
             nenv = cfg.nenv or auto_nenv(len(tid))
             setup += time.perf_counter() - t0
-            bar.note(suite)
+            bar.update(0, suite=suite)
             log(f"cogvla eval: {suite}: {len(tid)} episodes, {nenv} at a time, {env.physics} physics, "
                 f"{res_px}px, policy {pol.name}")
             ep = run_episodes(env, pol, tid, iid, replan=cfg.replan or pol.chunk, batch_size=nenv,
@@ -220,7 +199,7 @@ def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = N
                 t0 = time.perf_counter()
                 for task, rec in sorted(ep.videos.items()):
                     path = os.path.join(cfg.out, "videos", f"{suite}_task{task:02d}.gif")
-                    frames = _render_poses(env, *rec[:3], batch=ep.timing["batch"])
+                    frames = _video_frames(env, *rec[:3], batch=ep.timing["batch"])
                     outcome = "success" if rec[3] else "failure"
                     write_gif(path, _upscale(frames), f"{suite}/{task} init {rec[4]} ({outcome}): "
                               f"{env.tasks[task].instruction}")
@@ -255,19 +234,12 @@ def _overall(episodes: list[dict]) -> dict:
             "diverged": int(sum(e["diverged"] for e in episodes))}
 
 
-def _render_poses(env, qpos, mocap_pos, mocap_quat, batch: int) -> np.ndarray:
-    """Frames (T, 2, H, W, 3) of recorded poses, rendered ``batch`` at a time (the episode batch's
-    renderer, already compiled for a policy that looks); at most 250 frames (longer is subsampled)."""
+def _video_frames(env, qpos, mocap_pos, mocap_quat, batch: int) -> np.ndarray:
+    """Frames (T, 2, H, W, 3) of an episode's recorded poses, rendered ``batch`` at a time (the
+    episode batch's renderer, already compiled for a policy that looks); at most 250 frames (a
+    longer episode is subsampled)."""
     stride = -(-len(qpos) // 250)
-    qpos, mocap_pos, mocap_quat = qpos[::stride], mocap_pos[::stride], mocap_quat[::stride]
-    T = len(qpos)
-    out = []
-    for lo in range(0, T, batch):
-        hi = min(lo + batch, T)
-        pad = batch - (hi - lo)
-        args = [np.concatenate([x[lo:hi], np.repeat(x[hi - 1:hi], pad, 0)]) for x in (qpos, mocap_pos, mocap_quat)]
-        out.append(np.asarray(env.render_poses(*args))[: hi - lo])
-    return np.concatenate(out)
+    return env.render_poses_batched(qpos[::stride], mocap_pos[::stride], mocap_quat[::stride], batch)
 
 
 def _upscale(frames: np.ndarray, min_size: int = 128) -> np.ndarray:

@@ -71,7 +71,6 @@ def run_grid(cfg: GridConfig, sources_fn, data_info: dict, *, log=print, progres
     from cogvla_jax.atomic import write_json
     from cogvla_jax.info import report
     from eval.evaluate import EvalConfig, evaluate
-    from eval.evaluate import preflight as eval_preflight
     from train import config as train_config
     from train.trainer import preflight as train_preflight
     from train.trainer import train
@@ -109,7 +108,6 @@ def run_grid(cfg: GridConfig, sources_fn, data_info: dict, *, log=print, progres
                 log(f"{tag}: training {cfg.steps} steps" + (" (resumed)" if resume else ""))
                 train(run, sources, run_dir, resume=resume, progress=progress, data_info=data_info, log=log)
             log(f"{tag}: evaluating")
-            eval_preflight(ecfg)
             evaluate(ecfg, progress=progress, command=f"{command}  # variant {v}")
         with open(os.path.join(ecfg.out, "results.json")) as f:
             res = json.load(f)

@@ -4,7 +4,7 @@
 
 One batch of B episodes runs in lockstep. Each query renders the cameras (when the policy needs
 frames), asks the policy for a (B, K, 7) chunk, and runs its first ``replan`` actions open loop in
-one jitted ``lax.scan`` over the physics. An episode succeeds at the first step after which its
+one jitted ``fori_loop`` over the physics (``_chunk_fn``). An episode succeeds at the first step after which its
 task's goals hold (``State.solved``), within the suite's max steps; the batch stops as soon as every
 episode has succeeded, diverged or run out of steps. The host synchronizes once per query, which
 the rendering and the policy need anyway.
@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs import tasks as tasks_lib
-from envs.env import Env, State, padded_batches
+from envs.env import WAIT_ACTION, Env, State, padded_batches
 from eval.policy import Policy, PolicyError, PolicyInput
 
 
@@ -38,11 +38,8 @@ class Episodes:
     length: np.ndarray         # control steps to success, else the max steps
     diverged: np.ndarray       # bool: the physics blew up before success (counted as failed)
     final_state: np.ndarray    # (E, 8) the robot state when the batch stopped (a determinism fingerprint)
-    videos: dict               # task id -> (T+1, 7 + ...) recorded poses of its first episode (see record)
+    videos: dict               # task id -> (qpos, mocap_pos, mocap_quat, success, init id) of its first episode
     timing: dict               # seconds: sim, render, policy; queries; policy latency per query
-
-
-WAIT_ACTION = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0)   # LIBERO's settle action: still, gripper open
 
 
 CHUNK_SLOTS = 8   # the compiled chunk length: policies with K <= 8 (all of LIBERO's) share one program
@@ -113,7 +110,7 @@ def run_batch(env: Env, policy: Policy, task_ids: np.ndarray, init_ids: np.ndarr
     poses = [jax.tree.map(lambda x: np.asarray(x)[None], _poses(state, vid))] if video else []
     n, T = jnp.int32(replan), jnp.int32(max_steps)
     finished = 0
-    for _ in range(-(-max_steps // replan)):
+    for q in range(-(-max_steps // replan)):
         frames = None
         if policy.needs_frames:
             t0 = time.perf_counter()
@@ -141,8 +138,7 @@ def run_batch(env: Env, policy: Policy, task_ids: np.ndarray, init_ids: np.ndarr
         tm["sim"] += time.perf_counter() - t0
         if video:
             poses.append(jax.tree.map(lambda x: np.asarray(x)[:replan], p))
-        t = int(np.asarray(state.t)[0])
-        done = succ | div | (t >= max_steps)
+        done = succ | div | ((q + 1) * replan >= max_steps)    # every episode has taken (q + 1) * replan steps
         if on_done is not None:
             on_done(int(done[:real].sum()) - finished)
         finished = int(done[:real].sum())
@@ -186,6 +182,6 @@ def run_episodes(env: Env, policy: Policy, task_ids, init_ids, *, replan: int, b
         for key in ("sim", "render", "policy", "queries"):
             timing[key] += out["timing"][key]
         timing["latency"] += out["timing"]["latency"]
-        timing["batch"] = min(batch_size, E)
+    timing["batch"] = min(batch_size, E)
     return Episodes(task_id=tid, init_id=iid, success=succ, length=length, diverged=div, final_state=final,
                     videos=recorded, timing=timing)

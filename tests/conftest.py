@@ -87,6 +87,15 @@ def background_result(name: str, timeout: float = 3600):
     return r
 
 
+@pytest.fixture(scope="session")
+def eval_report():
+    """eval/selfcheck.py's JSON: every closed-loop check (tests/test_sim_rollouts.py, tests/test_eval.py)."""
+    r = background_result("eval")
+    if r is None:
+        pytest.skip("COGVLA_SKIP_SIM_ROLLOUTS is set: the closed-loop checks (eval/selfcheck.py) were not started")
+    return r
+
+
 def pytest_unconfigure(config):
     """A run that stops early (-x, Ctrl-C, a filter) must not leave a background check running."""
     for job in JOBS.values():

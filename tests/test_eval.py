@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from cogvla_jax.cli import main as cli
-from conftest import background_result
 from eval.evaluate import EvalConfig, EvalError, preflight
 from eval.report import PUBLISHED, markdown, wilson
 
@@ -87,14 +86,6 @@ def test_existing_report_is_kept(no_build, tmp_path):
 
 # ----------------------------------------------------------------------------- closed loop (background)
 
-@pytest.fixture(scope="module")
-def report():
-    r = background_result("eval")
-    if r is None:
-        pytest.skip("COGVLA_SKIP_SIM_ROLLOUTS is set: the evaluation checks were not started")
-    return r
-
-
 def _files_parse(res: dict) -> None:
     from PIL import Image
 
@@ -116,8 +107,8 @@ pytestmark_bg = pytest.mark.background
 
 
 @pytestmark_bg
-def test_expert_policy_reaches_expert_success(report):
-    res = report["suites"]["spatial"]["report"]
+def test_expert_policy_reaches_expert_success(eval_report):
+    res = eval_report["suites"]["spatial"]["report"]
     assert res["policy"]["name"] == "expert" and res["episodes"] == 2
     assert res["success_rate"] == 1.0, res["per_episode"]
     assert res["suites"]["spatial"]["tasks"][0]["instruction"].startswith("pick up the black bowl")
@@ -126,8 +117,8 @@ def test_expert_policy_reaches_expert_success(report):
 
 
 @pytestmark_bg
-def test_random_policy_gets_nothing(report):
-    res = report["random"]
+def test_random_policy_gets_nothing(eval_report):
+    res = eval_report["random"]
     assert res["success_rate"] == 0.0
     assert all(e["length"] == 220 for e in res["per_episode"]), "random episodes must run to the max steps"
     assert res["protocol"]["libero_max_steps"] and res["protocol"]["replan"] == 8
@@ -137,8 +128,8 @@ def test_random_policy_gets_nothing(report):
 
 
 @pytestmark_bg
-def test_same_seed_same_results(report):
-    a, b, c = report["random_again"], report["random_again2"], report["random_seed1"]
+def test_same_seed_same_results(eval_report):
+    a, b, c = eval_report["random_again"], eval_report["random_again2"], eval_report["random_seed1"]
     assert a["per_episode"] == b["per_episode"] and a["suites"] == b["suites"]
     fa, fc = np.asarray([e["final_state"] for e in a["per_episode"]]), np.asarray([e["final_state"] for e in c["per_episode"]])
     assert np.abs(fa - fc).max() > 1e-3, "another seed gave the same trajectories"
@@ -146,8 +137,8 @@ def test_same_seed_same_results(report):
 
 
 @pytestmark_bg
-def test_trained_tiny_checkpoint_evaluates(report):
-    res = report["checkpoint"]
+def test_trained_tiny_checkpoint_evaluates(eval_report):
+    res = eval_report["checkpoint"]
     pol = res["policy"]
     assert pol["config"] == "tiny" and pol["step"] == 2 and pol["source"] == "run"
     assert res["resolution"] == 28 and res["episodes"] == 2
@@ -157,8 +148,8 @@ def test_trained_tiny_checkpoint_evaluates(report):
 
 
 @pytestmark_bg
-def test_grid_evaluates_finished_variants_then_skips_them(report):
-    g = report["grid"]
+def test_grid_evaluates_finished_variants_then_skips_them(eval_report):
+    g = eval_report["grid"]
     assert any("base (tiny): evaluating" in m for m in g["logs"])
     assert any("evaluated already, skipped" in m for m in g["logs"])
     row = g["first"]["rows"][0]

@@ -100,15 +100,16 @@ class Writer:
 
 
 class Progress:
-    """A progress bar over the steps on stderr (tqdm), with the latest loss and throughput."""
+    """A progress bar on stderr (tqdm): the trainer's over its steps, with the latest loss and
+    throughput; ``cogvla eval``'s over its episodes."""
 
-    def __init__(self, total: int, start: int, enabled: bool = True):
+    def __init__(self, total: int, start: int, enabled: bool = True, desc: str = "train", unit: str = "step"):
         self.bar = None
         self.t0 = time.perf_counter()
         if enabled:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, initial=start, desc="train", unit="step", file=sys.stderr,
+            self.bar = tqdm(total=total, initial=start, desc=desc, unit=unit, file=sys.stderr,
                             dynamic_ncols=True, mininterval=0.5)
 
     def update(self, n: int, **postfix) -> None:
