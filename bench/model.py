@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import os
 import subprocess
 import sys
 import time
@@ -35,7 +36,19 @@ from bench import device_name as _device_name, emit
 DEFAULT_VARIANTS = "cogvla-7b,dense-openvla-7b,cogvla-7b-no-stage1,cogvla-7b-no-stage2"
 
 
-def _flops(compiled) -> float | None:
+def _hlo_flops(lowered) -> float | None:
+    """XLA's FLOP count of the program as lowered (HloCostAnalysis before backend passes): the same on
+    every backend, and it counts matrix products that a GPU backend later hands to cuBLAS or cuDNN,
+    which the compiled program's own count on a GPU misses."""
+    try:
+        ca = lowered.cost_analysis()
+        ca = ca[0] if isinstance(ca, (list, tuple)) else ca
+        return float(ca.get("flops", 0.0)) or None
+    except Exception:  # noqa: BLE001 - informative only
+        return None
+
+
+def _backend_flops(compiled) -> float | None:
     try:
         ca = compiled.cost_analysis()
         ca = ca[0] if isinstance(ca, (list, tuple)) else ca
@@ -61,6 +74,32 @@ def _peak_bytes() -> int | None:
     return stats.get("peak_bytes_in_use")
 
 
+def bench_params(cfg, seed: int = 0):
+    """Random parameters of the model's exact tree, drawn fast: N(0, 0.02) for matrices and
+    embeddings, 1 + N(0, 0.02) for norm weights, N(0, 0.02) for biases (never zeros, which can time
+    faster than real data). One small compiled sampler per distinct shape, against the model
+    initializers' per-parameter compiles (``init_params``), which take tens of seconds at 7B."""
+    import functools
+
+    import jax.numpy as jnp
+
+    from cogvla_jax.model import param_shapes
+
+    @functools.partial(jax.jit, static_argnums=(1, 2, 3))
+    def draw(key, shape, dtype, offset):
+        return (offset + 0.02 * jax.random.normal(key, shape, jnp.float32)).astype(dtype)
+
+    shapes = param_shapes(cfg)
+    flat, tree = jax.tree_util.tree_flatten_with_path(shapes)
+    key = jax.random.PRNGKey(seed)
+    out = []
+    for i, (path, s) in enumerate(flat):
+        name = str(getattr(path[-1], "key", path[-1]))
+        norm = len(s.shape) == 1 and name in ("scale", "weight")
+        out.append(draw(jax.random.fold_in(key, i), tuple(s.shape), s.dtype, 1.0 if norm else 0.0))
+    return jax.tree_util.tree_unflatten(tree, out)
+
+
 def _timed(fn, iters: int) -> np.ndarray:
     out = []
     for _ in range(iters):
@@ -70,39 +109,9 @@ def _timed(fn, iters: int) -> np.ndarray:
     return np.asarray(out)
 
 
-def forward_rows(name, cfg, params, batches, iters, deadline, log) -> list[dict]:
-    from cogvla_jax.model import CogVLA, random_observation
-
-    model = CogVLA(cfg)
-    fwd = jax.jit(lambda p, o: model.apply({"params": p}, o))
-    rows = []
-    for b in batches:
-        row = {"variant": name, "batch": b, "device": _device_name(), "dtype": cfg.dtype,
-               "attention_impl": cfg.attention_impl}
-        if time.perf_counter() > deadline:
-            rows.append({**row, "skipped": "time budget"})
-            continue
-        obs = jax.device_put(random_observation(cfg, b, seed=b))
-        t0 = time.perf_counter()
-        compiled = fwd.lower(params, obs).compile()
-        row["compile_s"] = round(time.perf_counter() - t0, 2)
-        flops = _flops(compiled)
-        row["program_memory_gb"] = _program_memory_gb(compiled)
-        for _ in range(3):
-            jax.block_until_ready(compiled(params, obs))
-        lat = _timed(lambda: compiled(params, obs), iters)
-        p50, p90 = float(np.percentile(lat, 50)), float(np.percentile(lat, 90))
-        row.update(latency_ms_p50=round(p50 * 1e3, 3), latency_ms_p90=round(p90 * 1e3, 3), iters=iters,
-                   chunks_per_s=round(b / p50, 2), actions_per_s=round(b * cfg.action.chunk / p50, 1),
-                   flops_per_chunk=None if flops is None else flops / b, xla_flops_per_call=flops,
-                   tflops_achieved=None if flops is None else round(flops / p50 / 1e12, 2))
-        rows.append(row)
-        log(f"{name} batch {b}: p50 {row['latency_ms_p50']} ms, p90 {row['latency_ms_p90']} ms, "
-            f"{row['actions_per_s']} actions/s, compile {row['compile_s']} s")
-    return rows
-
-
-def train_row(name, params, batch_size, iters, overrides, deadline, log) -> dict:
+def _train_setup(name, params, batch_size, overrides):
+    """The trainer's own LoRA step on a synthetic batch, lowered: (lowered, state, frozen, batch, info)."""
+    from cogvla_jax.model import random_observation
     from cogvla_jax.types import Actions
     from train import config as train_config
     from train import mesh as mesh_lib
@@ -112,83 +121,153 @@ def train_row(name, params, batch_size, iters, overrides, deadline, log) -> dict
     from train.step import apply_precision, jit_train_step, make_train_step, precision_dtypes
     from train.trainer import Shapes, split_params
 
-    if time.perf_counter() > deadline:
-        return {"train_skipped": "time budget"}
     run = train_config.get(name, {"train.mode": "lora", "train.batch_size": str(batch_size), **overrides})
     tcfg = run.train
-    kind = jax.devices()[0].device_kind
-    cfg = apply_precision(run.model, tcfg, jax.devices()[0].platform)
+    platform = jax.devices()[0].platform
+    cfg = apply_precision(run.model, tcfg, platform)
     optimizer, sched = make_optimizer(tcfg.optim, 1000)
     mesh = mesh_lib.make_mesh(tcfg.mesh.data, tcfg.mesh.fsdp)
     trainable, frozen = split_params(params, tcfg)
-    shapes = Shapes.of(trainable, frozen, optimizer, mesh, tcfg, precision_dtypes(tcfg, jax.devices()[0].platform)[1])
+    shapes = Shapes.of(trainable, frozen, optimizer, mesh, tcfg, precision_dtypes(tcfg, platform)[1])
     state, frozen = shapes.place(trainable, frozen, optimizer, tcfg.seed)
     del trainable
-    from cogvla_jax.model import random_observation
-
     obs = random_observation(cfg, batch_size, seed=7)
     acts = np.random.default_rng(0).uniform(-1, 1, (batch_size, cfg.action.chunk, cfg.action.dim)).astype(np.float32)
     batch = mesh_lib.put_batch(Batch(observation=obs, actions=Actions(acts), dataset_id=np.zeros(batch_size, np.int32)), mesh)
     step = jit_train_step(make_train_step(cfg, tcfg, optimizer, sched), shapes.state_sh, shapes.frozen_sh, mesh)
+    lowered = step.lower(state, frozen, batch)
+    peak = metrics_lib.peak_flops(jax.devices()[0].device_kind, cfg.dtype == "bfloat16")
+    return lowered, state, frozen, batch, {"peak": peak, "flops_sample": metrics_lib.train_flops_per_sample(cfg, "lora"),
+                                           "remat": cfg.remat}
+
+
+def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides, options, deadline, log) -> list[dict]:
+    """One variant: parameters, every program lowered, all compiled at once (each in its own thread:
+    XLA compiles outside the GIL), then each forward timed and the LoRA step timed."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from cogvla_jax.model import CogVLA, random_observation
+
+    base = {"variant": name, "device": _device_name(), "dtype": cfg.dtype, "attention_impl": cfg.attention_impl}
     t0 = time.perf_counter()
-    compiled = step.lower(state, frozen, batch).compile()
-    compile_s = time.perf_counter() - t0
-    xla = _flops(compiled)
-    program_gb = _program_memory_gb(compiled)
-    state, m = compiled(state, frozen, batch)
-    jax.block_until_ready(m["loss"])
-    times = []
-    for _ in range(iters):
-        t0 = time.perf_counter()
-        state, m = compiled(state, frozen, batch)
+    params = bench_params(cfg)
+    jax.block_until_ready(params)
+    init_s = time.perf_counter() - t0
+    n_params = int(sum(x.size for x in jax.tree_util.tree_leaves(params)))
+    model = CogVLA(cfg)
+    fwd = jax.jit(lambda p, o: model.apply({"params": p}, o))
+    lowered, obs = {}, {}
+    for b in batches:
+        obs[b] = jax.device_put(random_observation(cfg, b, seed=b))
+        lowered[b] = fwd.lower(params, obs[b])
+    train = None
+    train_impl = cfg.attention_impl
+    if train_batch and time.perf_counter() < deadline:
+        try:
+            train = _train_setup(name, params, train_batch, overrides)
+        except NotImplementedError as e:  # a cuDNN attention pattern its training kernels lack: XLA's
+            log(f"{name}: LoRA step with attention_impl={cfg.attention_impl} failed ({e}); retrying with xla")
+            train_impl = "xla"
+            train = _train_setup(name, params, train_batch, {**overrides, "attention_impl": "xla"})
+
+    def compile_one(low):
+        t = time.perf_counter()
+        c = low.compile(options or None)
+        return c, time.perf_counter() - t
+
+    t_all = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=len(batches) + 1) as pool:
+        futs = {b: pool.submit(compile_one, lowered[b]) for b in batches}
+        tfut = pool.submit(compile_one, train[0]) if train else None
+        compiled = {b: f.result() for b, f in futs.items()}
+        tcomp = tfut.result() if tfut else None
+    compile_wall = time.perf_counter() - t_all
+    log(f"{name}: parameters {init_s:.1f} s, {len(compiled) + bool(tcomp)} programs compiled together in {compile_wall:.1f} s")
+
+    rows = []
+    for b in batches:
+        row = {**base, "batch": b, "init_s": round(init_s, 1), "params": n_params, "compile_options": options}
+        c, cs = compiled[b]
+        flops = _hlo_flops(lowered[b])
+        row.update(compile_s=round(cs, 2), compile_wall_s_all_programs=round(compile_wall, 1),
+                   program_memory_gb=_program_memory_gb(c), xla_backend_flops_per_call=_backend_flops(c))
+        if time.perf_counter() > deadline:
+            rows.append({**row, "skipped": "time budget"})
+            continue
+        for _ in range(3):
+            jax.block_until_ready(c(params, obs[b]))
+        lat = _timed(lambda: c(params, obs[b]), iters)
+        p50, p90 = float(np.percentile(lat, 50)), float(np.percentile(lat, 90))
+        row.update(latency_ms_p50=round(p50 * 1e3, 3), latency_ms_p90=round(p90 * 1e3, 3), iters=iters,
+                   chunks_per_s=round(b / p50, 2), actions_per_s=round(b * cfg.action.chunk / p50, 1),
+                   flops_per_chunk=None if flops is None else flops / b, xla_flops_per_call=flops,
+                   tflops_achieved=None if flops is None else round(flops / p50 / 1e12, 2))
+        rows.append(row)
+        log(f"{name} batch {b}: p50 {row['latency_ms_p50']} ms, p90 {row['latency_ms_p90']} ms, "
+            f"{row['actions_per_s']} actions/s, compile {row['compile_s']} s")
+    del compiled
+    peak_fwd = _peak_bytes()
+    tr = {}
+    if train and time.perf_counter() < deadline:
+        low, state, frozen, batch, info = train
+        step, cs = tcomp
+        state, m = step(state, frozen, batch)
         jax.block_until_ready(m["loss"])
-        times.append(time.perf_counter() - t0)
-    dt = float(np.median(times))
-    sps = batch_size / dt
-    peak = metrics_lib.peak_flops(kind, cfg.dtype == "bfloat16")
-    flops_sample = metrics_lib.train_flops_per_sample(cfg, "lora")
-    row = {"train_batch": batch_size, "train_step_ms": round(dt * 1e3, 2), "train_samples_per_s": round(sps, 2),
-           "train_compile_s": round(compile_s, 1), "train_xla_flops_per_step": xla, "train_program_memory_gb": program_gb, "train_model_flops_per_sample": flops_sample,
-           "train_mfu": None if peak is None else round(sps * flops_sample / peak, 4), "train_remat": cfg.remat,
-           "train_loss_finite": bool(np.isfinite(float(m["loss"])))}
-    log(f"{name} LoRA step at batch {batch_size}: {row['train_step_ms']} ms, {row['train_samples_per_s']} samples/s, "
-        f"MFU {row['train_mfu']}, compile {row['train_compile_s']} s")
-    del state, frozen, compiled
-    return row
+        times = []
+        for _ in range(train_iters):
+            t = time.perf_counter()
+            state, m = step(state, frozen, batch)
+            jax.block_until_ready(m["loss"])
+            times.append(time.perf_counter() - t)
+        dt = float(np.median(times))
+        sps = train_batch / dt
+        tr = {"train_batch": train_batch, "train_step_ms": round(dt * 1e3, 2), "train_samples_per_s": round(sps, 2),
+              "train_compile_s": round(cs, 1), "train_xla_flops_per_step": _hlo_flops(low),
+              "train_program_memory_gb": _program_memory_gb(step), "train_model_flops_per_sample": info["flops_sample"],
+              "train_mfu": None if info["peak"] is None else round(sps * info["flops_sample"] / info["peak"], 4),
+              "train_remat": info["remat"], "train_attention_impl": train_impl, "train_loss_finite": bool(np.isfinite(float(m["loss"])))}
+        log(f"{name} LoRA step at batch {train_batch}: {tr['train_step_ms']} ms, {tr['train_samples_per_s']} samples/s, "
+            f"MFU {tr['train_mfu']}, compile {tr['train_compile_s']} s")
+        del state, frozen, step
+    elif train:
+        tr = {"train_skipped": "time budget"}
+    train = tcomp = None
+    peak_all = _peak_bytes()
+    if not rows:  # a training-only run: one row for the step
+        rows = [{**base, "batch": None, "init_s": round(init_s, 1), "params": n_params, "compile_options": options}]
+    for r in rows:
+        # the device's peak since the process started (earlier variants included): an upper bound
+        r.update(process_peak_gb_after_forward=None if peak_fwd is None else round(peak_fwd / 2**30, 2),
+                 process_peak_gb_after_train=None if peak_all is None else round(peak_all / 2**30, 2), **tr)
+    return rows
 
 
-def run(variants, batches, iters, train_batch, train_iters, overrides, budget_s, log=print) -> dict:
+def run(variants, batches, iters, train_batch, train_iters, overrides, budget_s, options=None, log=print,
+        save=None) -> dict:
+    """All variants, one after another; ``save(partial result)`` after each, so that a run killed at
+    its time limit keeps what it measured."""
     import configs
-    from cogvla_jax.model import init_params
 
     t_start = time.perf_counter()
     deadline = t_start + budget_s
     rows = []
+
+    def result():
+        return {"device": _device_name(), "jax": jax.__version__, "commit": _commit(), "overrides": overrides,
+                "compile_options": options or {}, "xla_flags": os.environ.get("XLA_FLAGS", ""),
+                "wall_s": round(time.perf_counter() - t_start, 1), "rows": rows}
     model_over = {k: v for k, v in overrides.items() if not k.startswith("train.")}
     for name in variants:
         cfg = configs.get(name, model_over)
         if time.perf_counter() > deadline:
             rows.append({"variant": name, "skipped": "time budget", "device": _device_name()})
             continue
-        t0 = time.perf_counter()
-        params = init_params(cfg, jax.random.PRNGKey(0))
-        jax.block_until_ready(params)
-        init_s = time.perf_counter() - t0
-        vrows = forward_rows(name, cfg, params, batches, iters, deadline, log)
-        peak_fwd = _peak_bytes()
-        tr = train_row(name, params, train_batch, train_iters, overrides, deadline, log) if train_batch else {}
-        peak_all = _peak_bytes()
-        for r in vrows:
-            # the device's peak since the process started (earlier variants included): an upper bound
-            r.update(init_s=round(init_s, 1), process_peak_gb_after_forward=None if peak_fwd is None else round(peak_fwd / 2**30, 2),
-                     process_peak_gb_after_train=None if peak_all is None else round(peak_all / 2**30, 2),
-                     params=int(sum(x.size for x in jax.tree_util.tree_leaves(params))), **tr)
-        rows += vrows
-        del params
+        rows += variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides, options or {}, deadline, log)
         gc.collect()
         jax.clear_caches()
-    return {"device": _device_name(), "jax": jax.__version__, "commit": _commit(), "overrides": overrides,
-            "wall_s": round(time.perf_counter() - t_start, 1), "rows": rows}
+        if save is not None:
+            save(result())
+    return result()
 
 
 def _commit() -> str | None:
@@ -220,23 +299,32 @@ def main(argv=None) -> int:
     p.add_argument("--train-iters", type=int, default=10)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="overrides for every variant, e.g. attention_impl=cudnn, remat=true, train.optim.accum_steps=2")
+    p.add_argument("--xla", action="append", default=[], metavar="KEY=VALUE",
+                   help="XLA compile options for every program, e.g. xla_gpu_enable_triton_gemm=false")
     p.add_argument("--budget-s", type=float, default=540.0)
     p.add_argument("--json", action="store_true")
     p.add_argument("--out", default=None)
     a = p.parse_args(argv)
-    for s in a.set:
+    for s in a.set + a.xla:
         if "=" not in s:
-            p.error(f"--set expects KEY=VALUE; got {s!r}")
+            p.error(f"--set and --xla expect KEY=VALUE; got {s!r}")
     try:
         batches = [int(b) for b in a.batches.split(",") if b]
     except ValueError:
         p.error(f"--batches expects comma-separated positive ints; got {a.batches!r}")
-    if not batches or min(batches) < 1 or a.iters < 1:
-        p.error("--batches and --iters must be positive")
+    if (not batches and not a.train_batch) or (batches and min(batches) < 1) or a.iters < 1:
+        p.error("--batches must be positive (or empty, with --train-batch), and --iters positive")
     overrides = dict(s.split("=", 1) for s in a.set)
+    from bench.profile import parse_option
+
+    options = {k: parse_option(v) for k, v in (x.split("=", 1) for x in a.xla)}
+    from bench import default_out
+    from cogvla_jax.atomic import write_json
+
+    out = a.out or default_out("model", _device_name())
     res = run([v for v in a.variants.split(",") if v], batches, a.iters, a.train_batch, a.train_iters, overrides,
-              a.budget_s, log=lambda m: print(m, file=sys.stderr, flush=True))
-    return emit("model", res, a.out, a.json, table, indent=1)
+              a.budget_s, options, log=lambda m: print(m, file=sys.stderr, flush=True), save=lambda r: write_json(out, r))
+    return emit("model", res, out, a.json, table, indent=1)
 
 
 if __name__ == "__main__":

@@ -3,12 +3,21 @@
 from __future__ import annotations
 
 import functools
+import math
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
 INIT_STD = 0.02  # HF / timm default init range; imported weights overwrite it anyway
+
+# A one-row product x (1, K) @ W (K, N) with K * N under 10M elements is what XLA's GPU compiler
+# rewrites into a multiply and a reduction over W's major axis, which reads W at about a quarter of
+# the memory bandwidth a matrix kernel reaches (the LFP routers' FiLM MLPs at batch 1: 2.5 ms of a
+# 17 ms forward on an H100, bench/NOTES.md). Such products get a second row ("dup": a copy of the
+# first; "zero": zeros), which keeps them matrix products; the extra row is dropped. "off" disables
+# it. The rows are independent, so the values are the same either way.
+SINGLE_ROW_PAD = {"mode": "dup", "min_weights": 1 << 20}
 
 
 def dtype_of(name: str):
@@ -32,12 +41,19 @@ class Dense(nn.Module):
         kernel = self.param("kernel", nn.initializers.normal(INIT_STD), (x.shape[-1], self.features), self.param_dtype)
         bias = self.param("bias", nn.initializers.zeros, (self.features,), self.param_dtype) if self.use_bias else None
         x, kernel, bias = nn.dtypes.promote_dtype(x, kernel, bias, dtype=self.dtype)
+        lead = x.shape[:-1]
+        pad = SINGLE_ROW_PAD["mode"]
+        if pad != "off" and math.prod(lead) == 1 and kernel.size >= SINGLE_ROW_PAD["min_weights"]:
+            row = x.reshape(1, x.shape[-1])
+            x = jnp.concatenate([row, row if pad == "dup" else jnp.zeros_like(row)], axis=0)
         contract = (((x.ndim - 1,), (0,)), ((), ()))
         y = jax.lax.dot_general(x, kernel, contract)
         if self.has_variable("lora", "a"):
             a = self.get_variable("lora", "a").astype(x.dtype)
             b = self.get_variable("lora", "b").astype(x.dtype)
             y = y + jax.lax.dot_general(jax.lax.dot_general(x, a, contract), b, contract)
+        if y.shape[:-1] != lead:
+            y = y[:1].reshape(lead + (self.features,))
         return y if bias is None else y + bias
 
 
@@ -64,11 +80,38 @@ class GeluMLP(nn.Module):
         return dense(self.out, "fc2", self.dtype, self.param_dtype)(x)
 
 
+def attention_backend(impl: str, dtype, head_dim: int) -> str:
+    """``impl`` resolved: "auto" is cuDNN's fused attention where it applies (a GPU, bf16 or fp16,
+    head dim a multiple of 8 up to 128), else XLA's. Numerically both are softmax(q k^T / sqrt(d)) v
+    with float32 accumulation."""
+    if impl != "auto":
+        return impl
+    ok = (jax.default_backend() == "gpu" and jnp.dtype(dtype) in (jnp.bfloat16, jnp.float16)
+          and head_dim % 8 == 0 and head_dim <= 128)
+    return "cudnn" if ok else "xla"
+
+
 def attention(q, k, v, mask, impl: str):
-    """Multi-head attention on (B, S, H, Dh) inputs; ``mask`` is (B, S, S) bool or None."""
+    """Multi-head attention on (B, S, H, Dh) inputs; ``mask`` is (B, S, S) bool or None.
+
+    On cuDNN an odd-length sequence gets one padding token (never a key; its own row sees token 0 and
+    is dropped): cuDNN's training kernels need even lengths, and the towers' 325 and the decoder's 251
+    tokens are odd. The result is the same function either way."""
+    backend = attention_backend(impl, q.dtype, q.shape[-1])
+    s = q.shape[1]
+    if backend == "cudnn" and s % 2:
+        pad = lambda a: jnp.pad(a, ((0, 0), (0, 1), (0, 0), (0, 0)))
+        q, k, v = pad(q), pad(k), pad(v)
+        if mask is None:
+            lengths = jnp.full((q.shape[0],), s, jnp.int32)
+            out = jax.nn.dot_product_attention(q, k, v, key_value_seq_lengths=lengths, implementation="cudnn")
+        else:
+            mask = jnp.pad(mask, ((0, 0), (0, 1), (0, 1))).at[:, s, 0].set(True)
+            out = jax.nn.dot_product_attention(q, k, v, mask=mask[:, None], implementation="cudnn")
+        return out[:, :s]
     if mask is not None:
         mask = mask[:, None, :, :]
-    return jax.nn.dot_product_attention(q, k, v, mask=mask, implementation=impl)
+    return jax.nn.dot_product_attention(q, k, v, mask=mask, implementation=backend)
 
 
 def masked_mean(x, mask):

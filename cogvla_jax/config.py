@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 ATTENTION_MODES = ("catten", "causal", "bidirectional")
 DTYPES = ("float32", "bfloat16", "float16")
-ATTENTION_IMPLS = ("xla", "cudnn")
+ATTENTION_IMPLS = ("auto", "xla", "cudnn")
 TOKENIZERS = ("byte", "sentencepiece")
 T_TOKENS = ("prompt", "prompt+special")
 FILM_POOLS = ("prompt", "proprio+prompt")
@@ -197,7 +197,8 @@ class CogVLAConfig:
     dtype: str = "float32"  # compute dtype
     param_dtype: str = "float32"
     remat: bool = False  # rematerialise each transformer layer (LLM and towers)
-    attention_impl: str = "xla"  # xla | cudnn (jax.nn.dot_product_attention)
+    # auto: cuDNN's fused attention on a GPU for bf16/fp16 inputs it supports, else XLA's; xla | cudnn force one
+    attention_impl: str = "auto"
 
     def __post_init__(self):
         _positive_int(self, "", "num_images", "image_size")

@@ -16,6 +16,28 @@ from .config import VisionTowerConfig
 from .efa import EncoderFiLM
 
 
+class PatchProj(nn.Module):
+    """timm's ``patch_embed.proj``, a stride-``patch`` convolution with kernel (p, p, 3, W) and a
+    bias, computed as one matrix product over the flattened patches. The parameters (names, shapes,
+    initializers) are ``nn.Conv``'s. A convolution would run as a library call that XLA keeps out
+    of its CUDA graphs, and on a GPU each such break cost about 1.5 ms of idle device (bench/NOTES.md)."""
+
+    width: int
+    patch: int
+    dtype: object
+    param_dtype: object
+
+    @nn.compact
+    def __call__(self, x):
+        p, c = self.patch, x.shape[-1]
+        kernel = self.param("kernel", nn.initializers.lecun_normal(), (p, p, c, self.width), self.param_dtype)
+        bias = self.param("bias", nn.initializers.zeros, (self.width,), self.param_dtype)
+        b, h, w = x.shape[0], x.shape[1] // p, x.shape[2] // p
+        x = x[:, : h * p, : w * p].reshape(b, h, p, w, p, c).transpose(0, 1, 3, 2, 4, 5).reshape(b, h * w, p * p * c)
+        x, kernel, bias = nn.dtypes.promote_dtype(x, kernel, bias, dtype=self.dtype)
+        return x @ kernel.reshape(p * p * c, self.width) + bias
+
+
 class PatchEmbed(nn.Module):
     width: int
     patch: int
@@ -24,9 +46,7 @@ class PatchEmbed(nn.Module):
 
     @nn.compact
     def __call__(self, x):
-        x = nn.Conv(self.width, (self.patch, self.patch), strides=(self.patch, self.patch), padding="VALID",
-                    dtype=self.dtype, param_dtype=self.param_dtype, name="proj")(x)
-        return x.reshape(x.shape[0], -1, self.width)
+        return PatchProj(self.width, self.patch, self.dtype, self.param_dtype, name="proj")(x)
 
 
 class ViTAttention(nn.Module):

@@ -2,7 +2,7 @@
 
 Base configs:
   tiny               a few layers and small widths; a CPU forward takes well under a second
-  openvla-7b         full size: DINOv2 ViT-L/14-reg4 + SigLIP so400m/14 + Llama-2-7B (alias cogvla-7b)
+  openvla-7b         full size: DINOv2 ViT-L/14-reg4 + SigLIP so400m/14 + Llama-2-7B (alias cogvla-7b; cogvla-7b-VARIANT names its variants too)
   dense-openvla-7b   the OFT-like dense baseline at full size (alias dense-tiny for tiny)
 
 Every base has the ablation and allocation variants, named ``<base>-<variant>``:
@@ -135,6 +135,9 @@ def names() -> list[str]:
 def get(name: str, overrides: dict | None = None) -> CogVLAConfig:
     """The named config, with optional ``{"lfp.eta": "0.3"}`` overrides applied last."""
     full = ALIASES.get(name, name)
+    for short, base in ALIASES.items():  # cogvla-7b-no-stage1 is openvla-7b-no-stage1
+        if base in BASES and full.startswith(short + "-"):
+            full = base + full[len(short):]
     if full in BASES:
         cfg = BASES[full]()
     else:

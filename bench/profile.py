@@ -1,0 +1,305 @@
+"""Where a forward pass spends its device time: one jitted forward per (variant, overrides), timed,
+then traced with ``jax.profiler`` and summarized per model component and per kind of kernel.
+
+    python -m bench.profile --runs "cogvla-7b" "cogvla-7b attention_impl=cudnn" "dense-openvla-7b"
+                            [--batch 1] [--iters 30] [--trace-calls 3] [--out DIR]
+
+Each ``--runs`` entry is a variant name followed by KEY=VALUE overrides: config fields, ``batch=N``,
+``pad=dup|zero|off`` (``common.SINGLE_ROW_PAD``), and ``xla_...`` XLA compile options for that
+run's compilation alone (e.g. ``xla_gpu_dot_merger_threshold_mb=0``). For each it writes, under
+``--out`` (default ``runs/profile``): ``<tag>.trace.json.gz`` (the device's trace events only),
+``<tag>.hlo.txt.gz`` (the optimized HLO, whose ``op_name`` metadata attributes each kernel to a
+module) and ``profile.json`` with the summaries; it prints one table per run. ``summarize`` also
+reads a saved trace and HLO again (``--from DIR``), so a trace fetched from a GPU is read here.
+
+The summary: wall-clock latency p50 (host dispatch included) against the device's own time per
+call (the XLA module span) and its busy time (the sum of kernel durations; span minus busy is the
+time the device sat idle between kernels), the kernel count per call, then the busy time split by
+component (dino, siglip, llm dense / pruned layers, lfp router, projectors, head, ...) and by kind
+(gemm, attention, gather/scatter/sort, copy, other fusions), and the longest ops.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import glob
+import gzip
+import json
+import os
+import re
+import shutil
+import sys
+import tempfile
+import time
+
+# ----------------------------------------------------------------------------- attribution
+
+_OPNAME = re.compile(r'^\s*(?:ROOT\s+)?%?([\w.\-]+) = .*?metadata=\{[^}]*op_name="([^"]*)"')
+
+
+def hlo_op_names(hlo_text: str) -> dict[str, str]:
+    """HLO instruction name -> its jax op_name (the Flax module path and the primitive)."""
+    out = {}
+    for line in hlo_text.splitlines():
+        m = _OPNAME.match(line)
+        if m:
+            out.setdefault(m.group(1), m.group(2))
+    return out
+
+
+def component(op_name: str, pruning_layers: set[int]) -> str:
+    """A kernel's model component from its op_name path."""
+    p = op_name
+    if "/router/" in p or "router" in p.split("/")[-2:-1]:
+        return "lfp_router"
+    m = re.search(r"layers_(\d+)", p)
+    if m:
+        return "llm_pruned_layer" if int(m.group(1)) in pruning_layers else "llm_dense_layer"
+    for key in ("dino", "siglip", "projector", "gate", "action_head", "proprio_projector"):
+        if f"/{key}" in p or p.startswith(key):
+            if key in ("dino", "siglip") and "/film/" in p:
+                return f"{key}_film"
+            return key
+    if "/llm/" in p:
+        return "llm_other"
+    return "other"
+
+
+def kind(kernel: str, op: str, op_name: str) -> str:
+    s = f"{kernel} {op} {op_name}".lower()
+    if any(w in s for w in ("cudnn", "flash", "fmha", "dot_product_attention")):
+        return "attention"
+    if any(w in s for w in ("gemm", "cublas", "nvjet", "dot_general", "dot.", "matmul", "sm90_xmma", "cutlass", "wgmma")):
+        return "gemm"
+    if any(w in s for w in ("gather", "scatter", "sort", "top_k", "topk", "dynamic-update-slice", "dynamic_update_slice")):
+        return "gather/scatter/sort"
+    if any(w in s for w in ("copy", "transpose", "concatenate", "memcpy", "memset")):
+        return "copy/concat"
+    if "conv" in s:
+        return "conv"
+    return "other fusion"
+
+
+# ----------------------------------------------------------------------------- trace reading
+
+def device_events(trace: dict) -> dict:
+    """The trace's events on accelerator devices, by line: {'modules': [...], 'ops': [...], 'kernels': [...]}."""
+    ev = trace["traceEvents"]
+    procs = {e["pid"]: e["args"]["name"] for e in ev if e.get("ph") == "M" and e.get("name") == "process_name"}
+    dev = {pid for pid, n in procs.items() if "/device:" in n and "CPU" not in n}
+    threads = {(e["pid"], e["tid"]): e["args"]["name"] for e in ev
+               if e.get("ph") == "M" and e.get("name") == "thread_name" and e["pid"] in dev}
+    out = {"modules": [], "ops": [], "kernels": [], "lines": sorted(set(threads.values()))}
+    for e in ev:
+        if e.get("ph") != "X" or e.get("pid") not in dev:
+            continue
+        line = threads.get((e["pid"], e["tid"]), "")
+        if "XLA Modules" in line:
+            out["modules"].append(e)
+        elif "XLA Ops" in line:
+            out["ops"].append(e)
+        elif "Stream" in line or "stream" in line:
+            out["kernels"].append(e)
+    return out
+
+
+def _hlo_name(kernel: str) -> str:
+    """A fusion kernel's HLO instruction name: ``loop_add_fusion_12`` is ``loop_add_fusion.12``."""
+    return re.sub(r"_(\d+)$", r".\1", kernel)
+
+
+def summarize(trace: dict, hlo_text: str, calls: int, pruning_layers: set[int], top: int = 25) -> dict:
+    """Per call: kernel busy time by component and kind, the kernel count, the longest ops.
+
+    XLA runs most kernels inside command buffers (CUDA graphs), whose events name the graph, not the
+    op, in ``hlo_op``; a fusion kernel's own name is its HLO instruction's, which the HLO's op_name
+    metadata attributes to a module. Library kernels (cuBLAS ``nvjet``, cuDNN) carry no HLO name:
+    they are attributed to the component of the kernel just before them on the stream (the fusion
+    that feeds them), and their kind comes from the library's kernel name."""
+    d = device_events(trace)
+    names = hlo_op_names(hlo_text)
+    by_mod = collections.defaultdict(list)
+    for e in d["modules"]:
+        by_mod[e["name"]].append(e["dur"])
+    main = max(by_mod, key=lambda k: sum(by_mod[k])) if by_mod else None
+    spans = sorted(by_mod[main])[-calls:] if main else []
+    kernels = sorted(d["kernels"], key=lambda e: e["ts"])
+    busy = sum(e["dur"] for e in kernels) / calls
+    comp, kinds, per_op, ck = (collections.Counter() for _ in range(4))
+    last_c = "other"
+    for e in kernels:
+        a = e.get("args", {})
+        op = a.get("hlo_op", "")
+        hlo = _hlo_name(e["name"]) if (not op or op.startswith("command_buffer")) else op
+        op_name = names.get(hlo, "")
+        c = component(op_name, pruning_layers) if op_name else last_c
+        last_c = c
+        k = kind(e["name"], hlo, op_name)
+        comp[c] += e["dur"]
+        kinds[k] += e["dur"]
+        ck[(c, k)] += e["dur"]
+        per_op[(hlo[:60], c, k)] += e["dur"]
+    ms = lambda us: round(us / calls / 1e3, 3)
+    first, last = (kernels[0]["ts"], kernels[-1]["ts"] + kernels[-1]["dur"]) if kernels else (0, 0)
+    return {
+        "device_span_ms_per_call": round(sum(spans) / max(len(spans), 1) / 1e3, 3) if spans else None,
+        "kernel_busy_ms_per_call": round(busy / 1e3, 3),
+        "kernels_per_call": round(len(kernels) / calls, 1),
+        "trace_window_ms_per_call": round((last - first) / calls / 1e3, 3),
+        "by_component_ms": {k: ms(v) for k, v in comp.most_common()},
+        "by_kind_ms": {k: ms(v) for k, v in kinds.most_common()},
+        "by_component_kind_ms": {f"{c} / {k}": ms(v) for (c, k), v in ck.most_common()},
+        "top_ops_ms": [[op, c, k, ms(v)] for (op, c, k), v in per_op.most_common(top)],
+        "trace_lines": d["lines"],
+    }
+
+
+def _trim(trace: dict) -> dict:
+    """Only the device processes' events and the metadata naming them (a much smaller file)."""
+    ev = trace["traceEvents"]
+    procs = {e["pid"] for e in ev if e.get("ph") == "M" and e.get("name") == "process_name"
+             and "/device:" in e["args"]["name"] and "CPU" not in e["args"]["name"]}
+    return {"traceEvents": [e for e in ev if e.get("pid") in procs]}
+
+
+# ----------------------------------------------------------------------------- running
+
+def parse_option(v: str):
+    """An XLA compile option's value from text: true/false, an int, or the string itself."""
+    if v.lower() in ("true", "false"):
+        return v.lower() == "true"
+    try:
+        return int(v)
+    except ValueError:
+        return v
+
+
+_PARAMS: dict = {}  # the last variant's parameters, reused by a run whose parameter tree is the same
+
+
+def profile_run(spec: str, batch: int, iters: int, trace_calls: int, out_dir: str, log) -> dict:
+    import jax
+    import numpy as np
+
+    import configs
+    from cogvla_jax.lfp import schedule_for
+    from cogvla_jax.model import CogVLA, random_observation
+
+    from bench import device_name
+
+    from cogvla_jax import common
+
+    name, *sets = spec.split()
+    overrides = dict(s.split("=", 1) for s in sets)
+    batch = int(overrides.pop("batch", batch))
+    common.SINGLE_ROW_PAD["mode"] = overrides.pop("pad", "dup")
+    options = {k: parse_option(overrides.pop(k)) for k in list(overrides) if k.startswith("xla_")}
+    cfg = configs.get(name, overrides)
+    tag = re.sub(r"[^A-Za-z0-9.]+", "_", spec).strip("_") + f"_b{batch}"
+    from cogvla_jax.model import param_shapes
+
+    t0 = time.perf_counter()
+    tree = jax.tree_util.tree_map(lambda a: (a.shape, str(a.dtype)), param_shapes(cfg))
+    if _PARAMS.get("tree") != tree:
+        _PARAMS.clear()
+        from bench.model import bench_params
+
+        params = bench_params(cfg)
+        jax.block_until_ready(params)
+        _PARAMS.update(tree=tree, params=params)
+    params = _PARAMS["params"]
+    init_s = time.perf_counter() - t0
+    model = CogVLA(cfg)
+    fwd = jax.jit(lambda p, o: model.apply({"params": p}, o))
+    obs = jax.device_put(random_observation(cfg, batch, seed=batch))
+    t0 = time.perf_counter()
+    compiled = fwd.lower(params, obs).compile(options or None)
+    compile_s = time.perf_counter() - t0
+    for _ in range(3):
+        jax.block_until_ready(compiled(params, obs))
+    lat, disp = [], []
+    for _ in range(iters):
+        t1 = time.perf_counter()
+        out = compiled(params, obs)
+        disp.append(time.perf_counter() - t1)   # the host's own time to launch the call
+        jax.block_until_ready(out)
+        lat.append(time.perf_counter() - t1)
+    tmp = tempfile.mkdtemp(prefix="cogvla-trace-")
+    with jax.profiler.trace(tmp):
+        for _ in range(trace_calls):
+            jax.block_until_ready(compiled(params, obs))
+    path, = glob.glob(os.path.join(tmp, "**", "*.trace.json.gz"), recursive=True)
+    with gzip.open(path, "rt") as f:
+        trace = _trim(json.load(f))
+    shutil.rmtree(tmp, ignore_errors=True)
+    hlo = compiled.as_text()
+    os.makedirs(out_dir, exist_ok=True)
+    with gzip.open(os.path.join(out_dir, f"{tag}.trace.json.gz"), "wt") as f:
+        json.dump(trace, f)
+    with gzip.open(os.path.join(out_dir, f"{tag}.hlo.txt.gz"), "wt") as f:
+        f.write(hlo)
+    pruning = {i for i, k in enumerate(schedule_for(cfg)) if k is not None}
+    res = {"run": spec, "tag": tag, "batch": batch, "device": device_name(), "init_s": round(init_s, 1),
+           "compile_s": round(compile_s, 1), "latency_ms_p50": round(float(np.percentile(lat, 50)) * 1e3, 3),
+           "latency_ms_p90": round(float(np.percentile(lat, 90)) * 1e3, 3), "iters": iters,
+           "dispatch_ms_p50": round(float(np.percentile(disp, 50)) * 1e3, 3),
+           "trace_calls": trace_calls, "pruning_layers": sorted(pruning),
+           **summarize(trace, hlo, trace_calls, pruning)}
+    res["compile_options"] = options
+    log(table(res))
+    del params, compiled
+    jax.clear_caches()
+    return res
+
+
+def table(r: dict) -> str:
+    lines = [f"== {r['run']} (batch {r['batch']}, {r['device']}): p50 {r['latency_ms_p50']} ms wall, "
+             f"dispatch {r.get('dispatch_ms_p50')} ms, kernel busy {r['kernel_busy_ms_per_call']} ms, "
+             f"{r['kernels_per_call']} kernels/call, compile {r.get('compile_s')} s"]
+    lines.append("  by component: " + ", ".join(f"{k} {v}" for k, v in r["by_component_ms"].items()))
+    lines.append("  by kind: " + ", ".join(f"{k} {v}" for k, v in r["by_kind_ms"].items()))
+    lines.append("  top ops (ms/call):")
+    lines += [f"    {v:8.3f}  {k:20s} {c:18s} {op}" for op, c, k, v in r["top_ops_ms"][:12]]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--runs", nargs="+", default=["cogvla-7b"], help='each: "VARIANT [KEY=VALUE ...]"')
+    p.add_argument("--batch", type=int, default=1)
+    p.add_argument("--iters", type=int, default=30)
+    p.add_argument("--trace-calls", type=int, default=3)
+    p.add_argument("--out", default=os.path.join("runs", "profile"))
+    p.add_argument("--from", dest="from_dir", default=None,
+                   help="summarize the traces saved in this directory again (no device needed)")
+    a = p.parse_args(argv)
+    if a.batch < 1 or a.iters < 1 or a.trace_calls < 1:
+        p.error("--batch, --iters and --trace-calls must be positive")
+    log = lambda m: print(m, flush=True)
+    if a.from_dir:
+        prev = json.load(open(os.path.join(a.from_dir, "profile.json")))
+        for r in prev["runs"]:
+            with gzip.open(os.path.join(a.from_dir, f"{r['tag']}.trace.json.gz"), "rt") as f:
+                trace = json.load(f)
+            with gzip.open(os.path.join(a.from_dir, f"{r['tag']}.hlo.txt.gz"), "rt") as f:
+                hlo = f.read()
+            r.update(summarize(trace, hlo, r["trace_calls"], set(r["pruning_layers"])))
+            log(table(r))
+        return 0
+    for spec in a.runs:
+        for s in spec.split()[1:]:
+            if "=" not in s:
+                p.error(f"--runs: overrides are KEY=VALUE; got {s!r} in {spec!r}")
+    from cogvla_jax.atomic import write_json
+
+    runs = []
+    for spec in a.runs:
+        runs.append(profile_run(spec, a.batch, a.iters, a.trace_calls, a.out, log))
+        write_json(os.path.join(a.out, "profile.json"), {"runs": runs})
+    print(f"wrote {os.path.join(a.out, 'profile.json')}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
