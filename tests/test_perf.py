@@ -1,0 +1,110 @@
+"""The performance changes compute the same function: the patch embedding as a matrix product, the
+two-row padding of one-row products, the cuDNN attention path's odd-length padding (checked here with
+XLA standing in for cuDNN), the default XLA flags, and the profiler's kernel attribution."""
+
+from __future__ import annotations
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from cogvla_jax import common, xla_flags
+from cogvla_jax.vision import PatchProj
+
+
+@pytest.mark.parametrize("size", [28, 31])
+def test_patch_projection_is_the_strided_convolution(size):
+    x = jax.random.normal(jax.random.PRNGKey(1), (2, size, size, 3))
+    proj = PatchProj(16, 14, jnp.float32, jnp.float32)
+    conv = nn.Conv(16, (14, 14), strides=(14, 14), padding="VALID")
+    v = proj.init(jax.random.PRNGKey(0), x)
+    # the same parameters (names, shapes and initial values) as nn.Conv's
+    assert jax.tree_util.tree_all(jax.tree_util.tree_map(lambda a, b: bool(jnp.array_equal(a, b)),
+                                                         v, conv.init(jax.random.PRNGKey(0), x)))
+    got, ref = proj.apply(v, x), conv.apply(v, x).reshape(2, -1, 16)
+    assert got.shape == ref.shape == (2, (size // 14) ** 2, 16)
+    np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-5)
+
+
+def test_single_row_padding_keeps_the_values(monkeypatch):
+    layer = common.dense(24, "x", jnp.float32, jnp.float32)
+    x = jax.random.normal(jax.random.PRNGKey(0), (1, 1, 40))
+    v = layer.init(jax.random.PRNGKey(1), x)
+    lora = {"a": jax.random.normal(jax.random.PRNGKey(2), (40, 4)), "b": jax.random.normal(jax.random.PRNGKey(3), (4, 24))}
+    monkeypatch.setitem(common.SINGLE_ROW_PAD, "min_weights", 0)
+    outs = {}
+    for mode in ("off", "dup", "zero"):
+        monkeypatch.setitem(common.SINGLE_ROW_PAD, "mode", mode)
+        outs[mode] = (layer.apply(v, x), layer.apply({**v, "lora": lora}, x), layer.apply(v, x[0, 0]))
+    for mode in ("dup", "zero"):
+        for got, ref in zip(outs[mode], outs["off"]):
+            assert got.shape == ref.shape
+            np.testing.assert_allclose(got, ref, rtol=1e-5, atol=1e-5)
+    assert outs["off"][0].shape == (1, 1, 24) and outs["off"][2].shape == (24,)
+
+
+@pytest.mark.parametrize("masked", [False, True])
+def test_odd_lengths_padded_for_cudnn_compute_the_same_attention(monkeypatch, masked):
+    """cuDNN's path (one padding token for odd lengths) with XLA's kernel standing in for cuDNN's."""
+    real = jax.nn.dot_product_attention
+
+    def stand_in(q, k, v, mask=None, key_value_seq_lengths=None, implementation=None):
+        assert implementation == "cudnn" and q.shape[1] % 2 == 0
+        return real(q, k, v, mask=mask, key_value_seq_lengths=key_value_seq_lengths, implementation="xla")
+
+    monkeypatch.setattr(jax.nn, "dot_product_attention", stand_in)
+    monkeypatch.setattr(common, "attention_backend", lambda impl, dtype, head_dim: "cudnn")
+    r = np.random.default_rng(0)
+    q, k, v = (jnp.asarray(r.normal(size=(2, 7, 3, 8)), jnp.float32) for _ in range(3))
+    mask = jnp.asarray(r.random((2, 7, 7)) > 0.4).at[:, :, 0].set(True) if masked else None
+    ref_fn = lambda q: real(q, k, v, mask=None if mask is None else mask[:, None], implementation="xla")
+    got_fn = lambda q: common.attention(q, k, v, mask, "cudnn")
+    np.testing.assert_allclose(got_fn(q), ref_fn(q), rtol=1e-5, atol=1e-5)
+    g_got = jax.grad(lambda q: (got_fn(q) ** 2).sum())(q)
+    g_ref = jax.grad(lambda q: (ref_fn(q) ** 2).sum())(q)
+    np.testing.assert_allclose(g_got, g_ref, rtol=1e-5, atol=1e-5)
+
+
+def test_auto_attention_is_xla_off_gpu_and_for_float32():
+    assert common.attention_backend("auto", jnp.float32, 64) == "xla"
+    assert common.attention_backend("xla", jnp.bfloat16, 64) == "xla"
+    assert common.attention_backend("cudnn", jnp.float32, 64) == "cudnn"   # forced: the caller's choice
+    if jax.default_backend() != "gpu":
+        assert common.attention_backend("auto", jnp.bfloat16, 64) == "xla"
+
+
+def test_default_xla_flags_never_override_the_users():
+    env = {}
+    assert xla_flags.apply(env) == " ".join(xla_flags.DEFAULTS)
+    env = {"XLA_FLAGS": "--xla_gpu_dot_merger_threshold_mb=32 --xla_force_host_platform_device_count=8"}
+    assert xla_flags.apply(env) == "--xla_gpu_dot_merger_threshold_mb=32 --xla_force_host_platform_device_count=8"
+    env = {"XLA_FLAGS": "--xla_force_host_platform_device_count=8", "COGVLA_XLA_DEFAULTS": "0"}
+    assert xla_flags.apply(env) == "--xla_force_host_platform_device_count=8"
+    import os
+
+    assert "--xla_gpu_dot_merger_threshold_mb" in os.environ.get("XLA_FLAGS", "") or \
+        os.environ.get("COGVLA_XLA_DEFAULTS") == "0"          # applied on import of cogvla_jax
+
+
+def test_profile_attributes_graph_kernels_to_modules():
+    from bench.profile import summarize
+
+    hlo = "\n".join([
+        '  %fusion.12 = bf16[1,4]{1,0} fusion(%p), kind=kLoop, metadata={op_name="jit(f)/CogVLA/llm/layers_9/layers_9.block/mlp/mul"}',
+        '  %input_reduce_fusion.3 = f32[4]{0} fusion(%p), kind=kInput, metadata={op_name="jit(f)/CogVLA/llm/layers_9/layers_9.route/router/film_gamma/fc1/dot_general"}',
+        '  %gemm_fusion_dot.7 = bf16[4]{0} fusion(%p), kind=kCustom, metadata={op_name="jit(f)/CogVLA/CogVLA.encode_images/dino/blocks_0/attn/qkv/dot_general"}',
+        '  %loop_add_fusion = bf16[4]{0} fusion(%p), kind=kLoop, metadata={op_name="jit(f)/CogVLA/llm/layers_1/layers_1.block/add"}',
+    ])
+    meta = [{"ph": "M", "name": "process_name", "pid": 1, "args": {"name": "/device:GPU:0"}},
+            {"ph": "M", "name": "thread_name", "pid": 1, "tid": 7, "args": {"name": "Stream #7(Compute)"}}]
+    ev = lambda ts, name, dur: {"ph": "X", "pid": 1, "tid": 7, "ts": ts, "dur": dur, "name": name,
+                                "args": {"hlo_op": "command_buffer_1"}}
+    kernels = [ev(0, "gemm_fusion_dot_7", 10.0), ev(20, "nvjet_sm90_tst_128x64", 30.0), ev(60, "fusion_12", 5.0),
+               ev(70, "input_reduce_fusion_3", 8.0), ev(80, "loop_add_fusion", 2.0)]
+    s = summarize({"traceEvents": meta + kernels}, hlo, calls=1, pruning_layers={9})
+    assert s["kernels_per_call"] == 5 and s["kernel_busy_ms_per_call"] == pytest.approx(0.055)
+    # the library kernel (no HLO name) goes to the component of the kernel before it
+    assert s["by_component_ms"] == {"dino": 0.04, "llm_pruned_layer": 0.005, "lfp_router": 0.008, "llm_dense_layer": 0.002}
+    assert s["by_kind_ms"]["gemm"] == pytest.approx(0.048)
