@@ -36,16 +36,44 @@ from bench import device_name as _device_name, emit
 DEFAULT_VARIANTS = "cogvla-7b,dense-openvla-7b,cogvla-7b-no-stage1,cogvla-7b-no-stage2"
 
 
-def _hlo_flops(lowered) -> float | None:
-    """XLA's FLOP count of the program as lowered (HloCostAnalysis before backend passes): the same on
-    every backend, and it counts matrix products that a GPU backend later hands to cuBLAS or cuDNN,
-    which the compiled program's own count on a GPU misses."""
+def count_flops(cfg, batch: int) -> float | None:
+    """XLA's FLOP count (HloCostAnalysis) of the forward at ``batch``, on the program lowered for the
+    CPU with XLA's attention: no arrays are allocated, and on any machine it is the same number.
+    Counted here rather than on the GPU's program, where attention is a cuDNN call and GEMMs become
+    library calls that the GPU's own count (``xla_backend_flops_per_call``) leaves out."""
+    import dataclasses
+
+    from cogvla_jax.model import CogVLA, param_shapes, random_observation
+
+    cfg = dataclasses.replace(cfg, attention_impl="xla")
+    model = CogVLA(cfg)
+    obs = random_observation(cfg, batch)
     try:
-        ca = lowered.cost_analysis()
+        traced = jax.jit(lambda p, o: model.apply({"params": p}, o)).trace(param_shapes(cfg), obs)
+        ca = traced.lower(lowering_platforms=("cpu",)).cost_analysis()
         ca = ca[0] if isinstance(ca, (list, tuple)) else ca
         return float(ca.get("flops", 0.0)) or None
     except Exception:  # noqa: BLE001 - informative only
         return None
+
+
+def fill_flops(res: dict) -> dict:
+    """Rows of a saved result that lack ``flops_per_chunk`` get it from ``count_flops`` (with
+    ``xla_flops_per_call`` and ``tflops_achieved`` = FLOPs / p50)."""
+    import configs
+
+    for r in res["rows"]:
+        if r.get("flops_per_chunk") or not r.get("batch") or "latency_ms_p50" not in r:
+            continue
+        flops = count_flops(configs.get(r["variant"], {k: v for k, v in res.get("overrides", {}).items()
+                                                       if not k.startswith("train.")}), r["batch"])
+        if flops:
+            r.update(flops_per_chunk=flops / r["batch"], xla_flops_per_call=flops, flops_counted=FLOPS_COUNTED,
+                     tflops_achieved=round(flops / (r["latency_ms_p50"] / 1e3) / 1e12, 2))
+    return res
+
+
+FLOPS_COUNTED = "HloCostAnalysis of the forward lowered for the CPU, XLA attention (bench.model.count_flops)"
 
 
 def _backend_flops(compiled) -> float | None:
@@ -188,7 +216,7 @@ def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides,
     for b in batches:
         row = {**base, "batch": b, "init_s": round(init_s, 1), "params": n_params, "compile_options": options}
         c, cs = compiled[b]
-        flops = _hlo_flops(lowered[b])
+        flops = count_flops(cfg, b)
         row.update(compile_s=round(cs, 2), compile_wall_s_all_programs=round(compile_wall, 1),
                    program_memory_gb=_program_memory_gb(c), xla_backend_flops_per_call=_backend_flops(c))
         if time.perf_counter() > deadline:
@@ -200,7 +228,7 @@ def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides,
         p50, p90 = float(np.percentile(lat, 50)), float(np.percentile(lat, 90))
         row.update(latency_ms_p50=round(p50 * 1e3, 3), latency_ms_p90=round(p90 * 1e3, 3), iters=iters,
                    chunks_per_s=round(b / p50, 2), actions_per_s=round(b * cfg.action.chunk / p50, 1),
-                   flops_per_chunk=None if flops is None else flops / b, xla_flops_per_call=flops,
+                   flops_per_chunk=None if flops is None else flops / b, xla_flops_per_call=flops, flops_counted=FLOPS_COUNTED,
                    tflops_achieved=None if flops is None else round(flops / p50 / 1e12, 2))
         rows.append(row)
         log(f"{name} batch {b}: p50 {row['latency_ms_p50']} ms, p90 {row['latency_ms_p90']} ms, "
@@ -222,7 +250,7 @@ def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides,
         dt = float(np.median(times))
         sps = train_batch / dt
         tr = {"train_batch": train_batch, "train_step_ms": round(dt * 1e3, 2), "train_samples_per_s": round(sps, 2),
-              "train_compile_s": round(cs, 1), "train_xla_flops_per_step": _hlo_flops(low),
+              "train_compile_s": round(cs, 1),
               "train_program_memory_gb": _program_memory_gb(step), "train_model_flops_per_sample": info["flops_sample"],
               "train_mfu": None if info["peak"] is None else round(sps * info["flops_sample"] / info["peak"], 4),
               "train_remat": info["remat"], "train_attention_impl": train_impl, "train_loss_finite": bool(np.isfinite(float(m["loss"])))}
@@ -253,7 +281,8 @@ def run(variants, batches, iters, train_batch, train_iters, overrides, budget_s,
     rows = []
 
     def result():
-        return {"device": _device_name(), "jax": jax.__version__, "commit": _commit(), "overrides": overrides,
+        return {"device": _device_name(), "jax": jax.__version__, "commit": _commit(), "source_sha1": _source_digest(),
+                "overrides": overrides,
                 "compile_options": options or {}, "xla_flags": os.environ.get("XLA_FLAGS", ""),
                 "wall_s": round(time.perf_counter() - t_start, 1), "rows": rows}
     model_over = {k: v for k, v in overrides.items() if not k.startswith("train.")}
@@ -268,6 +297,24 @@ def run(variants, batches, iters, train_batch, train_iters, overrides, budget_s,
         if save is not None:
             save(result())
     return result()
+
+
+def _source_digest() -> str:
+    """sha1 of the Python sources that decide what runs (cogvla_jax, configs, train, bench): unlike the
+    git HEAD, right on a copy of a working tree whose .git is stale."""
+    import hashlib
+
+    h = hashlib.sha1()
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    for top in ("cogvla_jax", "configs", "train", "bench"):
+        for dirpath, dirs, files in sorted(os.walk(os.path.join(root, top))):
+            dirs.sort()
+            for f in sorted(files):
+                if f.endswith(".py"):
+                    path = os.path.join(dirpath, f)
+                    h.update(os.path.relpath(path, root).encode())
+                    h.update(open(path, "rb").read())
+    return h.hexdigest()[:12]
 
 
 def _commit() -> str | None:
@@ -302,9 +349,31 @@ def main(argv=None) -> int:
     p.add_argument("--xla", action="append", default=[], metavar="KEY=VALUE",
                    help="XLA compile options for every program, e.g. xla_gpu_enable_triton_gemm=false")
     p.add_argument("--budget-s", type=float, default=540.0)
+    p.add_argument("--fill-flops", metavar="JSON", default=None,
+                   help="no run: add XLA's FLOP count (count_flops) to the rows of a saved result that lack it")
+    p.add_argument("--count-only", action="store_true",
+                   help="no run: print XLA's FLOP count per chunk (count_flops, batch 1) of each variant, with --set applied")
     p.add_argument("--json", action="store_true")
     p.add_argument("--out", default=None)
     a = p.parse_args(argv)
+    if a.fill_flops:
+        from cogvla_jax.atomic import write_json
+        from train.checkpoint import read_json
+
+        res = read_json(a.fill_flops, "--fill-flops")
+        if not isinstance(res.get("rows"), list):
+            p.error(f"--fill-flops: {a.fill_flops} holds no \"rows\" list (a bench.model result is expected)")
+        write_json(a.fill_flops, fill_flops(res))
+        print(table(res))
+        return 0
+    if a.count_only:
+        import configs
+
+        over = dict(x.split("=", 1) for x in a.set if "=" in x)
+        for name in (v for v in a.variants.split(",") if v):
+            flops = count_flops(configs.get(name, {k: v for k, v in over.items() if not k.startswith("train.")}), 1)
+            print(f"{name}: {flops / 1e12:.3f} TFLOP per chunk" if flops else f"{name}: not counted")
+        return 0
     for s in a.set + a.xla:
         if "=" not in s:
             p.error(f"--set and --xla expect KEY=VALUE; got {s!r}")

@@ -286,6 +286,9 @@ def main(argv=None) -> int:
                 hlo = f.read()
             r.update(summarize(trace, hlo, r["trace_calls"], set(r["pruning_layers"])))
             log(table(r))
+        from cogvla_jax.atomic import write_json
+
+        write_json(os.path.join(a.from_dir, "profile.json"), prev)
         return 0
     for spec in a.runs:
         for s in spec.split()[1:]:

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from bench import model as bench_model
 
 
@@ -29,3 +31,24 @@ def test_budget_skips_what_would_start_late(tmp_path):
     assert bench_model.main(["--variants", "tiny", "--batches", "1", "--iters", "1", "--budget-s", "0",
                              "--out", str(out)]) == 0
     assert json.loads(out.read_text())["rows"] == [{"variant": "tiny", "skipped": "time budget", "device": bench_model._device_name()}]
+
+
+def test_flop_count_fills_saved_rows_and_counts_alone(tmp_path, capsys):
+    import configs
+    from cogvla_jax.atomic import write_json
+
+    per_call = bench_model.count_flops(configs.get("tiny"), 2)
+    assert per_call > 0 and bench_model.count_flops(configs.get("tiny"), 1) == pytest.approx(per_call / 2, rel=1e-3)
+    path = tmp_path / "saved.json"
+    write_json(str(path), {"device": "x", "rows": [{"variant": "tiny", "batch": 2, "latency_ms_p50": 4.0},
+                                                   {"variant": "tiny", "skipped": "time budget"}]})
+    assert bench_model.main(["--fill-flops", str(path)]) == 0
+    rows = json.loads(path.read_text())["rows"]
+    assert rows[0]["flops_per_chunk"] == per_call / 2 and rows[0]["tflops_achieved"] == round(per_call / 4e-3 / 1e12, 2)
+    assert "flops_per_chunk" not in rows[1]
+    capsys.readouterr()
+    assert bench_model.main(["--count-only", "--variants", "tiny,tiny-dense"]) == 0
+    assert "tiny-dense:" in capsys.readouterr().out
+    write_json(str(path), {"device": "x"})
+    with pytest.raises(SystemExit):
+        bench_model.main(["--fill-flops", str(path)])
