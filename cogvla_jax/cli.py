@@ -16,7 +16,7 @@
   cogvla plot-train RUN_DIR [--out PNG]
   cogvla grid --base tiny --variants 1x8,8x1,2x4,no-stage1,no-tg,no-catten (--data ... | --in-memory S) --steps N --out DIR
   cogvla demo [--preset cpu|gpu-reference]   the README's main job: demos -> train tiny -> eval -> report
-  cogvla eval (--ckpt DIR | --policy expert|random) [--suites spatial,object,goal,long] [--tasks 0,3]
+  cogvla eval (--ckpt DIR | --policy expert|random) [--suites spatial,object,goal,long] [--tasks 0,3] [--devices N]
               [--episodes-per-task 50] [--nenv auto] [--seed S] [--replan K] --out DIR
 """
 
@@ -377,11 +377,17 @@ def cmd_eval(args) -> int:
     except (UsageError, ValueError) as e:
         print(f"cogvla eval: {e}", file=sys.stderr)
         return 2
-    _enable_compile_cache()
     try:
-        with _stdout_to_stderr():
-            res = evaluate(cfg, progress=not args.quiet, command=command_line(args.argv),
-                           log=lambda m: print(m, file=sys.stderr))
+        if args.devices != 1:
+            from eval.multi import evaluate_sharded
+
+            res = evaluate_sharded(cfg, args.devices, command=command_line(args.argv),
+                                   log=lambda m: print(m, file=sys.stderr))
+        else:
+            _enable_compile_cache()
+            with _stdout_to_stderr():
+                res = evaluate(cfg, progress=not args.quiet, command=command_line(args.argv),
+                               log=lambda m: print(m, file=sys.stderr))
     except (EvalError, CheckpointError, PolicyError, EnvInputError) as e:
         print(f"cogvla eval: {e}", file=sys.stderr)
         return 2
@@ -604,6 +610,8 @@ def main(argv=None) -> int:
     pev.add_argument("--physics", default="auto", choices=["auto", "jax", "warp"])
     pev.add_argument("--no-videos", action="store_true")
     pev.add_argument("--out", default="runs/eval")
+    pev.add_argument("--devices", type=int, default=1,
+                     help="split the episodes over N processes, one per GPU, and merge their reports (eval/multi.py)")
     pev.add_argument("--overwrite", action="store_true", help="replace an earlier report in --out")
     pev.add_argument("--quiet", action="store_true", help="no progress bar")
     pev.add_argument("--json", action="store_true", help="print the results JSON instead of the table")
