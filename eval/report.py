@@ -95,8 +95,9 @@ def markdown(res: dict) -> str:
                   for t in r["tasks"]]
         lines.append("")
     w, lat = res["wall_s"], res["policy_latency"]
+    over = f" (summed over the {len(res['shards'])} shards' processes)" if res.get("shards") else ""
     lines += ["## Time", "", f"wall {w['total']:.1f} s: sim {w['sim']:.1f} s, render {w['render']:.1f} s, "
-              f"policy {w['policy']:.1f} s, setup {w['setup']:.1f} s, videos {w['videos']:.1f} s.",
+              f"policy {w['policy']:.1f} s, setup {w['setup']:.1f} s, videos {w['videos']:.1f} s{over}.",
               f"policy query (batch {lat['batch']}): median {lat['median_ms']} ms, p90 {lat['p90_ms']} ms, "
               f"first (compiles) {lat['first_ms']} ms, {lat['queries']} queries.", "",
               f"Command: `{res['command']}`", ""]

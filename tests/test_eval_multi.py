@@ -67,6 +67,9 @@ def test_merge_recomputes_rates_over_all_shards():
     assert [t["successes"] for t in sp["tasks"]] == [1, 2, 1] and sp["episodes"] == 6
     assert sp["tasks"][1]["instruction"] == tasks_lib.suite_tasks("spatial")[1].instruction
     assert res["wall_s"]["total"] == 7.5 and res["wall_s"]["sim"] == 2.0
+    from eval.report import markdown
+
+    assert "summed over the 2 shards" in markdown(res)
     assert res["policy_latency"]["queries"] == 10 and res["policy_latency"]["median_ms"] == 5.0
     assert res["videos"] == ["shard0/videos/spatial_task02.gif"] and res["device"].startswith("2 x ")
     assert [s["device"] for s in res["shards"]] == ["0", "1"]
