@@ -165,8 +165,11 @@ def _train_setup(name, params, batch_size, overrides):
     step = jit_train_step(make_train_step(cfg, tcfg, optimizer, sched), shapes.state_sh, shapes.frozen_sh, mesh)
     lowered = step.lower(state, frozen, batch)
     peak = metrics_lib.peak_flops(jax.devices()[0].device_kind, cfg.dtype == "bfloat16")
-    return lowered, state, frozen, batch, {"peak": peak, "flops_sample": metrics_lib.train_flops_per_sample(cfg, "lora"),
-                                           "remat": cfg.remat}
+    n_dev = mesh.devices.size
+    return lowered, state, frozen, batch, {"peak": None if peak is None else peak * n_dev,
+                                           "flops_sample": metrics_lib.train_flops_per_sample(cfg, tcfg.mode),
+                                           "remat": cfg.remat, "mode": tcfg.mode, "devices": n_dev,
+                                           "mesh": dict(zip(mesh.axis_names, mesh.devices.shape))}
 
 
 def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides, options, deadline, log) -> list[dict]:
@@ -253,8 +256,9 @@ def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides,
               "train_compile_s": round(cs, 1),
               "train_program_memory_gb": _program_memory_gb(step), "train_model_flops_per_sample": info["flops_sample"],
               "train_mfu": None if info["peak"] is None else round(sps * info["flops_sample"] / info["peak"], 4),
-              "train_remat": info["remat"], "train_attention_impl": train_impl, "train_loss_finite": bool(np.isfinite(float(m["loss"])))}
-        log(f"{name} LoRA step at batch {train_batch}: {tr['train_step_ms']} ms, {tr['train_samples_per_s']} samples/s, "
+              "train_remat": info["remat"], "train_attention_impl": train_impl, "train_mode": info["mode"],
+              "train_devices": info["devices"], "train_mesh": info["mesh"], "train_loss_finite": bool(np.isfinite(float(m["loss"])))}
+        log(f"{name} {info['mode']} step at batch {train_batch} on {info['devices']} device(s): {tr['train_step_ms']} ms, {tr['train_samples_per_s']} samples/s, "
             f"MFU {tr['train_mfu']}, compile {tr['train_compile_s']} s")
         del state, frozen, step
     elif train:

@@ -21,6 +21,7 @@ def test_model_benchmark_rows(tmp_path, capsys):
         assert {"variant", "batch", "latency_ms_p50", "flops_per_chunk", "train_samples_per_s", "device"} <= set(r)
         assert r["latency_ms_p50"] > 0 and r["flops_per_chunk"] > 0 and r["train_samples_per_s"] > 0
         assert r["train_loss_finite"] and r["actions_per_s"] > 0 and r["program_memory_gb"] > 0
+        assert r["train_mode"] == "lora" and r["train_devices"] == 1 and r["train_mesh"] == {"data": 1, "fsdp": 1}
     # per chunk: the batch's FLOPs / batch
     assert rows[0]["flops_per_chunk"] == rows[0]["xla_flops_per_call"] / 2
     assert "latency_ms_p50" in capsys.readouterr().out
