@@ -38,11 +38,8 @@ class PatchProj(nn.Module):
         return x @ kernel.reshape(p * p * c, self.width) + bias
 
 
-class PatchEmbed(nn.Module):
-    width: int
-    patch: int
-    dtype: object
-    param_dtype: object
+class PatchEmbed(PatchProj):
+    """timm's ``patch_embed``: its ``proj`` (the same fields), under that name."""
 
     @nn.compact
     def __call__(self, x):
