@@ -13,8 +13,8 @@ INIT_STD = 0.02  # HF / timm default init range; imported weights overwrite it a
 
 # A one-row product x (1, K) @ W (K, N) with K * N under 10M elements is what XLA's GPU compiler
 # rewrites into a multiply and a reduction over W's major axis, which reads W at about a quarter of
-# the memory bandwidth a matrix kernel reaches (the LFP routers' FiLM MLPs at batch 1: 2.5 ms of a
-# 17 ms forward on an H100, bench/NOTES.md). Such products get a second row ("dup": a copy of the
+# the memory bandwidth a matrix kernel reaches (the LFP routers' FiLM MLPs at batch 1: 2.5 ms of the
+# 18.5 ms an H100 was busy per forward, bench/NOTES.md). Such products get a second row ("dup": a copy of the
 # first; "zero": zeros), which keeps them matrix products; the extra row is dropped. "off" disables
 # it. The rows are independent, so the values are the same either way.
 SINGLE_ROW_PAD = {"mode": "dup", "min_weights": 1 << 20}
