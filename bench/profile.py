@@ -12,11 +12,11 @@ run's compilation alone (e.g. ``xla_gpu_dot_merger_threshold_mb=0``). For each i
 module) and ``profile.json`` with the summaries; it prints one table per run. ``summarize`` also
 reads a saved trace and HLO again (``--from DIR``), so a trace fetched from a GPU is read here.
 
-The summary: wall-clock latency p50 (host dispatch included) against the device's own time per
-call (the XLA module span) and its busy time (the sum of kernel durations; span minus busy is the
-time the device sat idle between kernels), the kernel count per call, then the busy time split by
+The summary: wall-clock latency p50, the host's dispatch time (until the call returns, before the
+device starts), the device's busy time per call (the sum of kernel durations) and the XLA module
+span where the trace has that line, the kernel count per call, then the busy time split by
 component (dino, siglip, llm dense / pruned layers, lfp router, projectors, head, ...) and by kind
-(gemm, attention, gather/scatter/sort, copy, other fusions), and the longest ops.
+(gemm, attention, gather/scatter/sort, copy, conv, other fusions), and the longest ops.
 """
 
 from __future__ import annotations
@@ -68,6 +68,8 @@ def component(op_name: str, pruning_layers: set[int]) -> str:
 
 def kind(kernel: str, op: str, op_name: str) -> str:
     s = f"{kernel} {op} {op_name}".lower()
+    if "conv" in s.replace("convert", ""):
+        return "conv"
     if any(w in s for w in ("cudnn", "flash", "fmha", "dot_product_attention")):
         return "attention"
     if any(w in s for w in ("gemm", "cublas", "nvjet", "dot_general", "dot.", "matmul", "sm90_xmma", "cutlass", "wgmma")):
@@ -76,8 +78,6 @@ def kind(kernel: str, op: str, op_name: str) -> str:
         return "gather/scatter/sort"
     if any(w in s for w in ("copy", "transpose", "concatenate", "memcpy", "memset")):
         return "copy/concat"
-    if "conv" in s:
-        return "conv"
     return "other fusion"
 
 
