@@ -108,3 +108,12 @@ def test_profile_attributes_graph_kernels_to_modules():
     # the library kernel (no HLO name) goes to the component of the kernel before it
     assert s["by_component_ms"] == {"dino": 0.04, "llm_pruned_layer": 0.005, "lfp_router": 0.008, "llm_dense_layer": 0.002}
     assert s["by_kind_ms"]["gemm"] == pytest.approx(0.048)
+
+
+def test_training_takes_xla_attention_unless_cudnn_is_asked_for():
+    import configs
+    from train.step import training_attention
+
+    assert training_attention(configs.get("tiny")).attention_impl == "xla"            # auto
+    assert training_attention(configs.get("tiny", {"attention_impl": "cudnn"})).attention_impl == "cudnn"
+    assert configs.get("tiny").attention_impl == "auto"                                # what a checkpoint keeps
