@@ -36,11 +36,12 @@ from bench import device_name as _device_name, emit
 DEFAULT_VARIANTS = "cogvla-7b,dense-openvla-7b,cogvla-7b-no-stage1,cogvla-7b-no-stage2"
 
 
-def count_flops(cfg, batch: int) -> float | None:
+def count_flops(cfg, batch: int, shapes=None) -> float | None:
     """XLA's FLOP count (HloCostAnalysis) of the forward at ``batch``, on the program lowered for the
     CPU with XLA's attention: no arrays are allocated, and on any machine it is the same number.
     Counted here rather than on the GPU's program, where attention is a cuDNN call and GEMMs become
-    library calls that the GPU's own count (``xla_backend_flops_per_call``) leaves out."""
+    library calls that the GPU's own count (``xla_backend_flops_per_call``) leaves out. ``shapes``:
+    ``param_shapes(cfg)`` where the caller has it."""
     import dataclasses
 
     from cogvla_jax.model import CogVLA, param_shapes, random_observation
@@ -48,13 +49,9 @@ def count_flops(cfg, batch: int) -> float | None:
     cfg = dataclasses.replace(cfg, attention_impl="xla")
     model = CogVLA(cfg)
     obs = random_observation(cfg, batch)
-    try:
-        traced = jax.jit(lambda p, o: model.apply({"params": p}, o)).trace(param_shapes(cfg), obs)
-        ca = traced.lower(lowering_platforms=("cpu",)).cost_analysis()
-        ca = ca[0] if isinstance(ca, (list, tuple)) else ca
-        return float(ca.get("flops", 0.0)) or None
-    except Exception:  # noqa: BLE001 - informative only
-        return None
+    shapes = param_shapes(cfg) if shapes is None else shapes
+    traced = jax.jit(lambda p, o: model.apply({"params": p}, o)).trace(shapes, obs)
+    return _cost_flops(lambda: traced.lower(lowering_platforms=("cpu",)).cost_analysis())
 
 
 def fill_flops(res: dict) -> dict:
@@ -65,24 +62,39 @@ def fill_flops(res: dict) -> dict:
     for r in res["rows"]:
         if r.get("flops_per_chunk") or not r.get("batch") or "latency_ms_p50" not in r:
             continue
-        flops = count_flops(configs.get(r["variant"], {k: v for k, v in res.get("overrides", {}).items()
-                                                       if not k.startswith("train.")}), r["batch"])
+        flops = count_flops(configs.get(r["variant"], _model_overrides(res.get("overrides", {}))), r["batch"])
         if flops:
-            r.update(flops_per_chunk=flops / r["batch"], xla_flops_per_call=flops, flops_counted=FLOPS_COUNTED,
-                     tflops_achieved=round(flops / (r["latency_ms_p50"] / 1e3) / 1e12, 2))
+            r.update(_flop_fields(flops, r["batch"], r["latency_ms_p50"] / 1e3))
     return res
 
 
 FLOPS_COUNTED = "HloCostAnalysis of the forward lowered for the CPU, XLA attention (bench.model.count_flops)"
 
 
-def _backend_flops(compiled) -> float | None:
+def _flop_fields(flops: float | None, batch: int, p50_s: float) -> dict:
+    """A forward row's FLOP fields from ``count_flops`` at ``batch`` and its p50 latency."""
+    return {"flops_per_chunk": None if flops is None else flops / batch, "xla_flops_per_call": flops,
+            "flops_counted": FLOPS_COUNTED, "tflops_achieved": None if flops is None else round(flops / p50_s / 1e12, 2)}
+
+
+def _model_overrides(overrides: dict) -> dict:
+    """The --set overrides that are model config fields (the rest, train.*, configure the training step)."""
+    return {k: v for k, v in overrides.items() if not k.startswith("train.")}
+
+
+def _cost_flops(analysis) -> float | None:
+    """The "flops" of XLA's cost analysis (``analysis()``: a dict, or a list of one), None where it
+    gives none or fails."""
     try:
-        ca = compiled.cost_analysis()
+        ca = analysis()
         ca = ca[0] if isinstance(ca, (list, tuple)) else ca
         return float(ca.get("flops", 0.0)) or None
     except Exception:  # noqa: BLE001 - informative only
         return None
+
+
+def _backend_flops(compiled) -> float | None:
+    return _cost_flops(compiled.cost_analysis)
 
 
 def _program_memory_gb(compiled) -> float | None:
@@ -102,11 +114,12 @@ def _peak_bytes() -> int | None:
     return stats.get("peak_bytes_in_use")
 
 
-def bench_params(cfg, seed: int = 0):
+def bench_params(cfg, seed: int = 0, shapes=None):
     """Random parameters of the model's exact tree, drawn fast: N(0, 0.02) for matrices and
     embeddings, 1 + N(0, 0.02) for norm weights, N(0, 0.02) for biases (never zeros, which can time
     faster than real data). One small compiled sampler per distinct shape, against the model
-    initializers' per-parameter compiles (``init_params``), which take tens of seconds at 7B."""
+    initializers' per-parameter compiles (``init_params``), which take tens of seconds at 7B.
+    ``shapes``: ``param_shapes(cfg)`` where the caller has it."""
     import functools
 
     import jax.numpy as jnp
@@ -117,7 +130,7 @@ def bench_params(cfg, seed: int = 0):
     def draw(key, shape, dtype, offset):
         return (offset + 0.02 * jax.random.normal(key, shape, jnp.float32)).astype(dtype)
 
-    shapes = param_shapes(cfg)
+    shapes = param_shapes(cfg) if shapes is None else shapes
     flat, tree = jax.tree_util.tree_flatten_with_path(shapes)
     key = jax.random.PRNGKey(seed)
     out = []
@@ -138,7 +151,8 @@ def _timed(fn, iters: int) -> np.ndarray:
 
 
 def _train_setup(name, params, batch_size, overrides):
-    """The trainer's own LoRA step on a synthetic batch, lowered: (lowered, state, frozen, batch, info)."""
+    """The trainer's own step (LoRA unless ``train.mode`` says otherwise) on a synthetic batch, lowered:
+    (lowered, state, frozen, batch, info)."""
     from cogvla_jax.model import random_observation
     from cogvla_jax.types import Actions
     from train import config as train_config
@@ -177,11 +191,13 @@ def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides,
     XLA compiles outside the GIL), then each forward timed and the LoRA step timed."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from cogvla_jax.model import CogVLA, random_observation
+    from cogvla_jax.model import CogVLA, param_shapes, random_observation
+    from train.step import training_attention
 
     base = {"variant": name, "device": _device_name(), "dtype": cfg.dtype, "attention_impl": cfg.attention_impl}
     t0 = time.perf_counter()
-    params = bench_params(cfg)
+    shapes = param_shapes(cfg)
+    params = bench_params(cfg, shapes=shapes)
     jax.block_until_ready(params)
     init_s = time.perf_counter() - t0
     n_params = int(sum(x.size for x in jax.tree_util.tree_leaves(params)))
@@ -192,8 +208,6 @@ def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides,
         obs[b] = jax.device_put(random_observation(cfg, b, seed=b))
         lowered[b] = fwd.lower(params, obs[b])
     train = None
-    from train.step import training_attention
-
     train_impl = training_attention(cfg).attention_impl
     if train_batch and time.perf_counter() < deadline:
         try:
@@ -221,7 +235,7 @@ def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides,
     for b in batches:
         row = {**base, "batch": b, "init_s": round(init_s, 1), "params": n_params, "compile_options": options}
         c, cs = compiled[b]
-        flops = count_flops(cfg, b)
+        flops = count_flops(cfg, b, shapes)
         row.update(compile_s=round(cs, 2), compile_wall_s_all_programs=round(compile_wall, 1),
                    program_memory_gb=_program_memory_gb(c), xla_backend_flops_per_call=_backend_flops(c))
         if time.perf_counter() > deadline:
@@ -233,8 +247,7 @@ def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides,
         p50, p90 = float(np.percentile(lat, 50)), float(np.percentile(lat, 90))
         row.update(latency_ms_p50=round(p50 * 1e3, 3), latency_ms_p90=round(p90 * 1e3, 3), iters=iters,
                    chunks_per_s=round(b / p50, 2), actions_per_s=round(b * cfg.action.chunk / p50, 1),
-                   flops_per_chunk=None if flops is None else flops / b, xla_flops_per_call=flops, flops_counted=FLOPS_COUNTED,
-                   tflops_achieved=None if flops is None else round(flops / p50 / 1e12, 2))
+                   **_flop_fields(flops, b, p50))
         rows.append(row)
         log(f"{name} batch {b}: p50 {row['latency_ms_p50']} ms, p90 {row['latency_ms_p90']} ms, "
             f"{row['actions_per_s']} actions/s, compile {row['compile_s']} s")
@@ -286,12 +299,13 @@ def run(variants, batches, iters, train_batch, train_iters, overrides, budget_s,
     deadline = t_start + budget_s
     rows = []
 
+    provenance = {"device": _device_name(), "jax": jax.__version__, "commit": _commit(), "source_sha1": _source_digest()}
+
     def result():
-        return {"device": _device_name(), "jax": jax.__version__, "commit": _commit(), "source_sha1": _source_digest(),
-                "overrides": overrides,
+        return {**provenance, "overrides": overrides,
                 "compile_options": options or {}, "xla_flags": os.environ.get("XLA_FLAGS", ""),
                 "wall_s": round(time.perf_counter() - t_start, 1), "rows": rows}
-    model_over = {k: v for k, v in overrides.items() if not k.startswith("train.")}
+    model_over = _model_overrides(overrides)
     for name in variants:
         cfg = configs.get(name, model_over)
         if time.perf_counter() > deadline:
@@ -372,24 +386,23 @@ def main(argv=None) -> int:
         write_json(a.fill_flops, fill_flops(res))
         print(table(res))
         return 0
-    if a.count_only:
-        import configs
-
-        over = dict(x.split("=", 1) for x in a.set if "=" in x)
-        for name in (v for v in a.variants.split(",") if v):
-            flops = count_flops(configs.get(name, {k: v for k, v in over.items() if not k.startswith("train.")}), 1)
-            print(f"{name}: {flops / 1e12:.3f} TFLOP per chunk" if flops else f"{name}: not counted")
-        return 0
     for s in a.set + a.xla:
         if "=" not in s:
             p.error(f"--set and --xla expect KEY=VALUE; got {s!r}")
+    overrides = dict(s.split("=", 1) for s in a.set)
+    if a.count_only:
+        import configs
+
+        for name in (v for v in a.variants.split(",") if v):
+            flops = count_flops(configs.get(name, _model_overrides(overrides)), 1)
+            print(f"{name}: {flops / 1e12:.3f} TFLOP per chunk" if flops else f"{name}: not counted")
+        return 0
     try:
         batches = [int(b) for b in a.batches.split(",") if b]
     except ValueError:
         p.error(f"--batches expects comma-separated positive ints; got {a.batches!r}")
     if (not batches and not a.train_batch) or (batches and min(batches) < 1) or a.iters < 1:
         p.error("--batches must be positive (or empty, with --train-batch), and --iters positive")
-    overrides = dict(s.split("=", 1) for s in a.set)
     from bench.profile import parse_option
 
     options = {k: parse_option(v) for k, v in (x.split("=", 1) for x in a.xla)}

@@ -83,11 +83,16 @@ def kind(kernel: str, op: str, op_name: str) -> str:
 
 # ----------------------------------------------------------------------------- trace reading
 
+def _device_pids(ev) -> set:
+    """The trace's accelerator processes ("/device:GPU:0", not the host's "/host:CPU")."""
+    return {e["pid"] for e in ev if e.get("ph") == "M" and e.get("name") == "process_name"
+            and "/device:" in e["args"]["name"] and "CPU" not in e["args"]["name"]}
+
+
 def device_events(trace: dict) -> dict:
     """The trace's events on accelerator devices, by line: {'modules': [...], 'ops': [...], 'kernels': [...]}."""
     ev = trace["traceEvents"]
-    procs = {e["pid"]: e["args"]["name"] for e in ev if e.get("ph") == "M" and e.get("name") == "process_name"}
-    dev = {pid for pid, n in procs.items() if "/device:" in n and "CPU" not in n}
+    dev = _device_pids(ev)
     threads = {(e["pid"], e["tid"]): e["args"]["name"] for e in ev
                if e.get("ph") == "M" and e.get("name") == "thread_name" and e["pid"] in dev}
     out = {"modules": [], "ops": [], "kernels": [], "lines": sorted(set(threads.values()))}
@@ -157,10 +162,8 @@ def summarize(trace: dict, hlo_text: str, calls: int, pruning_layers: set[int], 
 
 def _trim(trace: dict) -> dict:
     """Only the device processes' events and the metadata naming them (a much smaller file)."""
-    ev = trace["traceEvents"]
-    procs = {e["pid"] for e in ev if e.get("ph") == "M" and e.get("name") == "process_name"
-             and "/device:" in e["args"]["name"] and "CPU" not in e["args"]["name"]}
-    return {"traceEvents": [e for e in ev if e.get("pid") in procs]}
+    procs = _device_pids(trace["traceEvents"])
+    return {"traceEvents": [e for e in trace["traceEvents"] if e.get("pid") in procs]}
 
 
 # ----------------------------------------------------------------------------- running
@@ -200,12 +203,13 @@ def profile_run(spec: str, batch: int, iters: int, trace_calls: int, out_dir: st
     from cogvla_jax.model import param_shapes
 
     t0 = time.perf_counter()
-    tree = jax.tree_util.tree_map(lambda a: (a.shape, str(a.dtype)), param_shapes(cfg))
+    shapes = param_shapes(cfg)
+    tree = jax.tree_util.tree_map(lambda a: (a.shape, str(a.dtype)), shapes)
     if _PARAMS.get("tree") != tree:
         _PARAMS.clear()
         from bench.model import bench_params
 
-        params = bench_params(cfg)
+        params = bench_params(cfg, shapes=shapes)
         jax.block_until_ready(params)
         _PARAMS.update(tree=tree, params=params)
     params = _PARAMS["params"]
