@@ -11,6 +11,8 @@ run's compilation alone (e.g. ``xla_gpu_dot_merger_threshold_mb=0``). For each i
 ``<tag>.hlo.txt.gz`` (the optimized HLO, whose ``op_name`` metadata attributes each kernel to a
 module) and ``profile.json`` with the summaries; it prints one table per run. ``summarize`` also
 reads a saved trace and HLO again (``--from DIR``), so a trace fetched from a GPU is read here.
+The saved trace keeps the host's runtime events as well (JAX's dispatch, PjRt's execute, XLA's
+command buffers, CUDA API calls; not the Python tracer's), summarized as ``host_top_ms``.
 
 The summary: wall-clock latency p50, the host's dispatch time (until the call returns, before the
 device starts), the device's busy time per call (the sum of kernel durations) and the XLA module
@@ -156,14 +158,37 @@ def summarize(trace: dict, hlo_text: str, calls: int, pruning_layers: set[int], 
         "by_kind_ms": {k: ms(v) for k, v in kinds.most_common()},
         "by_component_kind_ms": {f"{c} / {k}": ms(v) for (c, k), v in ck.most_common()},
         "top_ops_ms": [[op, c, k, ms(v)] for (op, c, k), v in per_op.most_common(top)],
+        "host_top_ms": host_summary(trace, calls),
         "trace_lines": d["lines"],
     }
 
 
+def _host_event(e: dict, dev: set) -> bool:
+    """A host-side runtime event (JAX's dispatch, PjRt's execute, XLA's thunks and command buffers,
+    CUDA API calls): any complete event off the devices except the Python tracer's ("$file:line")."""
+    return e.get("ph") == "X" and e.get("pid") not in dev and not e.get("name", "").startswith("$")
+
+
+def host_summary(trace: dict, calls: int, top: int = 20) -> list:
+    """The host's runtime events per call, by name: [name, ms per call (inclusive: nested events are
+    counted in their parents too), count per call], longest first. Where the host's dispatch time
+    goes (argument handling, command-buffer update and launch) before the device starts."""
+    ev = trace["traceEvents"]
+    dev = _device_pids(ev)
+    tot, cnt = collections.Counter(), collections.Counter()
+    for e in ev:
+        if _host_event(e, dev):
+            tot[e["name"][:80]] += e["dur"]
+            cnt[e["name"][:80]] += 1
+    return [[n, round(v / calls / 1e3, 3), round(cnt[n] / calls, 1)] for n, v in tot.most_common(top)]
+
+
 def _trim(trace: dict) -> dict:
-    """Only the device processes' events and the metadata naming them (a much smaller file)."""
-    procs = _device_pids(trace["traceEvents"])
-    return {"traceEvents": [e for e in trace["traceEvents"] if e.get("pid") in procs]}
+    """The device processes' events, the host's runtime events (``_host_event``) and the metadata
+    naming their processes and threads: a much smaller file than the whole trace."""
+    ev = trace["traceEvents"]
+    dev = _device_pids(ev)
+    return {"traceEvents": [e for e in ev if e.get("pid") in dev or e.get("ph") == "M" or _host_event(e, dev)]}
 
 
 # ----------------------------------------------------------------------------- running
@@ -265,6 +290,9 @@ def table(r: dict) -> str:
     lines.append("  by kind: " + ", ".join(f"{k} {v}" for k, v in r["by_kind_ms"].items()))
     lines.append("  top ops (ms/call):")
     lines += [f"    {v:8.3f}  {k:20s} {c:18s} {op}" for op, c, k, v in r["top_ops_ms"][:12]]
+    if r.get("host_top_ms"):
+        lines.append("  host events (ms/call inclusive, count/call):")
+        lines += [f"    {v:8.3f}  {n:8.1f}x  {name}" for name, v, n in r["host_top_ms"][:12]]
     return "\n".join(lines)
 
 

@@ -108,6 +108,23 @@ def test_profile_attributes_graph_kernels_to_modules():
     # the library kernel (no HLO name) goes to the component of the kernel before it
     assert s["by_component_ms"] == {"dino": 0.04, "llm_pruned_layer": 0.005, "lfp_router": 0.008, "llm_dense_layer": 0.002}
     assert s["by_kind_ms"]["gemm"] == pytest.approx(0.048)
+    assert s["host_top_ms"] == []                       # a trace of device events only
+
+
+def test_profile_sums_host_runtime_events_per_call():
+    from bench.profile import _trim, host_summary
+
+    meta = [{"ph": "M", "name": "process_name", "pid": 1, "args": {"name": "/device:GPU:0"}},
+            {"ph": "M", "name": "process_name", "pid": 2, "args": {"name": "/host:CPU"}}]
+    ev = lambda pid, name, dur: {"ph": "X", "pid": pid, "tid": 1, "ts": 0, "dur": dur, "name": name}
+    events = [ev(2, "PjRtStreamExecutorLoadedExecutable::Execute", 3000.0), ev(2, "CommandBufferThunk::ExecuteOnStream", 2000.0),
+              ev(2, "PjRtStreamExecutorLoadedExecutable::Execute", 1000.0), ev(2, "$profiler.py:307 trace", 9000.0),
+              ev(1, "fusion_1", 50.0)]
+    trace = {"traceEvents": meta + events}
+    assert host_summary(trace, calls=2) == [["PjRtStreamExecutorLoadedExecutable::Execute", 2.0, 1.0],
+                                            ["CommandBufferThunk::ExecuteOnStream", 1.0, 0.5]]
+    kept = _trim(trace)["traceEvents"]
+    assert len(kept) == len(meta) + 4 and not any(e["name"].startswith("$") for e in kept)
 
 
 def test_training_takes_xla_attention_unless_cudnn_is_asked_for():
