@@ -4,6 +4,7 @@ the LoRA training step, for CogVLA against the dense OFT-style baseline, in one 
     python -m bench.model [--variants cogvla-7b,dense-openvla-7b,cogvla-7b-no-stage1,cogvla-7b-no-stage2]
                           [--batches 1,8,32] [--iters 50] [--train-batch 8] [--train-iters 10]
                           [--set KEY=VALUE ...] [--budget-s 540] [--json] [--out PATH]
+    python -m bench.model --merge A.json B.json ... --out bench/results/model-<card>.json
 
 Per variant: random parameters (``init_params``, the config's dtype), then for each batch size a
 jitted forward compiled ahead of time (compile seconds, XLA's FLOP count), 3 warm-up calls and
@@ -62,10 +63,32 @@ def fill_flops(res: dict) -> dict:
     for r in res["rows"]:
         if r.get("flops_per_chunk") or not r.get("batch") or "latency_ms_p50" not in r:
             continue
-        flops = count_flops(configs.get(r["variant"], _model_overrides(res.get("overrides", {}))), r["batch"])
+        overrides = res["parts"][r["part"]] if "part" in r else res   # a merged result: the row's own run's
+        flops = count_flops(configs.get(r["variant"], _model_overrides(overrides.get("overrides", {}))), r["batch"])
         if flops:
             r.update(_flop_fields(flops, r["batch"], r["latency_ms_p50"] / 1e3))
     return res
+
+
+def merge(results: list[tuple[str, dict]]) -> dict:
+    """Several runs' results on one card as one: ``parts`` keeps each run's provenance (its file,
+    source digest, overrides, compile options, XLA flags) and each row names its run in ``part``.
+    A row that measured nothing (no latency, no training step: a skip) is dropped where another run
+    measured that variant.
+    Raises ValueError for a file that is not a bench.model result or for mixed devices."""
+    for path, r in results:
+        if not isinstance(r.get("rows"), list) or "device" not in r:
+            raise ValueError(f"--merge: {path} holds no \"rows\" list and \"device\" (a bench.model result is expected)")
+    devices = {r["device"] for _, r in results}
+    if len(devices) != 1:
+        raise ValueError(f"--merge: the results come from different devices {sorted(devices)}; merge one card's runs only")
+    done = lambda row: "latency_ms_p50" in row or "train_step_ms" in row
+    measured = {row["variant"] for _, r in results for row in r["rows"] if done(row)}
+    parts, rows = [], []
+    for i, (path, r) in enumerate(results):
+        parts.append({"file": os.path.basename(path), **{k: v for k, v in r.items() if k not in ("rows", "parts")}})
+        rows += [{**row, "part": i} for row in r["rows"] if done(row) or row["variant"] not in measured]
+    return {"device": devices.pop(), "parts": parts, "rows": rows}
 
 
 FLOPS_COUNTED = "HloCostAnalysis of the forward lowered for the CPU, XLA attention (bench.model.count_flops)"
@@ -276,7 +299,7 @@ def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides,
         log(f"{name} {info['mode']} step at batch {train_batch} on {info['devices']} device(s): {tr['train_step_ms']} ms, {tr['train_samples_per_s']} samples/s, "
             f"MFU {tr['train_mfu']}, compile {tr['train_compile_s']} s")
         del state, frozen, step
-    elif train:
+    elif train_batch:   # set up but out of time, or never set up because the budget ran out first
         tr = {"train_skipped": "time budget"}
     train = tcomp = None
     peak_all = _peak_bytes()
@@ -373,6 +396,8 @@ def main(argv=None) -> int:
                    help="no run: add XLA's FLOP count (count_flops) to the rows of a saved result that lack it")
     p.add_argument("--count-only", action="store_true",
                    help="no run: print XLA's FLOP count per chunk (count_flops, batch 1) of each variant, with --set applied")
+    p.add_argument("--merge", nargs="+", metavar="JSON", default=None,
+                   help="no run: several results of one card as one (--out required), each row naming its run")
     p.add_argument("--json", action="store_true")
     p.add_argument("--out", default=None)
     a = p.parse_args(argv)
@@ -386,6 +411,17 @@ def main(argv=None) -> int:
         write_json(a.fill_flops, fill_flops(res))
         print(table(res))
         return 0
+    if a.merge:
+        from cogvla_jax.atomic import write_json
+        from train.checkpoint import read_json
+
+        if not a.out:
+            p.error("--merge needs --out PATH")
+        try:
+            res = merge([(f, read_json(f, "--merge")) for f in a.merge])
+        except ValueError as e:
+            p.error(str(e))
+        return emit("model", res, a.out, a.json, table, indent=1)
     for s in a.set + a.xla:
         if "=" not in s:
             p.error(f"--set and --xla expect KEY=VALUE; got {s!r}")

@@ -32,6 +32,14 @@ def test_budget_skips_what_would_start_late(tmp_path):
     assert bench_model.main(["--variants", "tiny", "--batches", "1", "--iters", "1", "--budget-s", "0",
                              "--out", str(out)]) == 0
     assert json.loads(out.read_text())["rows"] == [{"variant": "tiny", "skipped": "time budget", "device": bench_model._device_name()}]
+    # a training-only variant started before its deadline and past it once its parameters are drawn:
+    # the row says the step was skipped
+    import time
+
+    import configs
+
+    row, = bench_model.variant_rows("tiny", configs.get("tiny"), [], 1, 2, 1, {}, {}, time.perf_counter(), print)
+    assert row["train_skipped"] == "time budget" and "train_step_ms" not in row
 
 
 def test_flop_count_fills_saved_rows_and_counts_alone(tmp_path, capsys):
@@ -53,3 +61,26 @@ def test_flop_count_fills_saved_rows_and_counts_alone(tmp_path, capsys):
     write_json(str(path), {"device": "x"})
     with pytest.raises(SystemExit):
         bench_model.main(["--fill-flops", str(path)])
+
+
+def test_merge_joins_one_cards_runs_and_keeps_each_runs_provenance(tmp_path, capsys):
+    from cogvla_jax.atomic import write_json
+
+    a, b, out = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "merged.json"
+    write_json(str(a), {"device": "GPU X", "source_sha1": "s1", "overrides": {}, "rows": [
+        {"variant": "tiny", "batch": 2, "latency_ms_p50": 4.0}, {"variant": "tiny-dense", "skipped": "time budget"}]})
+    write_json(str(b), {"device": "GPU X", "source_sha1": "s2", "overrides": {"remat": "true"}, "rows": [
+        {"variant": "tiny-dense", "batch": 2, "latency_ms_p50": 5.0}]})
+    assert bench_model.main(["--merge", str(a), str(b), "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert [(p["file"], p["source_sha1"]) for p in res["parts"]] == [("a.json", "s1"), ("b.json", "s2")]
+    assert [(r["variant"], r["part"]) for r in res["rows"]] == [("tiny", 0), ("tiny-dense", 1)]   # the skip is gone
+    assert res["device"] == "GPU X"
+    assert bench_model.main(["--fill-flops", str(out)]) == 0                 # each row counted with its run's overrides
+    assert all(r["flops_per_chunk"] > 0 for r in json.loads(out.read_text())["rows"])
+    write_json(str(b), {"device": "GPU Y", "rows": []})
+    with pytest.raises(SystemExit):
+        bench_model.main(["--merge", str(a), str(b), "--out", str(out)])
+    assert "different devices" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        bench_model.main(["--merge", str(a)])                                  # no --out
