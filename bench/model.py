@@ -5,6 +5,7 @@ the LoRA training step, for CogVLA against the dense OFT-style baseline, in one 
                           [--batches 1,8,32] [--iters 50] [--train-batch 8] [--train-iters 10]
                           [--set KEY=VALUE ...] [--budget-s 540] [--json] [--out PATH]
     python -m bench.model --merge A.json B.json ... --out bench/results/model-<card>.json
+    python -m bench.model --train-plan --variants cogvla-7b --train-batch 8 [--set remat=true]
 
 Per variant: random parameters (``init_params``, the config's dtype), then for each batch size a
 jitted forward compiled ahead of time (compile seconds, XLA's FLOP count), 3 warm-up calls and
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import json
 import os
 import subprocess
 import sys
@@ -173,40 +175,90 @@ def _timed(fn, iters: int) -> np.ndarray:
     return np.asarray(out)
 
 
-def _train_setup(name, params, batch_size, overrides):
-    """The trainer's own step (LoRA unless ``train.mode`` says otherwise) on a synthetic batch, lowered:
-    (lowered, state, frozen, batch, info)."""
+def _train_program(name, batch_size, overrides, platform):
+    """The trainer's own step for ``name`` (LoRA unless ``train.mode`` says otherwise), built as the
+    trainer builds it: (cfg, tcfg, optimizer, mesh, shapes_of(trainable, frozen) -> Shapes,
+    batch() -> a synthetic host Batch, step_for(shapes) -> the jitted step)."""
     from cogvla_jax.model import random_observation
     from cogvla_jax.types import Actions
     from train import config as train_config
     from train import mesh as mesh_lib
-    from train import metrics as metrics_lib
     from train.data.loader import Batch
     from train.optim import make_optimizer
     from train.step import apply_precision, jit_train_step, make_train_step, precision_dtypes
-    from train.trainer import Shapes, split_params
+    from train.trainer import Shapes
 
     run = train_config.get(name, {"train.mode": "lora", "train.batch_size": str(batch_size), **overrides})
     tcfg = run.train
-    platform = jax.devices()[0].platform
     cfg = apply_precision(run.model, tcfg, platform)
     optimizer, sched = make_optimizer(tcfg.optim, 1000)
     mesh = mesh_lib.make_mesh(tcfg.mesh.data, tcfg.mesh.fsdp)
+
+    def shapes_of(trainable, frozen):
+        return Shapes.of(trainable, frozen, optimizer, mesh, tcfg, precision_dtypes(tcfg, platform)[1])
+
+    def batch():
+        obs = random_observation(cfg, batch_size, seed=7)
+        acts = np.random.default_rng(0).uniform(-1, 1, (batch_size, cfg.action.chunk, cfg.action.dim)).astype(np.float32)
+        return Batch(observation=obs, actions=Actions(acts), dataset_id=np.zeros(batch_size, np.int32))
+
+    def step_for(shapes):
+        return jit_train_step(make_train_step(cfg, tcfg, optimizer, sched), shapes.state_sh, shapes.frozen_sh, mesh)
+
+    return cfg, tcfg, optimizer, mesh, shapes_of, batch, step_for
+
+
+def _train_setup(name, params, batch_size, overrides):
+    """The trainer's step on a synthetic batch, placed on the devices and lowered:
+    (lowered, state, frozen, batch, info)."""
+    from train import mesh as mesh_lib
+    from train import metrics as metrics_lib
+    from train.trainer import split_params
+
+    platform = jax.devices()[0].platform
+    cfg, tcfg, optimizer, mesh, shapes_of, make_batch, step_for = _train_program(name, batch_size, overrides, platform)
     trainable, frozen = split_params(params, tcfg)
-    shapes = Shapes.of(trainable, frozen, optimizer, mesh, tcfg, precision_dtypes(tcfg, platform)[1])
+    shapes = shapes_of(trainable, frozen)
     state, frozen = shapes.place(trainable, frozen, optimizer, tcfg.seed)
     del trainable
-    obs = random_observation(cfg, batch_size, seed=7)
-    acts = np.random.default_rng(0).uniform(-1, 1, (batch_size, cfg.action.chunk, cfg.action.dim)).astype(np.float32)
-    batch = mesh_lib.put_batch(Batch(observation=obs, actions=Actions(acts), dataset_id=np.zeros(batch_size, np.int32)), mesh)
-    step = jit_train_step(make_train_step(cfg, tcfg, optimizer, sched), shapes.state_sh, shapes.frozen_sh, mesh)
-    lowered = step.lower(state, frozen, batch)
+    batch = mesh_lib.put_batch(make_batch(), mesh)
+    lowered = step_for(shapes).lower(state, frozen, batch)
     peak = metrics_lib.peak_flops(jax.devices()[0].device_kind, cfg.dtype == "bfloat16")
     n_dev = mesh.devices.size
     return lowered, state, frozen, batch, {"peak": None if peak is None else peak * n_dev,
                                            "flops_sample": metrics_lib.train_flops_per_sample(cfg, tcfg.mode),
                                            "remat": cfg.remat, "mode": tcfg.mode, "devices": n_dev,
                                            "mesh": dict(zip(mesh.axis_names, mesh.devices.shape))}
+
+
+def train_plan(name, batch_size, overrides, platform="gpu", compile_=True) -> dict:
+    """The training step planned for ``platform`` (its precision: bf16 on a GPU) without any device
+    arrays: lowered from abstract shapes on this machine's devices, and with ``compile_`` compiled
+    for this machine's backend, whose buffer assignment gives the step's memory (weights and
+    optimizer state as arguments, activations as temporaries). A CPU's assignment approximates a
+    GPU's: the fusions differ. Also the module's size, which drives XLA's compile time."""
+    from cogvla_jax.model import param_shapes
+    from train.trainer import split_params
+
+    cfg, tcfg, _, _, shapes_of, make_batch, step_for = _train_program(name, batch_size, overrides, platform)
+    t0 = time.perf_counter()
+    trainable, frozen = jax.eval_shape(lambda p: split_params(p, tcfg), param_shapes(cfg))
+    shapes = shapes_of(trainable, frozen)
+    lowered = step_for(shapes).lower(shapes.abstract_state(), shapes.abstract_frozen(), make_batch())
+    text = lowered.as_text()
+    out = {"variant": name, "train_batch": batch_size, "train_mode": tcfg.mode, "train_remat": cfg.remat,
+           "dtype": cfg.dtype, "planned_for": platform, "lower_s": round(time.perf_counter() - t0, 1),
+           "trainable_params": int(sum(x.size for x in jax.tree_util.tree_leaves(shapes.state.trainable))),
+           "stablehlo_lines": text.count("\n"), "dot_generals": text.count("stablehlo.dot_general")}
+    if compile_:
+        t0 = time.perf_counter()
+        m = lowered.compile().memory_analysis()
+        total = m.argument_size_in_bytes + m.temp_size_in_bytes + m.output_size_in_bytes - m.alias_size_in_bytes
+        out.update(compile_s=round(time.perf_counter() - t0, 1), compiled_on=_device_name(),
+                   argument_bytes=m.argument_size_in_bytes, temp_bytes=m.temp_size_in_bytes,
+                   output_bytes=m.output_size_in_bytes, aliased_bytes=m.alias_size_in_bytes,
+                   total_bytes=total, total_gb=round(total / 2**30, 2))
+    return out
 
 
 def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides, options, deadline, log) -> list[dict]:
@@ -398,6 +450,9 @@ def main(argv=None) -> int:
                    help="no run: print XLA's FLOP count per chunk (count_flops, batch 1) of each variant, with --set applied")
     p.add_argument("--merge", nargs="+", metavar="JSON", default=None,
                    help="no run: several results of one card as one (--out required), each row naming its run")
+    p.add_argument("--train-plan", action="store_true",
+                   help="no run: the LoRA step of each variant at --train-batch, as planned for a GPU (bf16), lowered and "
+                        "compiled on this machine from abstract shapes: module size, memory (XLA's buffer assignment)")
     p.add_argument("--json", action="store_true")
     p.add_argument("--out", default=None)
     a = p.parse_args(argv)
@@ -432,6 +487,18 @@ def main(argv=None) -> int:
         for name in (v for v in a.variants.split(",") if v):
             flops = count_flops(configs.get(name, _model_overrides(overrides)), 1)
             print(f"{name}: {flops / 1e12:.3f} TFLOP per chunk" if flops else f"{name}: not counted")
+        return 0
+    if a.train_plan:
+        if a.train_batch < 1:
+            p.error("--train-plan needs a positive --train-batch")
+        plans = []
+        for name in (v for v in a.variants.split(",") if v):
+            plans.append({**train_plan(name, a.train_batch, overrides), "overrides": overrides})
+            print(json.dumps(plans[-1]) if a.json else "  ".join(f"{k}={v}" for k, v in plans[-1].items()), flush=True)
+        if a.out:
+            from cogvla_jax.atomic import write_json
+
+            write_json(a.out, {"jax": jax.__version__, "source_sha1": _source_digest(), "rows": plans})
         return 0
     try:
         batches = [int(b) for b in a.batches.split(",") if b]

@@ -84,3 +84,23 @@ def test_merge_joins_one_cards_runs_and_keeps_each_runs_provenance(tmp_path, cap
     assert "different devices" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         bench_model.main(["--merge", str(a)])                                  # no --out
+
+
+def test_train_plan_sizes_the_step_without_device_arrays(capsys):
+    from train.lora import partition
+
+    import configs
+    from cogvla_jax.model import param_shapes
+
+    assert bench_model.main(["--train-plan", "--variants", "tiny", "--train-batch", "2", "--json"]) == 0
+    plain = json.loads(capsys.readouterr().out.strip())
+    assert plain["planned_for"] == "gpu" and plain["dtype"] == "bfloat16" and plain["train_mode"] == "lora"
+    assert plain["argument_bytes"] > 0 and plain["total_bytes"] >= plain["argument_bytes"] and plain["dot_generals"] > 0
+    remat = bench_model.train_plan("tiny", 2, {"remat": "true"}, compile_=False)        # lowered only
+    assert remat["train_remat"] and not plain["train_remat"] and "total_bytes" not in remat
+    assert remat["dot_generals"] > plain["dot_generals"]            # the recomputed forward is in the module
+    trained, _ = partition(param_shapes(configs.get("tiny")), "lora")
+    n_trained = sum(x.size for x in __import__("jax").tree_util.tree_leaves(trained))
+    assert plain["trainable_params"] > n_trained                     # the trained modules plus the LoRA factors
+    with pytest.raises(SystemExit):
+        bench_model.main(["--train-plan", "--variants", "tiny", "--train-batch", "0"])
