@@ -122,14 +122,18 @@ def _backend_flops(compiled) -> float | None:
     return _cost_flops(compiled.cost_analysis)
 
 
+def _footprint_bytes(ma) -> int:
+    """A compiled program's footprint from its memory analysis: XLA's peak where it reports one,
+    else arguments + outputs + temporaries with aliased buffers counted once."""
+    return getattr(ma, "peak_memory_in_bytes", 0) or (ma.argument_size_in_bytes + ma.output_size_in_bytes
+                                                      + ma.temp_size_in_bytes - ma.alias_size_in_bytes)
+
+
 def _program_memory_gb(compiled) -> float | None:
-    """The compiled program's own footprint, from XLA's buffer assignment (arguments, outputs and
-    temporaries, aliased buffers counted once): per program, unlike the process-wide peak."""
+    """The compiled program's own footprint (``_footprint_bytes``), in GiB: per program, unlike the
+    process-wide peak."""
     try:
-        ma = compiled.memory_analysis()
-        peak = getattr(ma, "peak_memory_in_bytes", 0) or (ma.argument_size_in_bytes + ma.output_size_in_bytes
-                                                          + ma.temp_size_in_bytes - ma.alias_size_in_bytes)
-        return round(peak / 2**30, 3)
+        return round(_footprint_bytes(compiled.memory_analysis()) / 2**30, 3)
     except Exception:  # noqa: BLE001 - informative only
         return None
 
@@ -253,7 +257,7 @@ def train_plan(name, batch_size, overrides, platform="gpu", compile_=True) -> di
     if compile_:
         t0 = time.perf_counter()
         m = lowered.compile().memory_analysis()
-        total = m.argument_size_in_bytes + m.temp_size_in_bytes + m.output_size_in_bytes - m.alias_size_in_bytes
+        total = _footprint_bytes(m)
         out.update(compile_s=round(time.perf_counter() - t0, 1), compiled_on=_device_name(),
                    argument_bytes=m.argument_size_in_bytes, temp_bytes=m.temp_size_in_bytes,
                    output_bytes=m.output_size_in_bytes, aliased_bytes=m.alias_size_in_bytes,
