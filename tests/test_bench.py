@@ -87,10 +87,11 @@ def test_merge_joins_one_cards_runs_and_keeps_each_runs_provenance(tmp_path, cap
 
 
 def test_train_plan_sizes_the_step_without_device_arrays(capsys):
-    from train.lora import partition
+    import jax
 
     import configs
     from cogvla_jax.model import param_shapes
+    from train.lora import partition
 
     assert bench_model.main(["--train-plan", "--variants", "tiny", "--train-batch", "2", "--json"]) == 0
     plain = json.loads(capsys.readouterr().out.strip())
@@ -100,7 +101,7 @@ def test_train_plan_sizes_the_step_without_device_arrays(capsys):
     assert remat["train_remat"] and not plain["train_remat"] and "total_bytes" not in remat
     assert remat["dot_generals"] > plain["dot_generals"]            # the recomputed forward is in the module
     trained, _ = partition(param_shapes(configs.get("tiny")), "lora")
-    n_trained = sum(x.size for x in __import__("jax").tree_util.tree_leaves(trained))
+    n_trained = sum(x.size for x in jax.tree_util.tree_leaves(trained))
     assert plain["trainable_params"] > n_trained                     # the trained modules plus the LoRA factors
     with pytest.raises(SystemExit):
         bench_model.main(["--train-plan", "--variants", "tiny", "--train-batch", "0"])
