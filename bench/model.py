@@ -7,7 +7,7 @@ the LoRA training step, for CogVLA against the dense OFT-style baseline, in one 
     python -m bench.model --merge A.json B.json ... --out bench/results/model-<card>.json
     python -m bench.model --train-plan --variants cogvla-7b --train-batch 8 [--set remat=true]
 
-Per variant: random parameters (``init_params``, the config's dtype), then for each batch size a
+Per variant: random parameters (``bench_params``, the config's dtype), then for each batch size a
 jitted forward compiled ahead of time (compile seconds, XLA's FLOP count), 3 warm-up calls and
 ``--iters`` timed calls, each waited for (latency p50 / p90, chunks/s, actions/s = chunks/s * K,
 achieved TFLOP/s = XLA FLOPs / p50); the program's memory (XLA's buffer assignment) and the
@@ -65,8 +65,8 @@ def fill_flops(res: dict) -> dict:
     for r in res["rows"]:
         if r.get("flops_per_chunk") or not r.get("batch") or "latency_ms_p50" not in r:
             continue
-        overrides = res["parts"][r["part"]] if "part" in r else res   # a merged result: the row's own run's
-        flops = count_flops(configs.get(r["variant"], _model_overrides(overrides.get("overrides", {}))), r["batch"])
+        run_res = res["parts"][r["part"]] if "part" in r else res   # a merged result: the row's own run's
+        flops = count_flops(configs.get(r["variant"], _model_overrides(run_res.get("overrides", {}))), r["batch"])
         if flops:
             r.update(_flop_fields(flops, r["batch"], r["latency_ms_p50"] / 1e3))
     return res
@@ -314,7 +314,6 @@ def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides,
     for b in batches:
         row = {**base, "batch": b, "init_s": round(init_s, 1), "params": n_params, "compile_options": options}
         c, cs = compiled[b]
-        flops = count_flops(cfg, b, shapes)
         row.update(compile_s=round(cs, 2), compile_wall_s_all_programs=round(compile_wall, 1),
                    program_memory_gb=_program_memory_gb(c), xla_backend_flops_per_call=_backend_flops(c))
         if time.perf_counter() > deadline:
@@ -324,9 +323,10 @@ def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides,
             jax.block_until_ready(c(params, obs[b]))
         lat = _timed(lambda: c(params, obs[b]), iters)
         p50, p90 = float(np.percentile(lat, 50)), float(np.percentile(lat, 90))
+        # counted only for a row that was timed (a skipped row has no FLOP fields): a 7B trace takes seconds
         row.update(latency_ms_p50=round(p50 * 1e3, 3), latency_ms_p90=round(p90 * 1e3, 3), iters=iters,
                    chunks_per_s=round(b / p50, 2), actions_per_s=round(b * cfg.action.chunk / p50, 1),
-                   **_flop_fields(flops, b, p50))
+                   **_flop_fields(count_flops(cfg, b, shapes), b, p50))
         rows.append(row)
         log(f"{name} batch {b}: p50 {row['latency_ms_p50']} ms, p90 {row['latency_ms_p90']} ms, "
             f"{row['actions_per_s']} actions/s, compile {row['compile_s']} s")
