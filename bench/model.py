@@ -109,12 +109,13 @@ def _model_overrides(overrides: dict) -> dict:
 
 def _cost_flops(analysis) -> float | None:
     """The "flops" of XLA's cost analysis (``analysis()``: a dict, or a list of one), None where it
-    gives none or fails."""
+    gives none or fails; a failure is reported on stderr, with its reason."""
     try:
         ca = analysis()
         ca = ca[0] if isinstance(ca, (list, tuple)) else ca
         return float(ca.get("flops", 0.0)) or None
-    except Exception:  # noqa: BLE001 - informative only
+    except Exception as e:  # noqa: BLE001 - informative only
+        print(f"bench.model: XLA's cost analysis failed: {type(e).__name__}: {str(e)[:500]}", file=sys.stderr, flush=True)
         return None
 
 
@@ -265,9 +266,43 @@ def train_plan(name, batch_size, overrides, platform="gpu", compile_=True) -> di
     return out
 
 
-def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides, options, deadline, log) -> list[dict]:
+def _trace_train(step, state, frozen, batch, batch_size, cfg, tag, out_dir, calls=2):
+    """``calls`` more training steps under ``jax.profiler``, summarized by phase (forward, remat,
+    backward, update), component and kind (``bench.profile.summarize``). Saves under ``out_dir``
+    ``<tag>.trace.json.gz``, ``<tag>.opnames.json.gz`` (the op names of the traced kernels: the
+    step's optimized HLO is too large to keep) and a ``profile.json`` entry, which ``python -m
+    bench.profile --from out_dir`` reads again. Returns (summary, the state after the steps)."""
+    from bench import profile as prof
+    from cogvla_jax.lfp import schedule_for
+
+    box = [state]
+
+    def once():
+        box[0], m = step(box[0], frozen, batch)
+        jax.block_until_ready(m["loss"])
+
+    trace = prof.capture(once, calls)
+    names = prof.traced_names(trace, prof.hlo_op_names(step.as_text()))
+    pruning = sorted(i for i, k in enumerate(schedule_for(cfg)) if k is not None)
+    summary = prof.summarize(trace, names, calls, set(pruning), phases=True)
+    os.makedirs(out_dir, exist_ok=True)
+    prof.save_gz(os.path.join(out_dir, f"{tag}.trace.json.gz"), trace)
+    prof.save_gz(os.path.join(out_dir, f"{tag}.opnames.json.gz"), names)
+    index = os.path.join(out_dir, "profile.json")
+    runs = [r for r in (json.load(open(index))["runs"] if os.path.exists(index) else []) if r.get("tag") != tag]
+    from cogvla_jax.atomic import write_json
+
+    write_json(index, {"runs": runs + [{"run": f"{tag} (training step)", "tag": tag, "batch": batch_size,
+                                        "device": _device_name(), "trace_calls": calls, "pruning_layers": pruning,
+                                        "latency_ms_p50": None, **summary}]})
+    return summary, box[0]
+
+
+def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides, options, deadline, log,
+                 train_trace=None) -> list[dict]:
     """One variant: parameters, every program lowered, all compiled at once (each in its own thread:
-    XLA compiles outside the GIL), then each forward timed and the LoRA step timed."""
+    XLA compiles outside the GIL), then each forward timed and the LoRA step timed; with
+    ``train_trace`` (a directory) the step is then traced (``_trace_train``)."""
     from concurrent.futures import ThreadPoolExecutor
 
     from cogvla_jax.model import CogVLA, param_shapes, random_observation
@@ -354,6 +389,13 @@ def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides,
               "train_devices": info["devices"], "train_mesh": info["mesh"], "train_loss_finite": bool(np.isfinite(float(m["loss"])))}
         log(f"{name} {info['mode']} step at batch {train_batch} on {info['devices']} device(s): {tr['train_step_ms']} ms, {tr['train_samples_per_s']} samples/s, "
             f"MFU {tr['train_mfu']}, compile {tr['train_compile_s']} s")
+        if train_trace and time.perf_counter() < deadline:
+            summary, state = _trace_train(step, state, frozen, batch, train_batch, cfg, f"{name}_train_b{train_batch}",
+                                          train_trace)
+            tr["train_profile"] = {k: summary[k] for k in ("kernel_busy_ms_per_call", "kernels_per_call", "trace_window_ms_per_call",
+                                                           "by_phase_ms", "by_component_ms", "by_kind_ms")}
+            log(f"{name} step traced: busy {summary['kernel_busy_ms_per_call']} ms, {summary['kernels_per_call']} kernels; "
+                f"by phase {summary['by_phase_ms']}; by kind {summary['by_kind_ms']}")
         del state, frozen, step
     elif train_batch:   # set up but out of time, or never set up because the budget ran out first
         tr = {"train_skipped": "time budget"}
@@ -369,7 +411,7 @@ def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides,
 
 
 def run(variants, batches, iters, train_batch, train_iters, overrides, budget_s, options=None, log=print,
-        save=None) -> dict:
+        save=None, train_trace=None) -> dict:
     """All variants, one after another; ``save(partial result)`` after each, so that a run killed at
     its time limit keeps what it measured."""
     import configs
@@ -390,7 +432,8 @@ def run(variants, batches, iters, train_batch, train_iters, overrides, budget_s,
         if time.perf_counter() > deadline:
             rows.append({"variant": name, "skipped": "time budget", "device": _device_name()})
             continue
-        rows += variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides, options or {}, deadline, log)
+        rows += variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides, options or {}, deadline, log,
+                             train_trace)
         gc.collect()
         jax.clear_caches()
         if save is not None:
@@ -448,6 +491,9 @@ def main(argv=None) -> int:
     p.add_argument("--xla", action="append", default=[], metavar="KEY=VALUE",
                    help="XLA compile options for every program, e.g. xla_gpu_enable_triton_gemm=false")
     p.add_argument("--budget-s", type=float, default=540.0)
+    p.add_argument("--train-trace", metavar="DIR", default=None,
+                   help="after timing the LoRA step, trace two more steps into DIR, summarized by phase (forward, remat, "
+                        "backward, update), component and kind; python -m bench.profile --from DIR reads it again")
     p.add_argument("--fill-flops", metavar="JSON", default=None,
                    help="no run: add XLA's FLOP count (count_flops) to the rows of a saved result that lack it")
     p.add_argument("--count-only", action="store_true",
@@ -518,7 +564,8 @@ def main(argv=None) -> int:
 
     out = a.out or default_out("model", _device_name())
     res = run([v for v in a.variants.split(",") if v], batches, a.iters, a.train_batch, a.train_iters, overrides,
-              a.budget_s, options, log=lambda m: print(m, file=sys.stderr, flush=True), save=lambda r: write_json(out, r))
+              a.budget_s, options, log=lambda m: print(m, file=sys.stderr, flush=True), save=lambda r: write_json(out, r),
+              train_trace=a.train_trace)
     return emit("model", res, out, a.json, table, indent=1)
 
 

@@ -116,8 +116,21 @@ def _hlo_name(kernel: str) -> str:
     return re.sub(r"_(\d+)$", r".\1", kernel)
 
 
-def summarize(trace: dict, hlo_text: str, calls: int, pruning_layers: set[int], top: int = 25) -> dict:
-    """Per call: kernel busy time by component and kind, the kernel count, the longest ops.
+def phase(op_name: str) -> str:
+    """A training step's kernel's phase from its op_name: "remat" (a forward recomputed inside the
+    backward pass, ``rematted_computation``), "backward" (``transpose(...)``), "forward" (``jvp(...)``)
+    or "update" (outside the model: the optimizer, clipping, the schedule)."""
+    if "rematted_computation" in op_name:
+        return "remat"
+    if "transpose(" in op_name:
+        return "backward"
+    return "forward" if "jvp(" in op_name else "update"
+
+
+def summarize(trace: dict, hlo, calls: int, pruning_layers: set[int], top: int = 25, phases: bool = False) -> dict:
+    """Per call: kernel busy time by component and kind, the kernel count, the longest ops; with
+    ``phases`` (a training step's trace) also by ``phase``. ``hlo``: the optimized HLO's text, or
+    its ``hlo_op_names`` already taken.
 
     XLA runs most kernels inside command buffers (CUDA graphs), whose events name the graph, not the
     op, in ``hlo_op``; a fusion kernel's own name is its HLO instruction's, which the HLO's op_name
@@ -125,7 +138,7 @@ def summarize(trace: dict, hlo_text: str, calls: int, pruning_layers: set[int], 
     they are attributed to the component of the kernel just before them on the stream (the fusion
     that feeds them), and their kind comes from the library's kernel name."""
     d = device_events(trace)
-    names = hlo_op_names(hlo_text)
+    names = hlo if isinstance(hlo, dict) else hlo_op_names(hlo)
     by_mod = collections.defaultdict(list)
     for e in d["modules"]:
         by_mod[e["name"]].append(e["dur"])
@@ -133,23 +146,25 @@ def summarize(trace: dict, hlo_text: str, calls: int, pruning_layers: set[int], 
     spans = sorted(by_mod[main])[-calls:] if main else []
     kernels = sorted(d["kernels"], key=lambda e: e["ts"])
     busy = sum(e["dur"] for e in kernels) / calls
-    comp, kinds, per_op, ck = (collections.Counter() for _ in range(4))
-    last_c = "other"
+    comp, kinds, per_op, ck, ph = (collections.Counter() for _ in range(5))
+    last_c, last_p = "other", "update"
     for e in kernels:
         a = e.get("args", {})
         op = a.get("hlo_op", "")
-        hlo = _hlo_name(e["name"]) if (not op or op.startswith("command_buffer")) else op
-        op_name = names.get(hlo, "")
+        name = _hlo_name(e["name"]) if (not op or op.startswith("command_buffer")) else op
+        op_name = names.get(name, "")
         c = component(op_name, pruning_layers) if op_name else last_c
-        last_c = c
-        k = kind(e["name"], hlo, op_name)
+        p = phase(op_name) if op_name else last_p
+        last_c, last_p = c, p
+        k = kind(e["name"], name, op_name)
         comp[c] += e["dur"]
         kinds[k] += e["dur"]
         ck[(c, k)] += e["dur"]
-        per_op[(hlo[:60], c, k)] += e["dur"]
+        ph[p] += e["dur"]
+        per_op[(name[:60], c, k)] += e["dur"]
     ms = lambda us: round(us / calls / 1e3, 3)
     first, last = (kernels[0]["ts"], kernels[-1]["ts"] + kernels[-1]["dur"]) if kernels else (0, 0)
-    return {
+    out = {
         "device_span_ms_per_call": round(sum(spans) / max(len(spans), 1) / 1e3, 3) if spans else None,
         "kernel_busy_ms_per_call": round(busy / 1e3, 3),
         "kernels_per_call": round(len(kernels) / calls, 1),
@@ -161,6 +176,9 @@ def summarize(trace: dict, hlo_text: str, calls: int, pruning_layers: set[int], 
         "host_top_ms": host_summary(trace, calls),
         "trace_lines": d["lines"],
     }
+    if phases:
+        out["by_phase_ms"] = {k: ms(v) for k, v in ph.most_common()}
+    return out
 
 
 def _host_event(e: dict, dev: set) -> bool:
@@ -192,6 +210,52 @@ def _trim(trace: dict) -> dict:
 
 
 # ----------------------------------------------------------------------------- running
+
+def read_names(out_dir: str, tag: str) -> dict:
+    """A saved run's kernel attribution: from its optimized HLO (``<tag>.hlo.txt.gz``), or, for a
+    training step whose HLO is too large to keep, the op names of its traced kernels alone
+    (``<tag>.opnames.json.gz``)."""
+    path = os.path.join(out_dir, f"{tag}.hlo.txt.gz")
+    if os.path.exists(path):
+        with gzip.open(path, "rt") as f:
+            return hlo_op_names(f.read())
+    with gzip.open(os.path.join(out_dir, f"{tag}.opnames.json.gz"), "rt") as f:
+        return json.load(f)
+
+
+def traced_names(trace: dict, names: dict) -> dict:
+    """The entries of ``names`` (HLO instruction -> op_name) that the trace's kernels use."""
+    used = set()
+    for e in device_events(trace)["kernels"]:
+        op = e.get("args", {}).get("hlo_op", "")
+        used.add(_hlo_name(e["name"]) if (not op or op.startswith("command_buffer")) else op)
+    return {k: v for k, v in names.items() if k in used}
+
+
+def capture(run_once, calls: int) -> dict:
+    """``run_once()`` (which blocks until its call is done) ``calls`` times under ``jax.profiler``:
+    the trace, trimmed (``_trim``)."""
+    import jax
+
+    tmp = tempfile.mkdtemp(prefix="cogvla-trace-")
+    try:
+        with jax.profiler.trace(tmp):
+            for _ in range(calls):
+                run_once()
+        path, = glob.glob(os.path.join(tmp, "**", "*.trace.json.gz"), recursive=True)
+        with gzip.open(path, "rt") as f:
+            return _trim(json.load(f))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def save_gz(path: str, obj) -> None:
+    """``obj`` (text, or anything JSON) gzipped at ``path``, written atomically."""
+    tmp = path + ".tmp"
+    with gzip.open(tmp, "wt") as f:
+        f.write(obj) if isinstance(obj, str) else json.dump(obj, f)
+    os.replace(tmp, path)
+
 
 def parse_option(v: str):
     """An XLA compile option's value from text: true/false, an int, or the string itself."""
@@ -254,20 +318,11 @@ def profile_run(spec: str, batch: int, iters: int, trace_calls: int, out_dir: st
         disp.append(time.perf_counter() - t1)   # the host's own time to launch the call
         jax.block_until_ready(out)
         lat.append(time.perf_counter() - t1)
-    tmp = tempfile.mkdtemp(prefix="cogvla-trace-")
-    with jax.profiler.trace(tmp):
-        for _ in range(trace_calls):
-            jax.block_until_ready(compiled(params, obs))
-    path, = glob.glob(os.path.join(tmp, "**", "*.trace.json.gz"), recursive=True)
-    with gzip.open(path, "rt") as f:
-        trace = _trim(json.load(f))
-    shutil.rmtree(tmp, ignore_errors=True)
+    trace = capture(lambda c=compiled, p=params: jax.block_until_ready(c(p, obs)), trace_calls)
     hlo = compiled.as_text()
     os.makedirs(out_dir, exist_ok=True)
-    with gzip.open(os.path.join(out_dir, f"{tag}.trace.json.gz"), "wt") as f:
-        json.dump(trace, f)
-    with gzip.open(os.path.join(out_dir, f"{tag}.hlo.txt.gz"), "wt") as f:
-        f.write(hlo)
+    save_gz(os.path.join(out_dir, f"{tag}.trace.json.gz"), trace)
+    save_gz(os.path.join(out_dir, f"{tag}.hlo.txt.gz"), hlo)
     pruning = {i for i, k in enumerate(schedule_for(cfg)) if k is not None}
     res = {"run": spec, "tag": tag, "batch": batch, "device": device_name(), "init_s": round(init_s, 1),
            "compile_s": round(compile_s, 1), "latency_ms_p50": round(float(np.percentile(lat, 50)) * 1e3, 3),
@@ -288,6 +343,8 @@ def table(r: dict) -> str:
              f"{r['kernels_per_call']} kernels/call, compile {r.get('compile_s')} s"]
     lines.append("  by component: " + ", ".join(f"{k} {v}" for k, v in r["by_component_ms"].items()))
     lines.append("  by kind: " + ", ".join(f"{k} {v}" for k, v in r["by_kind_ms"].items()))
+    if r.get("by_phase_ms"):
+        lines.append("  by phase: " + ", ".join(f"{k} {v}" for k, v in r["by_phase_ms"].items()))
     lines.append("  top ops (ms/call):")
     lines += [f"    {v:8.3f}  {k:20s} {c:18s} {op}" for op, c, k, v in r["top_ops_ms"][:12]]
     if r.get("host_top_ms"):
@@ -311,12 +368,11 @@ def main(argv=None) -> int:
     log = lambda m: print(m, flush=True)
     if a.from_dir:
         prev = json.load(open(os.path.join(a.from_dir, "profile.json")))
-        for r in prev["runs"]:
+        for r in (r for r in prev["runs"] if "tag" in r):
             with gzip.open(os.path.join(a.from_dir, f"{r['tag']}.trace.json.gz"), "rt") as f:
                 trace = json.load(f)
-            with gzip.open(os.path.join(a.from_dir, f"{r['tag']}.hlo.txt.gz"), "rt") as f:
-                hlo = f.read()
-            r.update(summarize(trace, hlo, r["trace_calls"], set(r["pruning_layers"])))
+            r.update(summarize(trace, read_names(a.from_dir, r["tag"]), r["trace_calls"], set(r["pruning_layers"]),
+                               phases="by_phase_ms" in r))
             log(table(r))
         from cogvla_jax.atomic import write_json
 
@@ -328,12 +384,17 @@ def main(argv=None) -> int:
                 p.error(f"--runs: overrides are KEY=VALUE; got {s!r} in {spec!r}")
     from cogvla_jax.atomic import write_json
 
-    runs = []
+    runs, failed = [], 0
     for spec in a.runs:
-        runs.append(profile_run(spec, a.batch, a.iters, a.trace_calls, a.out, log))
+        try:
+            runs.append(profile_run(spec, a.batch, a.iters, a.trace_calls, a.out, log))
+        except Exception as e:  # noqa: BLE001 - one run's bad option or failed compile: the others still run
+            failed += 1
+            log(f"== {spec}: failed: {type(e).__name__}: {str(e)[:2000]}")
+            runs.append({"run": spec, "failed": f"{type(e).__name__}: {str(e)[:2000]}"})
         write_json(os.path.join(a.out, "profile.json"), {"runs": runs})
     print(f"wrote {os.path.join(a.out, 'profile.json')}", file=sys.stderr)
-    return 0
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -134,3 +134,42 @@ def test_training_takes_xla_attention_unless_cudnn_is_asked_for():
     assert training_attention(configs.get("tiny")).attention_impl == "xla"            # auto
     assert training_attention(configs.get("tiny", {"attention_impl": "cudnn"})).attention_impl == "cudnn"
     assert configs.get("tiny").attention_impl == "auto"                                # what a checkpoint keeps
+
+
+def test_profile_splits_a_training_step_by_phase():
+    from bench.profile import phase, summarize, traced_names
+
+    names = {"fusion.1": "jit(step)/jvp(CogVLA)/llm/layers_9/layers_9.block/mlp/mul",
+             "fusion.2": "jit(step)/transpose(jvp(CogVLA))/llm/jvp(CogVLA)/llm/checkpoint/rematted_computation/layers_9/mlp/mul",
+             "fusion.3": "jit(step)/transpose(jvp(CogVLA))/llm/jvp(CogVLA)/llm/checkpoint/layers_9/layers_9.block/mlp/mul",
+             "fusion.4": "jit(step)/jit(tree_bias_correction)/div",
+             "fusion.5": "jit(step)/never/traced"}
+    assert [phase(names[f"fusion.{i}"]) for i in range(1, 5)] == ["forward", "remat", "backward", "update"]
+    meta = [{"ph": "M", "name": "process_name", "pid": 1, "args": {"name": "/device:GPU:0"}},
+            {"ph": "M", "name": "thread_name", "pid": 1, "tid": 7, "args": {"name": "Stream #7(Compute)"}}]
+    ev = lambda ts, name, dur: {"ph": "X", "pid": 1, "tid": 7, "ts": ts, "dur": dur, "name": name,
+                                "args": {"hlo_op": "command_buffer_1"}}
+    # two steps; the cuBLAS kernel after fusion_3 takes its phase (backward)
+    kernels = [ev(t0 + t, n, d) for t0 in (0, 1000) for t, n, d in
+               [(0, "fusion_1", 10.0), (20, "fusion_2", 20.0), (50, "fusion_3", 30.0), (90, "nvjet_sm90_x", 40.0), (140, "fusion_4", 6.0)]]
+    trace = {"traceEvents": meta + kernels}
+    assert traced_names(trace, names) == {k: v for k, v in names.items() if k != "fusion.5"}
+    s = summarize(trace, names, calls=2, pruning_layers={9}, phases=True)
+    assert s["by_phase_ms"] == {"backward": 0.07, "remat": 0.02, "forward": 0.01, "update": 0.006}
+    assert "by_phase_ms" not in summarize(trace, names, calls=2, pruning_layers={9})
+
+
+def test_train_trace_saves_a_summary_that_profile_reads_again(tmp_path):
+    import jax.numpy as jnp
+
+    import configs
+    from bench.model import _trace_train
+    from bench.profile import main as profile_main
+
+    step = jax.jit(lambda s, f, b: (s + f * b, {"loss": jnp.sum(s)})).lower(jnp.ones(4), jnp.ones(4), 1.0).compile()
+    summary, state = _trace_train(step, jnp.ones(4), jnp.ones(4), 1.0, 3, configs.get("tiny"), "t", str(tmp_path), calls=2)
+    np.testing.assert_allclose(state, 3.0)                      # both traced steps ran, the state threaded
+    assert set(summary) >= {"by_phase_ms", "kernel_busy_ms_per_call", "host_top_ms"}
+    for f in ("t.trace.json.gz", "t.opnames.json.gz", "profile.json"):
+        assert (tmp_path / f).exists()
+    assert profile_main(["--from", str(tmp_path)]) == 0
