@@ -5,8 +5,8 @@ then traced with ``jax.profiler`` and summarized per model component and per kin
                             [--batch 1] [--iters 30] [--trace-calls 3] [--out DIR]
 
 Each ``--runs`` entry is a variant name followed by KEY=VALUE overrides: config fields, ``batch=N``,
-``pad=dup|zero|off`` (``common.SINGLE_ROW_PAD``), and ``xla_...`` XLA compile options for that
-run's compilation alone (e.g. ``xla_gpu_dot_merger_threshold_mb=0``). For each it writes, under
+``pad=dup|zero|off`` (``common.SINGLE_ROW_PAD``), ``odd=train|always`` (``common.CUDNN_ODD_PAD``),
+and ``xla_...`` XLA compile options for that run's compilation alone (e.g. ``xla_gpu_dot_merger_threshold_mb=0``). For each it writes, under
 ``--out`` (default ``runs/profile``): ``<tag>.trace.json.gz`` (the device's trace events only),
 ``<tag>.hlo.txt.gz`` (the optimized HLO, whose ``op_name`` metadata attributes each kernel to a
 module) and ``profile.json`` with the summaries; it prints one table per run. ``summarize`` also
@@ -286,6 +286,7 @@ def profile_run(spec: str, batch: int, iters: int, trace_calls: int, out_dir: st
     overrides = dict(s.split("=", 1) for s in sets)
     batch = int(overrides.pop("batch", batch))
     common.SINGLE_ROW_PAD["mode"] = overrides.pop("pad", "dup")
+    common.CUDNN_ODD_PAD["mode"] = overrides.pop("odd", "train")
     options = {k: parse_option(overrides.pop(k)) for k in list(overrides) if k.startswith("xla_")}
     cfg = configs.get(name, overrides)
     tag = re.sub(r"[^A-Za-z0-9.]+", "_", spec).strip("_") + f"_b{batch}"

@@ -91,27 +91,64 @@ def attention_backend(impl: str, dtype, head_dim: int) -> str:
     return "cudnn" if ok else "xla"
 
 
+# cuDNN's training kernels need an even sequence length; its inference kernels do not. "train": an
+# odd-length call runs unpadded, and only its gradient goes through the padded call (``_odd_length``);
+# "always": the forward is padded too (the way every call ran before; bench.profile's ``odd=always``).
+# The padding token is never a key, so the values are the same either way.
+CUDNN_ODD_PAD = {"mode": "train"}
+
+
 def attention(q, k, v, mask, impl: str):
     """Multi-head attention on (B, S, H, Dh) inputs; ``mask`` is (B, S, S) bool or None.
 
-    On cuDNN an odd-length sequence gets one padding token (never a key; its own row sees token 0 and
-    is dropped): cuDNN's training kernels need even lengths, and the towers' 325 and the decoder's 251
-    tokens are odd. The result is the same function either way."""
+    On cuDNN an odd-length sequence is padded by one token (never a key; its own row sees token 0 and
+    is dropped) where a gradient is taken: cuDNN's training kernels need even lengths, and the towers'
+    325 and the decoder's 251 tokens are odd. The forward alone runs unpadded (``CUDNN_ODD_PAD``):
+    at batch 1 the pads were about 200 of a chunk's 2,100 kernels. The result is the same function
+    either way."""
     backend = attention_backend(impl, q.dtype, q.shape[-1])
+    if backend == "cudnn" and q.shape[1] % 2:
+        if CUDNN_ODD_PAD["mode"] == "always":
+            return _padded_attention(q, k, v, mask, backend)
+        return _odd_length(q, k, v, mask, backend)
+    return _plain_attention(q, k, v, mask, backend)
+
+
+def _plain_attention(q, k, v, mask, backend: str):
+    return jax.nn.dot_product_attention(q, k, v, mask=None if mask is None else mask[:, None], implementation=backend)
+
+
+def _padded_attention(q, k, v, mask, backend: str):
+    """``_plain_attention`` on the sequence padded by one token (an even length): the pad is never a
+    key, and its own query row, which attends to token 0 alone, is dropped."""
     s = q.shape[1]
-    if backend == "cudnn" and s % 2:
-        pad = lambda a: jnp.pad(a, ((0, 0), (0, 1), (0, 0), (0, 0)))
-        q, k, v = pad(q), pad(k), pad(v)
-        if mask is None:
-            lengths = jnp.full((q.shape[0],), s, jnp.int32)
-            out = jax.nn.dot_product_attention(q, k, v, key_value_seq_lengths=lengths, implementation="cudnn")
-        else:
-            mask = jnp.pad(mask, ((0, 0), (0, 1), (0, 1))).at[:, s, 0].set(True)
-            out = jax.nn.dot_product_attention(q, k, v, mask=mask[:, None], implementation="cudnn")
-        return out[:, :s]
-    if mask is not None:
-        mask = mask[:, None, :, :]
-    return jax.nn.dot_product_attention(q, k, v, mask=mask, implementation=backend)
+    pad = lambda a: jnp.pad(a, ((0, 0), (0, 1), (0, 0), (0, 0)))
+    q, k, v = pad(q), pad(k), pad(v)
+    if mask is None:
+        lengths = jnp.full((q.shape[0],), s, jnp.int32)
+        out = jax.nn.dot_product_attention(q, k, v, key_value_seq_lengths=lengths, implementation=backend)
+    else:
+        mask = jnp.pad(mask, ((0, 0), (0, 1), (0, 1))).at[:, s, 0].set(True)
+        out = jax.nn.dot_product_attention(q, k, v, mask=mask[:, None], implementation=backend)
+    return out[:, :s]
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(4,))
+def _odd_length(q, k, v, mask, backend: str):
+    """Attention on an odd-length sequence: unpadded, and differentiated through the padded call."""
+    return _plain_attention(q, k, v, mask, backend)
+
+
+def _odd_length_fwd(q, k, v, mask, backend):
+    out, vjp = jax.vjp(lambda q, k, v: _padded_attention(q, k, v, mask, backend), q, k, v)
+    return out, vjp
+
+
+def _odd_length_bwd(backend, vjp, g):
+    return (*vjp(g), None)      # the mask is bool: no cotangent
+
+
+_odd_length.defvjp(_odd_length_fwd, _odd_length_bwd)
 
 
 def masked_mean(x, mask):

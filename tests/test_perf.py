@@ -47,11 +47,16 @@ def test_single_row_padding_keeps_the_values(monkeypatch):
 
 @pytest.mark.parametrize("masked", [False, True])
 def test_odd_lengths_padded_for_cudnn_compute_the_same_attention(monkeypatch, masked):
-    """cuDNN's path (one padding token for odd lengths) with XLA's kernel standing in for cuDNN's."""
+    """cuDNN's path with XLA's kernel standing in for cuDNN's: an odd length runs unpadded in the
+    forward and padded by one token (an even length, which cuDNN's training kernels need) where its
+    gradient is taken; ``CUDNN_ODD_PAD["mode"] = "always"`` pads the forward too. The same values
+    and gradients every way."""
     real = jax.nn.dot_product_attention
+    seen = []
 
     def stand_in(q, k, v, mask=None, key_value_seq_lengths=None, implementation=None):
-        assert implementation == "cudnn" and q.shape[1] % 2 == 0
+        assert implementation == "cudnn"
+        seen.append(q.shape[1])
         return real(q, k, v, mask=mask, key_value_seq_lengths=key_value_seq_lengths, implementation="xla")
 
     monkeypatch.setattr(jax.nn, "dot_product_attention", stand_in)
@@ -61,10 +66,16 @@ def test_odd_lengths_padded_for_cudnn_compute_the_same_attention(monkeypatch, ma
     mask = jnp.asarray(r.random((2, 7, 7)) > 0.4).at[:, :, 0].set(True) if masked else None
     ref_fn = lambda q: real(q, k, v, mask=None if mask is None else mask[:, None], implementation="xla")
     got_fn = lambda q: common.attention(q, k, v, mask, "cudnn")
-    np.testing.assert_allclose(got_fn(q), ref_fn(q), rtol=1e-5, atol=1e-5)
-    g_got = jax.grad(lambda q: (got_fn(q) ** 2).sum())(q)
     g_ref = jax.grad(lambda q: (ref_fn(q) ** 2).sum())(q)
-    np.testing.assert_allclose(g_got, g_ref, rtol=1e-5, atol=1e-5)
+    for mode, fwd_len in (("train", 7), ("always", 8)):
+        monkeypatch.setitem(common.CUDNN_ODD_PAD, "mode", mode)
+        seen.clear()
+        np.testing.assert_allclose(got_fn(q), ref_fn(q), rtol=1e-5, atol=1e-5)
+        assert seen == [fwd_len]
+        seen.clear()
+        g_got = jax.jit(jax.grad(lambda q: (got_fn(q) ** 2).sum()))(q)
+        np.testing.assert_allclose(g_got, g_ref, rtol=1e-5, atol=1e-5)
+        assert seen and all(n % 2 == 0 for n in seen), seen     # a gradient only through even lengths
 
 
 def test_auto_attention_is_xla_off_gpu_and_for_float32():
@@ -173,3 +184,4 @@ def test_train_trace_saves_a_summary_that_profile_reads_again(tmp_path):
     for f in ("t.trace.json.gz", "t.opnames.json.gz", "profile.json"):
         assert (tmp_path / f).exists()
     assert profile_main(["--from", str(tmp_path)]) == 0
+
