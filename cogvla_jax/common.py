@@ -92,7 +92,7 @@ def attention_backend(impl: str, dtype, head_dim: int) -> str:
 
 
 # cuDNN's training kernels need an even sequence length; its inference kernels do not. "train": an
-# odd-length call runs unpadded, and only its gradient goes through the padded call (``_odd_length``);
+# odd-length call runs unpadded and only its gradient goes through the padded call (``_odd_length``);
 # "always": the forward is padded too (the way every call ran before; bench.profile's ``odd=always``).
 # The padding token is never a key, so the values are the same either way.
 CUDNN_ODD_PAD = {"mode": "train"}
@@ -104,8 +104,8 @@ def attention(q, k, v, mask, impl: str):
     On cuDNN an odd-length sequence is padded by one token (never a key; its own row sees token 0 and
     is dropped) where a gradient is taken: cuDNN's training kernels need even lengths, and the towers'
     325 and the decoder's 251 tokens are odd. The forward alone runs unpadded (``CUDNN_ODD_PAD``):
-    at batch 1 the pads were about 200 of a chunk's 2,100 kernels. The result is the same function
-    either way."""
+    at batch 1 the pads were about 120 of a chunk's 2,127 kernels (bench/NOTES.md). The result is
+    the same function either way."""
     backend = attention_backend(impl, q.dtype, q.shape[-1])
     if backend == "cudnn" and q.shape[1] % 2:
         if CUDNN_ODD_PAD["mode"] == "always":
