@@ -6,6 +6,7 @@ the LoRA training step, for CogVLA against the dense OFT-style baseline, in one 
                           [--set KEY=VALUE ...] [--budget-s 540] [--json] [--out PATH]
     python -m bench.model --merge A.json B.json ... --out bench/results/model-<card>.json
     python -m bench.model --train-plan --variants cogvla-7b --train-batch 8 [--set remat=true]
+    python -m bench.model ... --compile-cache DIR   (JAX's persistent cache: a rerun loads, not compiles)
 
 Per variant: random parameters (``bench_params``, the config's dtype), then for each batch size a
 jitted forward compiled ahead of time (compile seconds, XLA's FLOP count), 3 warm-up calls and
@@ -423,7 +424,7 @@ def run(variants, batches, iters, train_batch, train_iters, overrides, budget_s,
     provenance = {"device": _device_name(), "jax": jax.__version__, "commit": _commit(), "source_sha1": _source_digest()}
 
     def result():
-        return {**provenance, "overrides": overrides,
+        return {**provenance, "overrides": overrides, "compile_cache": jax.config.jax_compilation_cache_dir,
                 "compile_options": options or {}, "xla_flags": os.environ.get("XLA_FLAGS", ""),
                 "wall_s": round(time.perf_counter() - t_start, 1), "rows": rows}
     model_over = _model_overrides(overrides)
@@ -439,6 +440,19 @@ def run(variants, batches, iters, train_batch, train_iters, overrides, budget_s,
         if save is not None:
             save(result())
     return result()
+
+
+def use_compile_cache(path: str) -> None:
+    """Every later compile in this process reads and writes JAX's persistent compilation cache at
+    ``path`` (created), keyed by the program, its compile options and the XLA flags. A 7B step
+    compiles for minutes; with the cache, a rerun after a cut-off loads it in seconds, and two
+    processes started together compile their programs in parallel for a later run that times each
+    alone."""
+    from jax._src import compilation_cache
+
+    os.makedirs(path, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", os.path.abspath(path))
+    compilation_cache.reset_cache()   # a cache already set up (or found disabled) in this process is set up again
 
 
 def _source_digest() -> str:
@@ -494,6 +508,9 @@ def main(argv=None) -> int:
     p.add_argument("--train-trace", metavar="DIR", default=None,
                    help="after timing the LoRA step, trace two more steps into DIR, summarized by phase (forward, remat, "
                         "backward, update), component and kind; python -m bench.profile --from DIR reads it again")
+    p.add_argument("--compile-cache", metavar="DIR", default=None,
+                   help="JAX's persistent compilation cache in DIR: a run cut off after a compile, or a second process "
+                        "with the same programs, loads them instead of compiling again (compile_s is then the load)")
     p.add_argument("--fill-flops", metavar="JSON", default=None,
                    help="no run: add XLA's FLOP count (count_flops) to the rows of a saved result that lack it")
     p.add_argument("--count-only", action="store_true",
@@ -559,6 +576,8 @@ def main(argv=None) -> int:
     from bench.profile import parse_option
 
     options = {k: parse_option(v) for k, v in (x.split("=", 1) for x in a.xla)}
+    if a.compile_cache:
+        use_compile_cache(a.compile_cache)
     from bench import default_out
     from cogvla_jax.atomic import write_json
 

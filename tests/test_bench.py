@@ -4,7 +4,10 @@
 from __future__ import annotations
 
 import json
+import os
 
+import jax
+import jax.numpy as jnp
 import pytest
 
 from bench import model as bench_model
@@ -105,3 +108,30 @@ def test_train_plan_sizes_the_step_without_device_arrays(capsys):
     assert plain["trainable_params"] > n_trained                     # the trained modules plus the LoRA factors
     with pytest.raises(SystemExit):
         bench_model.main(["--train-plan", "--variants", "tiny", "--train-batch", "0"])
+
+
+def test_compile_cache_stores_a_compiled_program_and_a_second_compile_finds_it(tmp_path):
+    from jax._src import compilation_cache
+
+    before = (jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs)
+    try:
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+        bench_model.use_compile_cache(str(tmp_path / "cache"))
+        assert jax.config.jax_compilation_cache_dir == str(tmp_path / "cache")
+        x = jnp.arange(12.0).reshape(3, 4)
+        jax.jit(lambda a: jnp.sin(a) @ a.T + 41.5).lower(x).compile()
+        entries = [f for f in os.listdir(tmp_path / "cache") if f.startswith("jit_")]
+        assert entries, os.listdir(tmp_path / "cache")
+        # the same program from a new function object: read from the cache, not compiled
+        hits = []
+        listener = lambda event, **kw: hits.append(event) if event == "/jax/compilation_cache/cache_hits" else None
+        jax.monitoring.register_event_listener(listener)
+        try:
+            jax.jit(lambda b: jnp.sin(b) @ b.T + 41.5).lower(x).compile()
+        finally:
+            jax.monitoring.unregister_event_listener(listener)
+        assert len(hits) == 1
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before[0])
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", before[1])
+        compilation_cache.reset_cache()
