@@ -383,6 +383,10 @@ def main(argv=None) -> int:
         for s in spec.split()[1:]:
             if "=" not in s:
                 p.error(f"--runs: overrides are KEY=VALUE; got {s!r} in {spec!r}")
+            key, val = s.split("=", 1)
+            allowed = {"pad": ("dup", "zero", "off"), "odd": ("train", "always")}.get(key)
+            if allowed and val not in allowed:
+                p.error(f"--runs: {key} must be one of {'|'.join(allowed)}; got {val!r} in {spec!r}")
     from cogvla_jax.atomic import write_json
 
     runs, failed = [], 0

@@ -185,3 +185,13 @@ def test_train_trace_saves_a_summary_that_profile_reads_again(tmp_path):
         assert (tmp_path / f).exists()
     assert profile_main(["--from", str(tmp_path)]) == 0
 
+
+
+def test_profile_rejects_an_unknown_padding_mode_before_running(capsys):
+    from bench.profile import main as profile_main
+
+    for spec, field in (("tiny odd=sometimes", "odd must be one of train|always"),
+                        ("tiny pad=twice", "pad must be one of dup|zero|off")):
+        with pytest.raises(SystemExit):
+            profile_main(["--runs", spec, "--out", "/nonexistent/never-written"])
+        assert field in capsys.readouterr().err
