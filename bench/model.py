@@ -290,8 +290,10 @@ def _trace_train(step, state, frozen, batch, batch_size, cfg, tag, out_dir, call
     prof.save_gz(os.path.join(out_dir, f"{tag}.trace.json.gz"), trace)
     prof.save_gz(os.path.join(out_dir, f"{tag}.opnames.json.gz"), names)
     index = os.path.join(out_dir, "profile.json")
-    runs = [r for r in (json.load(open(index))["runs"] if os.path.exists(index) else []) if r.get("tag") != tag]
     from cogvla_jax.atomic import write_json
+    from train.checkpoint import read_json
+
+    runs = [r for r in (read_json(index, "--train-trace")["runs"] if os.path.exists(index) else []) if r.get("tag") != tag]
 
     write_json(index, {"runs": runs + [{"run": f"{tag} (training step)", "tag": tag, "batch": batch_size,
                                         "device": _device_name(), "trace_calls": calls, "pruning_layers": pruning,
@@ -442,19 +444,6 @@ def run(variants, batches, iters, train_batch, train_iters, overrides, budget_s,
     return result()
 
 
-def use_compile_cache(path: str) -> None:
-    """Every later compile in this process reads and writes JAX's persistent compilation cache at
-    ``path`` (created), keyed by the program, its compile options and the XLA flags. A 7B step
-    compiles for minutes; with the cache, a rerun after a cut-off loads it in seconds, and two
-    processes started together compile their programs in parallel for a later run that times each
-    alone."""
-    from jax._src import compilation_cache
-
-    os.makedirs(path, exist_ok=True)
-    jax.config.update("jax_compilation_cache_dir", os.path.abspath(path))
-    compilation_cache.reset_cache()   # a cache already set up (or found disabled) in this process is set up again
-
-
 def _source_digest() -> str:
     """sha1 of the Python sources that decide what runs (cogvla_jax, configs, train, bench): unlike the
     git HEAD, right on a copy of a working tree whose .git is stale."""
@@ -576,7 +565,9 @@ def main(argv=None) -> int:
     from bench.profile import parse_option
 
     options = {k: parse_option(v) for k, v in (x.split("=", 1) for x in a.xla)}
-    if a.compile_cache:
+    if a.compile_cache:   # a rerun after a cut-off, or a second process with the same programs, loads them
+        from cogvla_jax.cli import use_compile_cache
+
         use_compile_cache(a.compile_cache)
     from bench import default_out
     from cogvla_jax.atomic import write_json

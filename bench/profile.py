@@ -127,6 +127,13 @@ def phase(op_name: str) -> str:
     return "forward" if "jvp(" in op_name else "update"
 
 
+def _kernel_hlo_name(e: dict) -> str:
+    """A kernel event's HLO instruction: its ``hlo_op``, or inside a command buffer (whose events
+    name the graph there) the instruction named by the kernel itself."""
+    op = e.get("args", {}).get("hlo_op", "")
+    return _hlo_name(e["name"]) if (not op or op.startswith("command_buffer")) else op
+
+
 def summarize(trace: dict, hlo, calls: int, pruning_layers: set[int], top: int = 25, phases: bool = False) -> dict:
     """Per call: kernel busy time by component and kind, the kernel count, the longest ops; with
     ``phases`` (a training step's trace) also by ``phase``. ``hlo``: the optimized HLO's text, or
@@ -149,9 +156,7 @@ def summarize(trace: dict, hlo, calls: int, pruning_layers: set[int], top: int =
     comp, kinds, per_op, ck, ph = (collections.Counter() for _ in range(5))
     last_c, last_p = "other", "update"
     for e in kernels:
-        a = e.get("args", {})
-        op = a.get("hlo_op", "")
-        name = _hlo_name(e["name"]) if (not op or op.startswith("command_buffer")) else op
+        name = _kernel_hlo_name(e)
         op_name = names.get(name, "")
         c = component(op_name, pruning_layers) if op_name else last_c
         p = phase(op_name) if op_name else last_p
@@ -225,10 +230,7 @@ def read_names(out_dir: str, tag: str) -> dict:
 
 def traced_names(trace: dict, names: dict) -> dict:
     """The entries of ``names`` (HLO instruction -> op_name) that the trace's kernels use."""
-    used = set()
-    for e in device_events(trace)["kernels"]:
-        op = e.get("args", {}).get("hlo_op", "")
-        used.add(_hlo_name(e["name"]) if (not op or op.startswith("command_buffer")) else op)
+    used = {_kernel_hlo_name(e) for e in device_events(trace)["kernels"]}
     return {k: v for k, v in names.items() if k in used}
 
 
@@ -368,7 +370,9 @@ def main(argv=None) -> int:
         p.error("--batch, --iters and --trace-calls must be positive")
     log = lambda m: print(m, flush=True)
     if a.from_dir:
-        prev = json.load(open(os.path.join(a.from_dir, "profile.json")))
+        from train.checkpoint import read_json
+
+        prev = read_json(os.path.join(a.from_dir, "profile.json"), "--from")
         for r in (r for r in prev["runs"] if "tag" in r):
             with gzip.open(os.path.join(a.from_dir, f"{r['tag']}.trace.json.gz"), "rt") as f:
                 trace = json.load(f)

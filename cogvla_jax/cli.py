@@ -232,13 +232,21 @@ def cmd_data(args) -> int:
     return 0
 
 
-def _enable_compile_cache() -> None:
-    """XLA's persistent compilation cache (a 7B train step compiles for minutes): JAX's own
-    JAX_COMPILATION_CACHE_DIR if set, else ~/.cache/cogvla/xla."""
+def use_compile_cache(path: str | None = None) -> None:
+    """XLA's persistent compilation cache (a 7B train step compiles for minutes) for every later
+    compile in this process, keyed by the program, its compile options and the XLA flags: at
+    ``path`` (created) if given, else JAX's own JAX_COMPILATION_CACHE_DIR if set, else
+    ~/.cache/cogvla/xla. A cache JAX already set up (or found disabled) in this process is set up
+    again, so a directory given after an earlier compile takes effect."""
     import jax
+    from jax._src import compilation_cache
 
-    if not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
-        jax.config.update("jax_compilation_cache_dir", os.path.expanduser("~/.cache/cogvla/xla"))
+    if path is None and os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return
+    path = os.path.abspath(path) if path is not None else os.path.expanduser("~/.cache/cogvla/xla")
+    os.makedirs(path, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", path)
+    compilation_cache.reset_cache()
 
 
 class UsageError(ValueError):
@@ -298,7 +306,7 @@ def cmd_train(args) -> int:
         return 2
     out = args.out or os.path.join("runs", args.config)
     maybe_initialize_distributed()
-    _enable_compile_cache()
+    use_compile_cache()
     try:
         preflight(run, out, args.resume)          # fail fast, before rolling out or reading any data
         sources, info = _train_sources(args, run.model)
@@ -384,7 +392,7 @@ def cmd_eval(args) -> int:
             res = evaluate_sharded(cfg, args.devices, command=command_line(args.argv),
                                    log=lambda m: print(m, file=sys.stderr))
         else:
-            _enable_compile_cache()
+            use_compile_cache()
             with _stdout_to_stderr():
                 res = evaluate(cfg, progress=not args.quiet, command=command_line(args.argv),
                                log=lambda m: print(m, file=sys.stderr))
@@ -404,7 +412,7 @@ def cmd_eval(args) -> int:
 def cmd_demo(args) -> int:
     from eval.demo import main_args
 
-    _enable_compile_cache()
+    use_compile_cache()
     return main_args(args)
 
 
@@ -427,7 +435,7 @@ def cmd_grid(args) -> int:
                          eval_episodes_per_task=args.eval_episodes_per_task, eval_max_steps=args.eval_max_steps,
                          seed=args.seed, sets=tuple(_parse_sets(args.set).items()), out=args.out)
         info = {"in_memory": {"suite": args.in_memory}} if args.in_memory else {"data": args.data}
-        _enable_compile_cache()
+        use_compile_cache()
         with _stdout_to_stderr():
             import configs
 

@@ -151,10 +151,10 @@ class _Episodes:
 
 def _worker(spec_path: str) -> int:
     """One shard: the evaluation of its config, in this process, on its one visible device."""
-    from cogvla_jax.cli import _enable_compile_cache
+    from cogvla_jax.cli import use_compile_cache
     from eval.evaluate import evaluate
 
-    _enable_compile_cache()
+    use_compile_cache()
     with open(spec_path) as f:
         spec = json.load(f)
     c = spec["config"]

@@ -90,8 +90,6 @@ def test_merge_joins_one_cards_runs_and_keeps_each_runs_provenance(tmp_path, cap
 
 
 def test_train_plan_sizes_the_step_without_device_arrays(capsys):
-    import jax
-
     import configs
     from cogvla_jax.model import param_shapes
     from train.lora import partition
@@ -113,10 +111,12 @@ def test_train_plan_sizes_the_step_without_device_arrays(capsys):
 def test_compile_cache_stores_a_compiled_program_and_a_second_compile_finds_it(tmp_path):
     from jax._src import compilation_cache
 
+    from cogvla_jax.cli import use_compile_cache
+
     before = (jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs)
     try:
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-        bench_model.use_compile_cache(str(tmp_path / "cache"))
+        use_compile_cache(str(tmp_path / "cache"))
         assert jax.config.jax_compilation_cache_dir == str(tmp_path / "cache")
         x = jnp.arange(12.0).reshape(3, 4)
         jax.jit(lambda a: jnp.sin(a) @ a.T + 41.5).lower(x).compile()

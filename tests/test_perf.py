@@ -171,8 +171,6 @@ def test_profile_splits_a_training_step_by_phase():
 
 
 def test_train_trace_saves_a_summary_that_profile_reads_again(tmp_path):
-    import jax.numpy as jnp
-
     import configs
     from bench.model import _trace_train
     from bench.profile import main as profile_main
@@ -184,7 +182,6 @@ def test_train_trace_saves_a_summary_that_profile_reads_again(tmp_path):
     for f in ("t.trace.json.gz", "t.opnames.json.gz", "profile.json"):
         assert (tmp_path / f).exists()
     assert profile_main(["--from", str(tmp_path)]) == 0
-
 
 
 def test_profile_rejects_an_unknown_padding_mode_before_running(capsys):
