@@ -1,11 +1,16 @@
-"""Simulation throughput: control steps/s of the batched MJX suites.
+"""Simulation throughput: control steps/s of the batched suites, per physics backend.
 
-    python -m bench.sim [--suite spatial] [--nenv 1,64,1024,4096] [--steps 64] [--json] [--out PATH]
+    python -m bench.sim [--suite spatial] [--nenv 1,64,1024,4096] [--steps 64] [--physics auto]
+                        [--json] [--out PATH]
+    python -m bench.sim --physics mujoco,jax,warp --nenv 1,8,64      # the backends side by side
 
-For each batch size it times a jitted scan of control steps (random actions in [-1, 1], 10
-physics substeps each), with rendering off and with both cameras rendered every 8 control steps
-at 128x128. It reports control steps/s (nenv * steps / seconds), the compile time and the device.
-The JSON goes to ``--out`` (default ``bench/results/sim-<device>.json``), written atomically.
+For each physics backend (``--physics``: a comma-separated list of auto, mujoco, jax, warp; each
+in turn, in one process) and each batch size it times a jitted scan of control steps (random
+actions in [-1, 1], 10 physics substeps each), with rendering off and with both cameras rendered
+every 8 control steps at 128x128. It reports control steps/s (nenv * steps / seconds), the compile
+time and the device. The JSON goes to ``--out`` (default ``bench/results/sim-<device>.json``),
+written atomically; with several backends it holds one entry per backend under ``runs`` (the
+first also at the top level, as a single-backend result has it).
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from bench import device_name as _device_name, emit
 
 def run(suite: str, nenvs: list[int], steps: int, render_every: int, resolution: int, physics: str,
         render: bool = True) -> dict:
+    """One backend's rows (``physics`` is one of envs.env.PHYSICS)."""
     from envs.env import make_env
 
     env = make_env(suite, physics=physics, resolution=resolution)
@@ -68,6 +74,7 @@ def run(suite: str, nenvs: list[int], steps: int, render_every: int, resolution:
         print(_fmt_row(row), file=sys.stderr, flush=True)
     return {"bench": "sim", "suite": suite, "device": _device_name(), "platform": jax.devices()[0].platform,
             "physics": env.physics, "render_backend": env.render_backend, "substeps": env.cfg.substeps,
+            "host_threads": env.host.threads if env.host is not None else None,
             "control_hz": 20, "render_every": render_every, "resolution": resolution, "cameras": 2,
             "steps_timed": steps, "rows": rows}
 
@@ -106,6 +113,15 @@ def probe_backends(suite: str, nenv: int = 8, steps: int = 50) -> dict:
     return out
 
 
+def run_all(suite: str, nenvs: list[int], steps: int, render_every: int, resolution: int, physics: list[str],
+            render: bool = True) -> dict:
+    """Every backend in ``physics`` in turn; a single one gives ``run``'s result unchanged."""
+    runs = [run(suite, nenvs, steps, render_every, resolution, p, render=render) for p in physics]
+    if len(runs) == 1:
+        return runs[0]
+    return {**runs[0], "runs": runs}
+
+
 def _fmt_row(r: dict) -> str:
     s = f"nenv {r['nenv']:>6}  compile {r['compile_s']:>7.1f} s  {r['steps_per_s']:>11.1f} steps/s"
     if "steps_per_s_render" in r:
@@ -114,10 +130,12 @@ def _fmt_row(r: dict) -> str:
 
 
 def table(result: dict) -> str:
-    head = (f"sim bench: suite {result['suite']}, {result['device']}, physics {result['physics']}, "
-            f"render {result['render_backend']} {result['cameras']}x{result['resolution']}^2 every "
-            f"{result['render_every']} control steps, {result['substeps']} substeps/control step")
-    lines = [head] + [_fmt_row(r) for r in result["rows"]]
+    lines = []
+    for res in result.get("runs", [result]):
+        lines.append(f"sim bench: suite {res['suite']}, {res['device']}, physics {res['physics']}, "
+                     f"render {res['render_backend']} {res['cameras']}x{res['resolution']}^2 every "
+                     f"{res['render_every']} control steps, {res['substeps']} substeps/control step")
+        lines += [_fmt_row(r) for r in res["rows"]]
     for k, v in result.get("backends", {}).items():
         lines.append(f"mjx.step impl={k}: " + (f"{v['physics_steps_per_s']} physics steps/s at nenv {v['nenv']}"
                                                 if "error" not in v else v["error"]))
@@ -131,7 +149,8 @@ def main(argv=None, quiet_stdout=None) -> int:
     p.add_argument("--steps", type=int, default=64, help="control steps timed per batch size")
     p.add_argument("--render-every", type=int, default=8)
     p.add_argument("--resolution", type=int, default=128)
-    p.add_argument("--physics", default="auto", choices=["auto", "jax", "warp"])
+    p.add_argument("--physics", default="auto",
+                   help="comma-separated backends, each timed in turn: auto, mujoco, jax, warp (default auto)")
     p.add_argument("--no-render", action="store_true")
     p.add_argument("--backends", action="store_true", help="also time mjx.step under impl jax, warp and cpp")
     p.add_argument("--json", action="store_true", help="print the JSON result on stdout")
@@ -144,9 +163,15 @@ def main(argv=None, quiet_stdout=None) -> int:
     except ValueError:
         print(f"cogvla bench sim: --nenv expects positive ints like 1,64,1024; got {a.nenv!r}", file=sys.stderr)
         return 2
+    from envs.env import PHYSICS
+    physics = [x for x in a.physics.split(",") if x]
+    if not physics or any(x not in PHYSICS for x in physics):
+        print(f"cogvla bench sim: --physics expects a comma-separated list of {', '.join(PHYSICS)}; "
+              f"got {a.physics!r}", file=sys.stderr)
+        return 2
     import contextlib
     with (quiet_stdout(a.json) if quiet_stdout else contextlib.nullcontext()):
-        res = run(a.suite, nenvs, a.steps, a.render_every, a.resolution, a.physics, render=not a.no_render)
+        res = run_all(a.suite, nenvs, a.steps, a.render_every, a.resolution, physics, render=not a.no_render)
         if a.backends:
             res["backends"] = probe_backends(a.suite)
     return emit("sim", res, a.out, a.json, table)

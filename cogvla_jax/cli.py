@@ -3,7 +3,7 @@
   cogvla info --config NAME [--json] [--set key.path=value ...] [--forward] [--xla-flops]
   cogvla configs
   cogvla tasks [--json] [--suite S]
-  cogvla experts --suite S [--tasks 0,4] [--episodes-per-task N] [--physics auto|jax|warp] [--batch-size B] [--json]
+  cogvla experts --suite S [--tasks 0,4] [--episodes-per-task N] [--physics auto|jax|warp|mujoco] [--batch-size B] [--json]
   cogvla bench sim [--nenv 1,64,1024,4096] [--json] ...   (see bench/sim.py)
   cogvla bench model [--variants ...] [--batches 1,8,32]  (see bench/model.py)
   cogvla render --suite S --task I [--out PNG] [--resolution R]
@@ -510,7 +510,7 @@ def main(argv=None) -> int:
     pe.add_argument("--suite", required=True, help="spatial | object | goal | long | all")
     pe.add_argument("--episodes-per-task", type=int, default=50)
     pe.add_argument("--tasks", default=None, help="comma-separated task indices of the one suite (default: all 10)")
-    pe.add_argument("--physics", default="auto", choices=["auto", "jax", "warp"])
+    pe.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"])
     pe.add_argument("--batch-size", type=int, default=None, help="episodes per rollout batch (default: all)")
     pe.add_argument("--json", action="store_true")
     pe.set_defaults(fn=cmd_experts)
@@ -536,7 +536,7 @@ def main(argv=None) -> int:
     pd.add_argument("--out", required=True, help="dataset directory to create (<out>/1.0.0/...)")
     pd.add_argument("--name", default=None, help="TFDS builder name (default cogvla_<suite>)")
     pd.add_argument("--seed", type=int, default=0, help="which initial states: 0 takes the first N, others draw N")
-    pd.add_argument("--physics", default="auto", choices=["auto", "jax", "warp"])
+    pd.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"])
     pd.add_argument("--batch-size", type=int, default=None, help="episodes per rollout batch (default: all)")
     pd.add_argument("--overwrite", action="store_true")
     pd.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -558,7 +558,7 @@ def main(argv=None) -> int:
     ptr.add_argument("--episodes-per-task", type=int, default=2, help="with --in-memory")
     ptr.add_argument("--tasks", default=None, help="with --in-memory: comma-separated task indices (default: all 10)")
     ptr.add_argument("--resolution", type=int, default=None, help="with --in-memory: frame size (default: the model's)")
-    ptr.add_argument("--physics", default="auto", choices=["auto", "jax", "warp"], help="with --in-memory")
+    ptr.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"], help="with --in-memory")
     ptr.add_argument("--steps", type=int, default=None)
     ptr.add_argument("--batch-size", type=int, default=None)
     ptr.add_argument("--out", default=None, help="run directory (default runs/<config>)")
@@ -615,7 +615,7 @@ def main(argv=None) -> int:
     pev.add_argument("--replan", type=int, default=None, help="actions run per query (default: the whole chunk)")
     pev.add_argument("--max-steps", type=int, default=None, help="override the suites' max steps (smoke runs only; not LIBERO's protocol)")
     pev.add_argument("--resolution", type=int, default=None, help="render size (default: the training data's)")
-    pev.add_argument("--physics", default="auto", choices=["auto", "jax", "warp"])
+    pev.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"])
     pev.add_argument("--no-videos", action="store_true")
     pev.add_argument("--out", default="runs/eval")
     pev.add_argument("--devices", type=int, default=1,
@@ -651,7 +651,7 @@ def main(argv=None) -> int:
     pg.add_argument("--episodes-per-task", type=int, default=2, help="with --in-memory")
     pg.add_argument("--tasks", default=None, help="with --in-memory: task indices to train on")
     pg.add_argument("--resolution", type=int, default=None, help="with --in-memory: frame size")
-    pg.add_argument("--physics", default="auto", choices=["auto", "jax", "warp"])
+    pg.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"])
     pg.add_argument("--steps", type=int, default=2000)
     pg.add_argument("--batch-size", type=int, default=None)
     pg.add_argument("--seed", type=int, default=0)

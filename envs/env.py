@@ -7,8 +7,10 @@
     env.success(state)                              # (B,) bool, this step's goals
     actions, state = env.expert_action(state)       # scripted expert (its memory is in State)
 
-Physics runs on MJX-Warp (``impl="warp"``) on NVIDIA GPUs and MJX-JAX elsewhere; ``physics=``
-overrides. Images are rendered upright (row 0 is the top of the view), unlike LIBERO's raw
+Physics (``physics=``): MJX-Warp (``"warp"``) on NVIDIA GPUs, MuJoCo's C engine on the host
+(``"mujoco"``, ``envs.physics_c``) when JAX runs on the CPU, MJX-JAX (``"jax"``) on other
+accelerators; ``"auto"`` picks in that order and any of the three can be named. The State, the
+controller, the predicates and the expert are the same on all three. Images are rendered upright (row 0 is the top of the view), unlike LIBERO's raw
 frames, which OpenVLA flips. Inputs are checked before jit; bad ones raise EnvInputError.
 """
 
@@ -23,7 +25,7 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from envs import controller, experts, initstates, predicates
+from envs import controller, experts, initstates, physics_c, predicates
 from envs import tasks as tasks_lib
 from envs.scene import GRIPPER_OPEN, HOME_QPOS, Scene, build_scene
 
@@ -31,6 +33,7 @@ CAMERAS = ("agentview", "wrist")
 CONTROL_HZ = 20
 MAX_QVEL = 1e3
 WAIT_ACTION = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0)   # LIBERO's settle action: still, gripper open
+PHYSICS = ("auto", "jax", "warp", "mujoco")
 
 
 class EnvInputError(ValueError):
@@ -41,7 +44,7 @@ class EnvInputError(ValueError):
 class EnvConfig:
     suite: str
     resolution: int = 128          # square images, per camera
-    physics: str = "auto"          # auto | jax | warp
+    physics: str = "auto"          # auto | jax | warp | mujoco
     render: str = "auto"           # auto | warp | mujoco (C renderer over the batch, EGL)
     substeps: int = 10             # physics steps per control step (timestep 0.005 s)
     robot_xml: str | None = None   # replace our Panda with another file using the same names
@@ -54,8 +57,8 @@ class EnvConfig:
             raise EnvInputError(f"suite: unknown suite {self.suite!r}; expected one of {list(tasks_lib.SUITES)}")
         if not isinstance(self.resolution, int) or self.resolution <= 0:
             raise EnvInputError(f"resolution: expected a positive int (e.g. 128, 224, 256), got {self.resolution!r}")
-        if self.physics not in ("auto", "jax", "warp"):
-            raise EnvInputError(f"physics: expected 'auto', 'jax' or 'warp', got {self.physics!r}")
+        if self.physics not in PHYSICS:
+            raise EnvInputError(f"physics: expected one of {list(PHYSICS)}, got {self.physics!r}")
         if self.render not in ("auto", "warp", "mujoco"):
             raise EnvInputError(f"render: expected 'auto', 'warp' or 'mujoco', got {self.render!r}")
         if not isinstance(self.substeps, int) or self.substeps <= 0:
@@ -76,11 +79,15 @@ def warp_installed() -> bool:
 
 
 def resolve_physics(choice: str) -> str:
+    """``auto``: MJX-Warp on an NVIDIA GPU (with warp-lang), C MuJoCo when JAX's default backend
+    is the CPU, MJX-JAX otherwise (TPUs, or a GPU without warp-lang)."""
     if choice != "auto":
         if choice == "warp" and not warp_installed():
             raise EnvInputError("physics: 'warp' needs warp-lang (pip install 'mujoco-mjx[warp]')")
         return choice
-    return "warp" if (has_nvidia_gpu() and warp_installed()) else "jax"
+    if has_nvidia_gpu() and warp_installed():
+        return "warp"
+    return "mujoco" if jax.default_backend() == "cpu" else "jax"
 
 
 def resolve_render(choice: str) -> str:
@@ -114,7 +121,9 @@ class Env:
         self.model = self.scene.model
         self.physics = resolve_physics(cfg.physics)
         self.render_backend = resolve_render(cfg.render)
-        self.mx = mjx.put_model(self.model, impl=self.physics)
+        # MJX's model for the jitted physics; C MuJoCo steps the host's MjModel (envs.physics_c)
+        self.host = physics_c.Host(self.model, cfg.substeps) if self.physics == "mujoco" else None
+        self.mx = None if self.host else mjx.put_model(self.model, impl=self.physics)
         self.goals = predicates.compile_goals(self.scene)
         self.programs = experts.compile_programs(self.scene)
         self.max_steps = tasks_lib.MAX_STEPS[cfg.suite]
@@ -145,7 +154,8 @@ class Env:
         kw = {}
         if self.physics == "warp":
             kw = dict(naconmax=batch * self.cfg.contacts_per_env, njmax=self.cfg.constraints_per_env)
-        return jax.jit(jax.vmap(lambda _: mjx.make_data(self.model, impl=self.physics, **kw)))(jnp.arange(batch))
+        impl = "jax" if self.physics == "mujoco" else self.physics   # the State keeps MJX-JAX's layout
+        return jax.jit(jax.vmap(lambda _: mjx.make_data(self.model, impl=impl, **kw)))(jnp.arange(batch))
 
     # ----- checks before jit -----
     def _check_ids(self, task_ids, init_ids):
@@ -238,7 +248,22 @@ class Env:
     @functools.partial(jax.jit, static_argnums=0)
     def _posed(self, blank, qpos, mocap_pos, mocap_quat):
         d = blank.replace(qpos=qpos, qvel=jnp.zeros_like(blank.qvel), mocap_pos=mocap_pos, mocap_quat=mocap_quat)
+        return self._forward(d)
+
+    # ----- the physics backend: the only place that differs between jax, warp and mujoco -----
+    def _forward(self, d):
+        """Batched forward dynamics: every derived field of each environment's state."""
+        if self.host is not None:
+            return self.host.forward(d)
         return jax.vmap(mjx.forward, in_axes=(None, 0))(self.mx, d)
+
+    def _substeps(self, d):
+        """One control step's ``substeps`` physics steps of a batched Data (ctrl already set)."""
+        if self.host is not None:
+            return self.host.step(d)
+        step = jax.vmap(mjx.step, in_axes=(None, 0))
+        d, _ = jax.lax.scan(lambda dd, _: (step(self.mx, dd), None), d, None, length=self.cfg.substeps)
+        return d
 
     def instructions(self, task_ids) -> list[str]:
         return [self.tasks[int(i)].instruction for i in np.asarray(task_ids)]
@@ -252,7 +277,7 @@ class Env:
         ctrl = ctrl.at[:, self.scene.arm_act].set(self._home).at[:, self.scene.finger_act].set(GRIPPER_OPEN)
         data = blank.replace(qpos=qpos, qvel=jnp.zeros_like(blank.qvel), ctrl=ctrl,
                              mocap_pos=mpos0[task_ids, init_ids], mocap_quat=mquat0[task_ids, init_ids])
-        data = jax.vmap(mjx.forward, in_axes=(None, 0))(self.mx, data)
+        data = self._forward(data)
         z = jnp.zeros((B,), bool)
         return State(data=data, task_id=task_ids, init_id=init_ids, t=jnp.zeros((B,), jnp.int32),
                      q_cmd=qpos[:, self.scene.arm_qpos_adr], solved=z, diverged=z,
@@ -268,12 +293,7 @@ class Env:
         fingers = controller.finger_command(action[:, 6])
         ctrl = d.ctrl.at[:, sc.arm_act].set(q_cmd).at[:, sc.finger_act].set(fingers[:, None])
         d = d.replace(ctrl=ctrl)
-        step = jax.vmap(mjx.step, in_axes=(None, 0))
-
-        def body(dd, _):
-            return step(self.mx, dd), None
-
-        d_new, _ = jax.lax.scan(body, d, None, length=self.cfg.substeps)
+        d_new = self._substeps(d)
         bad = ~(jnp.isfinite(d_new.qpos).all(-1) & jnp.isfinite(d_new.qvel).all(-1)
                 & (jnp.abs(d_new.qvel) < MAX_QVEL).all(-1))
         diverged = state.diverged | bad

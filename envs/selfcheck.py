@@ -1,17 +1,20 @@
-"""End-to-end checks of the MJX suites, run in one process and reported as JSON.
+"""End-to-end checks of the suites, run in one process and reported as JSON.
 
-    python -m envs.selfcheck [--suites spatial,object,goal,long] [--render] [--json]
+    python -m envs.selfcheck [--suites spatial,object,goal,long] [--physics auto] [--render]
+                             [--equivalence] [--json]
 
 For each suite it builds the model, resets a batch of two episodes, rolls the scripted expert out
 closed-loop for the suite's max steps (after LIBERO's 10 wait steps) and records success, and it
 checks that a NaN in one environment marks only that one diverged. With ``--render`` it renders
-both cameras of two tasks. The test suite runs this in a subprocess (with XLA's default
-optimisation, which the model tests turn down to compile faster) alongside the other tests.
+both cameras of two tasks; with ``--equivalence`` it replays the same actions under C MuJoCo and
+MJX-JAX and reports how far the trajectories drift apart (``check_equivalence``). The test suite's
+background check (eval/selfcheck.py) calls these functions.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 import time
@@ -24,11 +27,11 @@ import numpy as np
 SAMPLE = {"spatial": (0, 3), "object": (0, 6), "goal": (0, 8), "long": (3, 5)}
 
 
-def check_suite(suite: str, tasks=None) -> dict:
+def check_suite(suite: str, tasks=None, physics: str = "auto") -> dict:
     from envs.env import make_env, rollout_expert
 
     t0 = time.perf_counter()
-    env = make_env(suite, physics="jax")
+    env = make_env(suite, physics=physics)
     tids = np.asarray(tasks or SAMPLE[suite], np.int32)
     iids = np.arange(len(tids), dtype=np.int32)
     st = env.reset(jax.random.PRNGKey(0), tids, iids)
@@ -42,16 +45,17 @@ def check_suite(suite: str, tasks=None) -> dict:
     return out
 
 
-def check_divergence(suite: str = "spatial", env=None, step=None) -> dict:
-    """Poison env 0 with NaN velocities: it must be marked diverged and frozen; env 1 runs on.
-    ``env`` and ``step(state, action) -> state`` default to the suite's Env and ``env.step``."""
+def check_divergence(suite: str = "spatial", env=None, step=None, physics: str = "auto", value=float("nan")) -> dict:
+    """Poison env 0's velocities with ``value`` (NaN, or a finite blow-up such as 1e12): it must be
+    marked diverged and frozen; env 1 runs on. ``env`` and ``step(state, action) -> state`` default
+    to the suite's Env and ``env.step``."""
     from envs.env import make_env
 
-    env = env or make_env(suite, physics="jax")
+    env = env or make_env(suite, physics=physics)
     step = step or env.step
     tids = np.asarray(SAMPLE[suite], np.int32)
     st = env.reset(jax.random.PRNGKey(0), tids, np.zeros(2, np.int32))
-    st = st.replace(data=st.data.replace(qvel=st.data.qvel.at[0].set(jnp.nan)))
+    st = st.replace(data=st.data.replace(qvel=st.data.qvel.at[0].set(value)))
     q0 = np.asarray(st.data.qpos)
     act = jnp.zeros((2, 7), jnp.float32).at[:, 0].set(0.5)
     st = step(st, act)
@@ -64,7 +68,7 @@ def check_divergence(suite: str = "spatial", env=None, step=None) -> dict:
 def check_render(suite: str = "object", resolution: int = 64, env=None) -> dict:
     from envs.env import make_env
 
-    env = env or make_env(suite, physics="jax", resolution=resolution)
+    env = env or make_env(suite, resolution=resolution)
     resolution = env.cfg.resolution
     tids = np.asarray(SAMPLE[suite], np.int32)
     st = env.reset(jax.random.PRNGKey(0), tids, np.zeros(2, np.int32))
@@ -77,18 +81,88 @@ def check_render(suite: str = "object", resolution: int = 64, env=None) -> dict:
             "agentview_bottom_minus_top": float(f[:, 0, resolution // 2:].mean() - f[:, 0, : resolution // 8].mean())}
 
 
+EQUIV_STEPS = 50
+
+
+def replay(env, task_ids, init_ids, actions) -> dict:
+    """Open-loop replay of (T, B, 7) ``actions`` from reset (LIBERO's wait steps first, as
+    ``WAIT_ACTION`` rows); per control step (T, B, ...) host arrays: ``eef`` position, ``objects``
+    (every body with a free joint: (T, B, nfree, 3)) and ``diverged``."""
+    from envs.env import WAIT_ACTION
+
+    fn = _replay_fn(env, tuple(_free_bodies(env)))
+    st = env.reset(jax.random.PRNGKey(0), task_ids, init_ids)
+    wait = np.broadcast_to(np.asarray(WAIT_ACTION, np.float32), (10, len(task_ids), 7))
+    out = fn(st, jnp.asarray(np.concatenate([wait, np.asarray(actions, np.float32)])))
+    return {k: np.asarray(v)[10:] for k, v in out.items()}
+
+
+def _free_bodies(env) -> list[int]:
+    import mujoco
+    m = env.model
+    return [int(m.jnt_bodyid[j]) for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+
+
+@functools.lru_cache(maxsize=None)
+def _replay_fn(env, free: tuple[int, ...]):
+    idx = jnp.asarray(free, jnp.int32)
+
+    def run(state, actions):
+        def body(s, a):
+            s = env._step_impl(s, a)
+            return s, {"eef": env.proprio(s)[:, :3], "objects": s.data.xpos[:, idx], "diverged": s.diverged}
+        return jax.lax.scan(body, state, actions)[1]
+
+    return jax.jit(run)
+
+
+def check_equivalence(suite: str = "spatial", tasks=None, steps: int = EQUIV_STEPS, reference: str = "jax",
+                      other: str = "mujoco") -> dict:
+    """The same actions from the same initial states under two physics backends.
+
+    The actions are the scripted expert's, recorded closed loop under ``other`` for ``steps``
+    control steps after the wait steps (so they reach, descend and close the gripper: free motion
+    and first contacts), then replayed open loop under both. Reports, per control step, the largest
+    distance between the two end-effector positions and between the two positions of any free
+    object (m), and the finals."""
+    from envs.demos import record_expert
+    from envs.env import make_env
+
+    tids = np.asarray(tasks or SAMPLE[suite], np.int32)
+    iids = np.zeros(len(tids), np.int32)
+    t0 = time.perf_counter()
+    env_o, env_r = make_env(suite, physics=other), make_env(suite, physics=reference)
+    actions = record_expert(env_o, tids, iids, num_steps=steps)["action"]
+    a, b = replay(env_o, tids, iids, actions), replay(env_r, tids, iids, actions)
+    eef = np.linalg.norm(a["eef"] - b["eef"], axis=-1).max(-1)                  # (T,)
+    obj = np.linalg.norm(a["objects"] - b["objects"], axis=-1).max((-1, -2))    # (T,)
+    moved = np.linalg.norm(a["objects"] - a["objects"][:1], axis=-1).max((-1, -2))
+    return {"suite": suite, "tasks": tids.tolist(), "init_ids": iids.tolist(), "steps": int(steps),
+            "backends": [other, reference], "eef_dev_m": np.round(eef, 5).tolist(),
+            "object_dev_m": np.round(obj, 5).tolist(), "max_eef_dev_m": float(eef.max()),
+            "max_object_dev_m": float(obj.max()), "max_object_moved_m": float(moved.max()),
+            "eef_travel_m": float(np.linalg.norm(a["eef"][-1] - a["eef"][0], axis=-1).max()),
+            "diverged": bool(a["diverged"].any() or b["diverged"].any()),
+            "wall_s": round(time.perf_counter() - t0, 1)}
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m envs.selfcheck")
     p.add_argument("--suites", default="spatial,object,goal,long")
+    p.add_argument("--physics", default="auto")
     p.add_argument("--render", action="store_true")
+    p.add_argument("--equivalence", action="store_true", help="C MuJoCo against MJX-JAX on each suite's sample")
     p.add_argument("--json", action="store_true")
     p.add_argument("--out", default=None, help="also write the JSON here")
     a = p.parse_args(argv)
     res: dict = {"suites": {}}
     for s in [x for x in a.suites.split(",") if x]:
-        res["suites"][s] = check_suite(s)
+        res["suites"][s] = check_suite(s, physics=a.physics)
         print(f"selfcheck {s}: {res['suites'][s]}", file=sys.stderr, flush=True)
-    res["divergence"] = check_divergence()
+        if a.equivalence:
+            res.setdefault("equivalence", {})[s] = check_equivalence(s)
+            print(f"equivalence {s}: {res['equivalence'][s]}", file=sys.stderr, flush=True)
+    res["divergence"] = check_divergence(physics=a.physics)
     if a.render:
         res["render"] = check_render()
     text = json.dumps(res, indent=2)

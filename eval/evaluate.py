@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 from envs import tasks as tasks_lib
+from envs.env import PHYSICS
 
 POLICIES = ("ckpt", "expert", "random")
 ACTION_DIM, STATE_DIM, NUM_CAMERAS = 7, 8, 2
@@ -72,7 +73,7 @@ def preflight(cfg: EvalConfig):
     _check(cfg.nenv is None or cfg.nenv >= 1, "--nenv", "a positive int or 'auto'", cfg.nenv)
     _check(cfg.max_steps is None or cfg.max_steps >= 1, "--max-steps", "a positive int", cfg.max_steps)
     _check(cfg.resolution is None or cfg.resolution >= 8, "--resolution", "an int >= 8", cfg.resolution)
-    _check(cfg.physics in ("auto", "jax", "warp"), "--physics", "auto, jax or warp", cfg.physics)
+    _check(cfg.physics in PHYSICS, "--physics", ", ".join(PHYSICS), cfg.physics)
     if os.path.exists(os.path.join(cfg.out, "results.json")) and not cfg.overwrite:
         raise EvalError(f"--out {cfg.out}: holds results.json from an earlier evaluation; pass --overwrite "
                         f"to replace it, or choose another --out")
