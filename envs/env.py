@@ -364,10 +364,15 @@ def _proprio(scene: Scene, d) -> jax.Array:
     return jnp.concatenate([pos, aa, d.qpos[:, scene.finger_qpos_adr]], -1).astype(jnp.float32)
 
 
-@functools.lru_cache(maxsize=None)
 def make_env(suite: str, **kw) -> Env:
-    """The (cached) environment of one suite; keyword arguments are EnvConfig fields."""
-    return Env(EnvConfig(suite=suite, **kw))
+    """The (cached) environment of one suite; keyword arguments are EnvConfig fields. The cache is
+    keyed on the whole config, so a field left at its default and the same value named are one Env."""
+    return _make_env(EnvConfig(suite=suite, **kw))
+
+
+@functools.lru_cache(maxsize=None)
+def _make_env(cfg: EnvConfig) -> Env:
+    return Env(cfg)
 
 
 def rollout_expert(env: Env, task_ids, init_ids, num_steps: int | None = None, wait_steps: int = tasks_lib.NUM_WAIT_STEPS):

@@ -65,6 +65,7 @@ class ProgramTable:
     tgt: np.ndarray         # target body
     tgt_local: np.ndarray   # (T, K, 3) target surface point in the target body frame
     offset: np.ndarray      # (T, K, 2) xy offset in world axes
+    lift: np.ndarray        # pick_place: rise at least this far above the grasp before carrying
     front: np.ndarray       # bool
     site: np.ndarray        # handle / fin / door-edge site
     fix: np.ndarray         # fixture body (for its axes)
@@ -78,7 +79,7 @@ def compile_programs(scene: Scene) -> ProgramTable:
     i32 = lambda *s: np.zeros((T, K, *s), np.int32)  # noqa: E731
     f32 = lambda *s: np.zeros((T, K, *s), np.float32)  # noqa: E731
     tab = dict(kind=i32(), obj=i32(), grasp=f32(3), grasp_yaw=f32(), radius=f32(), height=f32(), root=i32(), root_h=f32(), open_g=f32(), tgt=i32(), tgt_local=f32(3),
-               offset=f32(2), front=np.zeros((T, K), bool), site=i32(), fix=i32(), qadr=i32())
+               offset=f32(2), lift=f32(), front=np.zeros((T, K), bool), site=i32(), fix=i32(), qadr=i32())
     n_prims = np.zeros((T,), np.int32)
     for t, task in enumerate(tasks):
         if len(task.program) > K:
@@ -87,6 +88,7 @@ def compile_programs(scene: Scene) -> ProgramTable:
         for k, st in enumerate(task.program):
             tab["kind"][t, k] = KINDS[st.kind]
             tab["offset"][t, k] = st.offset
+            tab["lift"][t, k] = st.lift
             tab["front"][t, k] = st.front
             if st.kind in ("pick_place", "push"):
                 spec = get_spec(instance_kind(st.obj))
@@ -174,7 +176,7 @@ def _phases(k, p, view):
     # high enough to clear the place surface and the surface the object was picked from
     over_root = jnp.where(p["front"], 0.0, xpos[p["root"]][2] + p["root_h"] + h_off + 0.04)
     carry_z = jnp.maximum(jnp.maximum(TABLE_Z + 0.25, over_root),
-                          jnp.maximum(q[2] + h_off + 0.08, view["anchor"][2] + 0.06))
+                          jnp.maximum(q[2] + h_off + 0.08, view["anchor"][2] + p["lift"]))
     entry = jnp.concatenate([place[:2] - jnp.array([0.25, 0.0]), place[2:] + 0.02])
     inside = jnp.concatenate([place[:2], place[2:] + 0.02])
     fr = p["front"]
@@ -264,7 +266,7 @@ def _phases(k, p, view):
 def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anchor, view):
     """One environment: (action (7,), prim, phase, timer, anchor)."""
     P = {f: jnp.asarray(getattr(prog, f))[task_id, jnp.minimum(es_prim, MAX_PRIMS - 1)]
-         for f in ("kind", "obj", "grasp", "grasp_yaw", "radius", "height", "root", "root_h", "open_g", "tgt", "tgt_local", "offset", "front", "site",
+         for f in ("kind", "obj", "grasp", "grasp_yaw", "radius", "height", "root", "root_h", "open_g", "tgt", "tgt_local", "offset", "lift", "front", "site",
                    "fix", "qadr")}
     n_prims = jnp.asarray(prog.n_prims)[task_id]
     active = es_prim < n_prims

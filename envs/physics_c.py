@@ -7,15 +7,18 @@ one definition. With this backend a control step's substeps run in MuJoCo's C en
 
 * one batched ``jax.pure_callback`` per control step hands the physics state of all B
   environments to the host;
-* a pool of threads, each with one scratch ``MjData``, writes an environment's state into its
-  scratch data, runs ``mj_step`` ``substeps`` times (the bindings release the GIL, so the threads
-  step in parallel) and copies the results into the batch's output rows.
+* a pool of threads (one per core by default, ``$COGVLA_MUJOCO_THREADS`` to set), each with one
+  scratch ``MjData``, takes a contiguous share of the batch. For each environment it runs
+  mujoco's ``rollout`` on its own data: state, warm start and controls in, ``substeps`` calls of
+  ``mj_step`` in C without the GIL (a Python loop over ``mj_step`` holds the GIL between calls and
+  got 1.5x from two threads where this gets 1.8x), and the data keeps the last step, whose fields
+  are copied into the batch's output rows.
 
 The callback is a pure function of its arguments. Every input of ``mj_step`` that the State holds
 travels with each call (``INPUTS``: time, qpos, qvel, act, history, qacc_warmstart, plugin_state,
 ctrl, qfrc_applied, xfrc_applied, eq_active, mocap poses, userdata), so a scratch ``MjData`` carries
-nothing from one environment or one call to the next: a batch gives the same numbers whatever
-the thread count or the split, and JAX may replay or drop the call.
+nothing from one environment or one call to the next: a batch gives the same bits whatever the
+thread count or the split, and JAX may replay or drop the call (tests/test_physics_c.py).
 
 What comes back (``Host.outputs``) is every per-environment field that MJX's public ``Data`` and
 ``MjData`` share, except the inputs that ``mj_step`` leaves alone: the integration state and
@@ -24,18 +27,21 @@ After ``mj_step`` the derived fields describe the state before the last substep'
 exactly as they do after ``mjx.step``. MJX-JAX's private fields (``Data._impl``: contacts,
 constraint rows, the mass matrix) are not filled; nothing above the physics reads them.
 
-Two deliberate differences from plain C MuJoCo use:
+Differences from using C MuJoCo directly:
 
-* **No auto-reset.** MuJoCo resets a data whose accelerations blow up to ``qpos0`` and carries on.
-  The host model here sets ``mjDSBL_AUTORESET``, so a blow-up stays non-finite and the
-  environment's own divergence rule (``envs.env``: non-finite or ``|qvel| >= MAX_QVEL``) marks the
-  episode and freezes it, as it does on MJX.
+* **No auto-reset.** MuJoCo resets a data whose state blows up to ``qpos0`` and carries on. The
+  host model sets ``mjDSBL_AUTORESET``, so a blow-up stays visible; and where MuJoCo's own check
+  fires (a bad qpos, qvel or qacc warning, which also stops the rollout) the environment's qpos
+  comes back NaN. The environment's divergence rule (``envs.env``: non-finite, or ``|qvel| >=
+  MAX_QVEL``) then marks the episode and freezes it, as on MJX. Any other warning is an error.
 * **float32 between control steps.** The State is float32 (JAX's default); the C engine steps in
   float64 within a control step and the result is rounded once per control step.
+* **The default floating-point environment.** JAX runs callbacks on threads with flush-to-zero
+  set; the workers reset it, so results equal plain ``mj_step`` bit for bit.
 
-The solver settings are the model's own (``iterations``, ``ls_iterations``, ``tolerance``); C MuJoCo
-stops at the tolerance and uses its own collision routines, so trajectories differ from MJX's
-by what ``tests/test_physics_c.py`` measures.
+Against MJX-Warp (the GPU default, stepped on Warp's CPU device), the same actions give end-effector
+and object trajectories within about 5e-5 m over 50 control steps; MJX-JAX differs by centimetres,
+because its implicitfast step does (docs/envs.md, Physics backends).
 """
 
 from __future__ import annotations

@@ -67,6 +67,9 @@ class Step:
     front: pick_place enters the target from the front (-x side) at low height (microwave).
     grasp_turn: rotate the object's grasp about its z axis (for round objects), e.g. pi/2 to take
     a bowl by its side wall so the hand stays clear of a drawer's front panel.
+    lift: how far pick_place rises above the grasp before it carries (at least; the carry also
+    clears the table, the target and its fixture). A pick out of a drawer rises higher, so that
+    the object hanging below the hand clears the drawer's walls.
     """
 
     kind: str
@@ -75,6 +78,7 @@ class Step:
     offset: tuple[float, float] = (0.0, 0.0)
     front: bool = False
     grasp_turn: float = 0.0
+    lift: float = 0.06
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,7 +154,9 @@ def _spatial() -> list[Task]:
           RAMEKIN: P(-0.17, 0.15), COOKIES: P(0.14, -0.06)}, {}),
     ]
     out = []
-    from_drawer = (Step("pick_place", BOWL, PLATE, grasp_turn=math.pi / 2),)
+    # a bowl held by its side wall hangs 3 cm below the hand; the drawer's walls stand 6 cm above
+    # its floor. With the default lift it caught the wall on the way out (C MuJoCo, state 0).
+    from_drawer = (Step("pick_place", BOWL, PLATE, grasp_turn=math.pi / 2, lift=0.10),)
     for i, (instr, lay, joints) in enumerate(rows):
         layout = {CABINET: CAB_POS, STOVE: STOVE_POS, **lay}
         out.append(Task("spatial", i, instr, on_plate, layout, from_drawer if i == 4 else prog, joints))

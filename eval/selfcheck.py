@@ -1,8 +1,9 @@
-"""End-to-end closed-loop checks on the CPU, in one process, reported as JSON: the MJX suites
-under the scripted expert, and ``cogvla eval`` itself.
+"""End-to-end closed-loop checks on the CPU, in one process, reported as JSON: the suites under
+the scripted expert, the physics backends against each other, and ``cogvla eval`` itself.
 
     python -m eval.selfcheck --out result.json
 
+Physics is the CPU's default, C MuJoCo (``physics="auto"``), except where a check names MJX-JAX.
 Everything goes through ``eval.evaluate.evaluate`` (what ``cogvla eval`` runs), two episodes
 (two tasks, one initial state each) per suite, and each suite's runs share one compiled chunk
 program (same Env, batch and video slots):
@@ -10,6 +11,13 @@ program (same Env, batch and video slots):
 * ``suites``: every suite builds and steps; its two tasks are not solved at reset, and the
   scripted expert solves both through the evaluation loop (report and videos written); on spatial
   also through ``envs.env.rollout_expert``, the fully jitted rollout behind ``cogvla experts``;
+* ``experts``: the scripted expert on every one of the 40 tasks from EXPERT_STATES initial states
+  (``envs.expert_eval.expert_success``, the jitted rollout behind ``cogvla experts``);
+* ``equivalence``: the same actions from the same initial states under C MuJoCo and under each
+  MJX backend (MJX-Warp on Warp's CPU device, MJX-JAX), 50 control steps
+  (``envs.selfcheck.check_equivalence``);
+* ``expert_warp``, ``expert_jax``: ``cogvla eval --policy expert`` under MJX-Warp and MJX-JAX,
+  short, for the report's format;
 * ``divergence``: a NaN in one environment marks only that one diverged, through the loop's
   compiled chunk (``envs.selfcheck.check_divergence``);
 * ``render``: both cameras render upright, distinct, non-blank frames (``envs.selfcheck.check_render``);
@@ -37,6 +45,7 @@ import time
 SAMPLE = {"spatial": (0, 3), "object": (0, 6), "goal": (0, 8), "long": (3, 5)}
 CKPT_RES = 28                  # the tiny checkpoint's frames; spatial's runs all render at it (one Env)
 RES = {"spatial": CKPT_RES, "object": 64, "goal": 64, "long": 64}
+EXPERT_STATES = 2             # initial states 0..N-1 of every task for the 40-task expert sample
 MODEL = {"image_size": str(CKPT_RES), "train.tensorboard": "false"}
 
 
@@ -44,7 +53,7 @@ def _eval(root: str, name: str, suite: str = "spatial", **kw) -> dict:
     from eval.evaluate import EvalConfig, evaluate
 
     cfg = EvalConfig(suites=(suite,), tasks={suite: SAMPLE[suite]}, episodes_per_task=1, resolution=RES[suite],
-                     physics="jax", out=os.path.join(root, name), **kw)
+                     out=os.path.join(root, name), **kw)
     t0 = time.perf_counter()
     res = evaluate(cfg, command=f"eval.selfcheck {name}")
     res["check_wall_s"] = round(time.perf_counter() - t0, 1)
@@ -59,7 +68,7 @@ def check_suite(root: str, suite: str) -> dict:
 
     from envs.env import make_env
 
-    env = make_env(suite, physics="jax", resolution=RES[suite])
+    env = make_env(suite, resolution=RES[suite])
     tids = np.asarray(SAMPLE[suite], np.int32)
     st = env.reset(jax.random.PRNGKey(0), tids, np.zeros(2, np.int32))
     out = {"qpos_shape": list(st.data.qpos.shape), "proprio_shape": list(env.proprio(st).shape),
@@ -75,6 +84,20 @@ def check_suite(root: str, suite: str) -> dict:
                                  "steps": np.asarray(st.t).tolist(), "wall_s": round(time.perf_counter() - t0, 1)}
     out.update(solved=[e["success"] for e in res["per_episode"]], diverged=[e["diverged"] for e in res["per_episode"]],
                steps=[e["length"] for e in res["per_episode"]], wall_s=res["check_wall_s"], report=res)
+    return out
+
+
+def check_experts(states: int = EXPERT_STATES) -> dict:
+    """The expert on all 40 tasks from initial states 0..states-1, per suite (physics auto)."""
+    from envs.expert_eval import expert_success
+    from envs.tasks import SUITES
+
+    out = {}
+    for suite in SUITES:
+        r = expert_success(suite, states)
+        out[suite] = {"physics": r["physics"], "success": r["success"], "wall_s": r["wall_s"],
+                      "failed": {t["index"]: [f["init"] for f in t["failed"]] for t in r["tasks"] if t["failed"]}}
+        print(f"eval selfcheck experts {suite}: {out[suite]}", file=sys.stderr, flush=True)
     return out
 
 
@@ -161,9 +184,16 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     for suite in [s for s in a.suites.split(",") if s]:
         res["suites"][suite] = check_suite(root, suite)
-    spatial = make_env("spatial", physics="jax", resolution=RES["spatial"])
+    res["experts"] = check_experts()
+    res["equivalence"] = {}
+    for ref in ("warp", "jax"):
+        e = res["equivalence"][ref] = env_checks.check_equivalence("spatial", reference=ref)
+        print(f"eval selfcheck equivalence mujoco-{ref}: {e['max_eef_dev_m']} m eef, {e['max_object_dev_m']} m "
+              f"objects, {e['wall_s']} s", file=sys.stderr, flush=True)
+        res[f"expert_{ref}"] = _eval(root, f"expert-{ref}", policy="expert", physics=ref, max_steps=16, videos=False)
+    spatial = make_env("spatial", resolution=RES["spatial"])
     res["divergence"] = env_checks.check_divergence("spatial", env=spatial, step=_loop_step(spatial))
-    res["render"] = env_checks.check_render("object", env=make_env("object", physics="jax", resolution=RES["object"]))
+    res["render"] = env_checks.check_render("object", env=make_env("object", resolution=RES["object"]))
     res["random"] = _eval(root, "random", policy="random", seed=0, videos=False)
     res["random_again"] = _eval(root, "random_again", policy="random", seed=0, max_steps=40, videos=False)
     res["random_again2"] = _eval(root, "random_again2", policy="random", seed=0, max_steps=40, videos=False)

@@ -116,6 +116,33 @@ def test_expert_policy_reaches_expert_success(eval_report):
     _files_parse(res)
 
 
+def _shape_diff(a, b, path="") -> list[str]:
+    """Where two reports' structures differ: keys and value types, lists compared by their first
+    entry (their lengths follow the episodes, not the backend); a null matches a number (a mean
+    over no successes is null)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = [f"{path}/{k}: only in one" for k in set(a) ^ set(b)]
+        return out + [d for k in set(a) & set(b) for d in _shape_diff(a[k], b[k], f"{path}/{k}")]
+    if isinstance(a, list) and isinstance(b, list):
+        return _shape_diff(a[0], b[0], path + "[0]") if a and b else []
+    kind = lambda x: "number" if isinstance(x, (int, float)) and not isinstance(x, bool) else type(x).__name__  # noqa: E731
+    if a is None or b is None:
+        return [] if kind(a if b is None else b) in ("number", "NoneType") else [f"{path}: {a!r} vs {b!r}"]
+    return [] if kind(a) == kind(b) else [f"{path}: {kind(a)} vs {kind(b)}"]
+
+
+@pytestmark_bg
+@pytest.mark.parametrize("backend", ["warp", "jax"])
+def test_expert_report_has_one_format_on_every_backend(eval_report, backend):
+    """cogvla eval --policy expert under MJX-Warp and MJX-JAX writes the report C MuJoCo's run writes."""
+    a, b = eval_report["suites"]["spatial"]["report"], eval_report[f"expert_{backend}"]
+    assert a["physics"] == "mujoco" and b["physics"] == backend
+    skip = ("check_wall_s", "videos", "files", "command")
+    assert not _shape_diff({k: v for k, v in a.items() if k not in skip}, {k: v for k, v in b.items() if k not in skip})
+    assert set(b["files"]) == set(a["files"]) and b["videos"] == []
+    _files_parse(b)
+
+
 @pytestmark_bg
 def test_random_policy_gets_nothing(eval_report):
     res = eval_report["random"]

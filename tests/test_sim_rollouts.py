@@ -1,5 +1,7 @@
-"""Closed-loop MJX checks: every suite builds, compiles and steps; a sample of expert rollouts per
-suite succeeds; divergence is contained; both cameras render upright, non-blank frames.
+"""Closed-loop checks: every suite builds, compiles and steps; a sample of expert rollouts per
+suite succeeds, and the expert solves every one of the 40 tasks from its first initial states;
+C MuJoCo and MJX-JAX agree on the same actions; divergence is contained; both cameras render
+upright, non-blank frames.
 
 The work runs in the subprocess conftest.py starts after collection (eval/selfcheck.py: the expert
 goes through the evaluation loop, ``cogvla eval``'s own); these tests wait for its JSON and check
@@ -34,6 +36,36 @@ def test_jitted_expert_rollout_agrees(eval_report):
     r = eval_report["suites"]["spatial"]["jitted_rollout"]
     assert r["solved"] == eval_report["suites"]["spatial"]["solved"] == [True, True]
     assert r["diverged"] == [False, False] and r["steps"] == [220, 220]
+
+
+def test_expert_solves_every_task_sample(eval_report):
+    """All 40 tasks, initial states 0..EXPERT_STATES-1, under the CPU's physics (C MuJoCo).
+    The full table (50 states) is bench/results/experts-cpu-mujoco-*.json."""
+    r = eval_report["experts"]
+    assert set(r) == set(SUITES)
+    for suite, s in r.items():
+        assert s["physics"] == "mujoco"
+        assert s["success"] == 1.0, f"{suite}: the expert failed (task: initial states) {s['failed']}"
+
+
+# The same expert actions replayed open loop for 50 control steps (reach, descend, grasp, lift)
+# from the same initial states, C MuJoCo against each MJX backend. Measured on this project's CPU
+# machine (docs/envs.md, Physics backends): against MJX-Warp the end-effectors stay within 2.1e-5 m
+# and the objects within 4.8e-5 m (8 tasks, 4 suites); against MJX-JAX, whose implicitfast step
+# differs, within 0.014 m and 0.028 m. The bounds: Warp 1 mm (about 20x the worst measured); JAX
+# 3 cm and 5 cm, which only says that the trajectories are the same motion.
+TOLERANCE_M = {"warp": (1e-3, 1e-3), "jax": (0.03, 0.05)}
+
+
+@pytest.mark.parametrize("reference", ["warp", "jax"])
+def test_mujoco_and_mjx_agree_on_the_same_actions(eval_report, reference):
+    r = eval_report["equivalence"][reference]
+    eef_tol, obj_tol = TOLERANCE_M[reference]
+    assert r["backends"] == ["mujoco", reference] and r["steps"] == 50 and not r["diverged"]
+    assert r["eef_travel_m"] > 0.05 and r["max_object_moved_m"] > 0.05, \
+        "the replayed actions hardly moved the arm or an object: the comparison would prove little"
+    assert r["max_eef_dev_m"] < eef_tol, r["eef_dev_m"]
+    assert r["max_object_dev_m"] < obj_tol, r["object_dev_m"]
 
 
 def test_divergence_is_contained(eval_report):

@@ -37,12 +37,12 @@ def run(workdir: str, suite: str = "spatial", task: int = 0, episodes: int = 2, 
     d1, d2 = os.path.join(workdir, "run1"), os.path.join(workdir, "run2")
     # run 1 through the library (its Demos also feed the in-memory source), run 2 through the CLI;
     # both compile the same rollout once (same env, same batch)
-    env = make_env(suite, physics="jax", resolution=resolution)
+    env = make_env(suite, physics="auto", resolution=resolution)
     iids = init_ids_for(episodes, 0)
     demos = collect_demos(env, np.full(len(iids), task, np.int32), iids, progress=False)
     rlds.write_demos(demos, d1)
     base = ["demos", "--suite", suite, "--tasks", str(task), "--episodes-per-task", str(episodes),
-            "--resolution", str(resolution), "--physics", "jax", "--quiet"]
+            "--resolution", str(resolution), "--physics", "auto", "--quiet"]
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         out["rc"] = cli.main(base + ["--out", d2])
