@@ -10,6 +10,7 @@ import json
 import os
 import platform
 import re
+import subprocess
 import sys
 
 
@@ -19,6 +20,17 @@ def device_name() -> str:
 
     d = jax.devices()[0]
     return d.device_kind if d.platform != "cpu" else f"cpu-{platform.processor() or platform.machine()}-{os.cpu_count()}c"
+
+
+def commit() -> str | None:
+    """The checkout's short commit hash (None outside a git checkout), with ``+dirty`` when
+    tracked files have uncommitted changes."""
+    try:
+        run = lambda *a: subprocess.run(["git", *a], capture_output=True, text=True, check=True).stdout.strip()  # noqa: E731
+        head = run("rev-parse", "--short", "HEAD")
+        return head + ("+dirty" if run("status", "--porcelain", "--untracked-files=no") else "")
+    except (OSError, subprocess.CalledProcessError):
+        return None
 
 
 def default_out(kind: str, device: str) -> str:

@@ -35,7 +35,7 @@ import time
 import jax
 import numpy as np
 
-from bench import device_name as _device_name, emit
+from bench import commit as _commit, device_name as _device_name, emit
 
 DEFAULT_VARIANTS = "cogvla-7b,dense-openvla-7b,cogvla-7b-no-stage1,cogvla-7b-no-stage2"
 
@@ -460,13 +460,6 @@ def _source_digest() -> str:
                     h.update(os.path.relpath(path, root).encode())
                     h.update(open(path, "rb").read())
     return h.hexdigest()[:12]
-
-
-def _commit() -> str | None:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return None
 
 
 def table(res: dict) -> str:

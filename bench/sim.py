@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bench import device_name as _device_name, emit
+from bench import commit, device_name as _device_name, emit
 
 
 def run(suite: str, nenvs: list[int], steps: int, render_every: int, resolution: int, physics: str,
@@ -72,7 +72,8 @@ def run(suite: str, nenvs: list[int], steps: int, render_every: int, resolution:
             row["frames"] = list(frames.shape)
         rows.append(row)
         print(_fmt_row(row), file=sys.stderr, flush=True)
-    return {"bench": "sim", "suite": suite, "device": _device_name(), "platform": jax.devices()[0].platform,
+    return {"bench": "sim", "suite": suite, "device": _device_name(), "commit": commit(),
+            "platform": jax.devices()[0].platform,
             "physics": env.physics, "render_backend": env.render_backend, "substeps": env.cfg.substeps,
             "host_threads": env.host.threads if env.host is not None else None,
             "control_hz": 20, "render_every": render_every, "resolution": resolution, "cameras": 2,

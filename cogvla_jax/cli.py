@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import shlex
 import os
 import sys
 
@@ -142,6 +143,13 @@ def cmd_experts(args) -> int:
                 fails = " ".join(f"{f['init']}@{f['prim']}.{f['phase']}" for f in t["failed"])
                 print(f"  {t['index']}  {t['success']:.2f}  {t['instruction']}"
                       + (f"\n       failed (init@primitive.phase): {fails}" if fails else ""))
+    if args.out:
+        from bench import commit, device_name
+        from cogvla_jax.atomic import write_json
+
+        write_json(args.out, {"bench": "experts", "command": "cogvla " + " ".join(shlex.quote(a) for a in args.argv),
+                              "commit": commit(), "device": device_name(), "suites": results})
+        print(f"wrote {args.out}", file=sys.stderr)
     if args.json:
         print(json.dumps(results[0] if len(results) == 1 else results, indent=2))
     return 0
@@ -513,6 +521,8 @@ def main(argv=None) -> int:
     pe.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"])
     pe.add_argument("--batch-size", type=int, default=None, help="episodes per rollout batch (default: all)")
     pe.add_argument("--json", action="store_true")
+    pe.add_argument("--out", default=None, help="also write the results as JSON (atomically), with the command, "
+                                                "commit and device")
     pe.set_defaults(fn=cmd_experts)
 
     pb = sub.add_parser("bench", help="benchmarks: `cogvla bench sim ...` (bench/sim.py), `cogvla bench model ...` (bench/model.py)")

@@ -45,5 +45,6 @@ def expert_success(suite: str, episodes_per_task: int = tasks_lib.NUM_INIT_STATE
                                  "goals_at_end": [bool(x) for x in gl[:len(env.tasks[t].goals)]]}
                                 for i, (p, f), gl in zip(iid[m & ~solved], where[m & ~solved], goals[m & ~solved])]})
     return {"suite": suite, "physics": env.physics, "device": str(jax.devices()[0].device_kind),
+            "host_threads": env.host.threads if env.host is not None else None,
             "episodes_per_task": episodes_per_task, "max_steps": env.max_steps, "wall_s": round(wall, 2),
             "success": float(solved.mean()), "diverged": int(diverged.sum()), "tasks": rows}

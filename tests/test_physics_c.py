@@ -147,3 +147,20 @@ def test_step_compiles_once(env):
     for _ in range(3):
         st = step(st, a)
     assert step._cache_size() == 1
+
+
+def test_cogvla_experts_on_mujoco_writes_its_table(tmp_path, capsys):
+    """`cogvla experts --physics mujoco --out F`: the expert's table with its provenance."""
+    import json
+
+    from cogvla_jax import cli
+
+    out = tmp_path / "experts.json"
+    assert cli.main(["experts", "--suite", "spatial", "--tasks", "0", "--episodes-per-task", "1",
+                     "--physics", "mujoco", "--out", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert r["command"] == ("cogvla experts --suite spatial --tasks 0 --episodes-per-task 1 --physics mujoco "
+                            f"--out {out}")
+    (s,) = r["suites"]
+    assert s["physics"] == "mujoco" and s["host_threads"] >= 1 and s["success"] == 1.0
+    assert "spatial: 1.000 over 1 episodes (mujoco" in capsys.readouterr().out
