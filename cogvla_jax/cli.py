@@ -127,6 +127,9 @@ def cmd_experts(args) -> int:
         print("cogvla experts: --tasks needs one --suite, not 'all'", file=sys.stderr)
         return 2
     results = []
+    if args.out:
+        from bench import commit
+        provenance = {"commit": commit()}        # the tree that runs, before anything can change it
     for s in suites:
         try:
             with _stdout_to_stderr(args.json):
@@ -144,11 +147,11 @@ def cmd_experts(args) -> int:
                 print(f"  {t['index']}  {t['success']:.2f}  {t['instruction']}"
                       + (f"\n       failed (init@primitive.phase): {fails}" if fails else ""))
     if args.out:
-        from bench import commit, device_name
+        from bench import device_name
         from cogvla_jax.atomic import write_json
 
         write_json(args.out, {"bench": "experts", "command": "cogvla " + " ".join(shlex.quote(a) for a in args.argv),
-                              "commit": commit(), "device": device_name(), "suites": results})
+                              **provenance, "device": device_name(), "suites": results})
         print(f"wrote {args.out}", file=sys.stderr)
     if args.json:
         print(json.dumps(results[0] if len(results) == 1 else results, indent=2))
