@@ -186,27 +186,56 @@ def cmd_demos(args) -> int:
         return 2
     try:
         tasks = _parse_tasks(args.tasks)
-        iids = init_ids_for(args.episodes_per_task, args.seed)
+        iids = init_ids_for(args.episodes_per_task, args.seed, split=args.split)
         env = make_env(args.suite, physics=args.physics, resolution=args.resolution)
     except (ValueError, EnvInputError) as e:
         print(f"cogvla demos: {e}", file=sys.stderr)
         return 2
     tid, iid = episode_grid(range(len(env.tasks)) if tasks is None else tasks, iids)
     with _stdout_to_stderr():
-        demos = collect_demos(env, tid, iid, batch_size=args.batch_size, progress=not args.quiet)
+        demos = collect_demos(env, tid, iid, split=args.split, batch_size=args.batch_size, progress=not args.quiet)
         try:
             path = rlds.write_demos(demos, args.out, name=args.name, overwrite=args.overwrite)
         except DataError as e:
             print(f"cogvla demos: {e}", file=sys.stderr)
             return 2
     s = demos.summary
-    print(f"wrote {path}: {s['episodes_kept']}/{s['episodes_attempted']} episodes kept (expert success "
+    print(f"wrote {path}: {s['episodes_kept']}/{s['episodes_attempted']} episodes from {s['split']} initial states kept (expert success "
           f"{s['expert_success']:.3f}), {s['steps']} steps at {s['resolution']}x{s['resolution']} "
           f"({s['physics']} physics, {s['render']} renderer); summary in {path}/summary.json")
     for t in s["tasks"]:
         print(f"  task {t['index']}: {t['succeeded']}/{t['attempted']} episodes, {t['steps']} steps, "
               f"{t['noops_dropped']} no-ops dropped  {t['instruction']}")
     return 0
+
+
+def cmd_ladder(args) -> int:
+    from envs.tasks import SUITES
+    from eval import ladder
+
+    if args.rung != "replay":
+        print(f"cogvla ladder: the rungs built are 'replay'; got {args.rung!r} (the state and vision rungs are not "
+              "built yet)", file=sys.stderr)
+        return 2
+    if args.suite not in SUITES:
+        print(f"cogvla ladder: --suite expects one of {list(SUITES)}; got {args.suite!r}", file=sys.stderr)
+        return 2
+    try:
+        tasks = _parse_tasks(args.tasks)
+        with _stdout_to_stderr():
+            res = ladder.replay(args.suite, args.episodes_per_task, tasks=tasks, physics=args.physics, seed=args.seed,
+                                log=lambda m: print(m, file=sys.stderr, flush=True))
+    except ValueError as e:
+        print(f"cogvla ladder: {e}", file=sys.stderr)
+        return 2
+    res["command"] = "cogvla " + " ".join(shlex.quote(a) for a in args.argv)
+    if args.out:
+        from cogvla_jax.atomic import write_json
+
+        write_json(args.out, res)
+        print(f"wrote {args.out}", file=sys.stderr)
+    print(json.dumps(res, indent=2) if args.json else ladder.table(res))
+    return 0 if res["met"] else 1
 
 
 def cmd_data(args) -> int:
@@ -286,12 +315,12 @@ def _train_sources(args, cfg):
     except ValueError as e:
         raise UsageError(str(e)) from None
     res = args.resolution or cfg.image_size
-    print(f"cogvla train: rolling out the {args.in_memory} experts ({args.episodes_per_task} episodes per task, "
-          f"{res}x{res} frames) for the in-memory dataset ...", file=sys.stderr)
+    print(f"cogvla train: rolling out the {args.in_memory} experts ({args.episodes_per_task} episodes per task "
+          f"from training initial states, {res}x{res} frames) for the in-memory dataset ...", file=sys.stderr)
     with _stdout_to_stderr():
         src = memory.from_rollouts(args.in_memory, args.episodes_per_task, resolution=res, tasks=tasks,
                                    physics=args.physics)
-    return src, {"in_memory": {"suite": args.in_memory, "episodes_per_task": args.episodes_per_task,
+    return src, {"in_memory": {"suite": args.in_memory, "split": "train", "episodes_per_task": args.episodes_per_task,
                                "tasks": tasks, "resolution": res, "episodes": int(len(src.lengths)),
                                "steps": int(src.num_steps)}}
 
@@ -445,7 +474,7 @@ def cmd_grid(args) -> int:
                          eval_tasks=None if tasks is None else tuple(tasks),
                          eval_episodes_per_task=args.eval_episodes_per_task, eval_max_steps=args.eval_max_steps,
                          seed=args.seed, sets=tuple(_parse_sets(args.set).items()), out=args.out)
-        info = {"in_memory": {"suite": args.in_memory}} if args.in_memory else {"data": args.data}
+        info = {"in_memory": {"suite": args.in_memory, "split": "train"}} if args.in_memory else {"data": args.data}
         use_compile_cache()
         with _stdout_to_stderr():
             import configs
@@ -528,6 +557,18 @@ def main(argv=None) -> int:
                                                 "commit and device")
     pe.set_defaults(fn=cmd_experts)
 
+    pl = sub.add_parser("ladder", help="the diagnostic ladder: `cogvla ladder replay` replays the demonstrations "
+                                       "through the evaluation loop (eval/ladder.py)")
+    pl.add_argument("rung", help="replay")
+    pl.add_argument("--suite", required=True, help="spatial | object | goal | long")
+    pl.add_argument("--tasks", default=None, help="comma-separated task indices (default: all 10)")
+    pl.add_argument("--episodes-per-task", type=int, default=10, help="training initial states per task")
+    pl.add_argument("--seed", type=int, default=0, help="which training states: 0 takes the first N, others draw N")
+    pl.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"])
+    pl.add_argument("--out", default=None, help="also write the result as JSON (atomically)")
+    pl.add_argument("--json", action="store_true")
+    pl.set_defaults(fn=cmd_ladder)
+
     pb = sub.add_parser("bench", help="benchmarks: `cogvla bench sim ...` (bench/sim.py), `cogvla bench model ...` (bench/model.py)")
     pb.add_argument("what", help="sim | model")
     pb.add_argument("rest", nargs=argparse.REMAINDER)
@@ -549,6 +590,8 @@ def main(argv=None) -> int:
     pd.add_argument("--out", required=True, help="dataset directory to create (<out>/1.0.0/...)")
     pd.add_argument("--name", default=None, help="TFDS builder name (default cogvla_<suite>)")
     pd.add_argument("--seed", type=int, default=0, help="which initial states: 0 takes the first N, others draw N")
+    pd.add_argument("--split", default="train", choices=["train", "eval"],
+                    help="initial states to start from: train (default; disjoint from what cogvla eval scores) or eval")
     pd.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"])
     pd.add_argument("--batch-size", type=int, default=None, help="episodes per rollout batch (default: all)")
     pd.add_argument("--overwrite", action="store_true")

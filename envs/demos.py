@@ -1,7 +1,10 @@
 """Expert demonstrations from batched rollouts: record every step, keep the successes, drop the
 no-ops, render the kept steps.
 
-    demos = collect_demos(make_env("spatial", resolution=128), task_ids, init_ids)
+    demos = collect_demos(make_env("spatial", resolution=128), task_ids, init_ids)   # training states
+
+Demonstrations start from the training split of initial states (``split="train"``, disjoint from
+the 50 evaluation states per task that ``cogvla eval`` scores), unless told otherwise.
 
 One step of a demonstration is (observation before the action, the action), as in LIBERO's
 demos: the last kept step is the action after which the goals held. ``Demos`` is flat over the
@@ -36,23 +39,32 @@ class Demos:
     """Kept steps of the successful episodes, flat (N = lengths.sum()), on the host."""
 
     suite: str
+    split: str                # which initial states: "train" (the default) or "eval"
     task_id: np.ndarray       # (E,) int32
-    init_id: np.ndarray       # (E,) int32
+    init_id: np.ndarray       # (E,) int32, within the split
     instruction: list[str]    # (E,)
     lengths: np.ndarray       # (E,) kept steps per episode
     state: np.ndarray         # (N, 8) float32: eef position, eef axis-angle, finger joints
     joint_state: np.ndarray   # (N, 7) float32: arm joints
     action: np.ndarray        # (N, 7) float32, as sent to the environment (gripper -1 open, +1 close)
-    frames: np.ndarray        # (N, 2, H, W, 3) uint8: agentview, wrist; upright
+    frames: np.ndarray | None  # (N, 2, H, W, 3) uint8: agentview, wrist; upright (None: not rendered)
     summary: dict             # per task: attempted, succeeded, steps kept and dropped
 
     @property
     def num_episodes(self) -> int:
         return int(len(self.lengths))
 
+    def episode_actions(self) -> dict:
+        """{(task, init): (L, 7) actions} of every kept episode."""
+        ends = np.cumsum(self.lengths)
+        return {(int(t), int(i)): self.action[e - n:e]
+                for t, i, n, e in zip(self.task_id, self.init_id, self.lengths, ends)}
+
     def file_path(self, e: int) -> str:
-        """episode_metadata/file_path: names the suite, task and initial state."""
-        return f"cogvla/{self.suite}/task{int(self.task_id[e]):02d}/init{int(self.init_id[e]):02d}"
+        """episode_metadata/file_path: names the suite, task and initial state (``init07`` for an
+        evaluation state, ``train07`` for a training state)."""
+        word = "init" if self.split == "eval" else self.split
+        return f"cogvla/{self.suite}/task{int(self.task_id[e]):02d}/{word}{int(self.init_id[e]):02d}"
 
 
 def noop_mask(action: np.ndarray) -> np.ndarray:
@@ -88,9 +100,10 @@ def _record_fn(env: Env, T: int, wait_steps: int):
 
 
 def record_expert(env: Env, task_ids, init_ids, num_steps: int | None = None,
-                  wait_steps: int = tasks_lib.NUM_WAIT_STEPS) -> dict:
-    """Roll the expert out on a batch and return host arrays, time-major (T, B, ...)."""
-    state = env.reset(jax.random.PRNGKey(0), task_ids, init_ids)
+                  wait_steps: int = tasks_lib.NUM_WAIT_STEPS, split: str = "train") -> dict:
+    """Roll the expert out on a batch from initial states ``init_ids`` of ``split`` and return host
+    arrays, time-major (T, B, ...)."""
+    state = env.reset(jax.random.PRNGKey(0), task_ids, init_ids, split=split)
     T = env.max_steps if num_steps is None else num_steps
     _, rec = _record_fn(env, T, wait_steps)(state)
     return jax.tree.map(np.asarray, rec)
@@ -114,9 +127,11 @@ class _Progress:
               end=end, file=sys.stderr, flush=True)
 
 
-def collect_demos(env: Env, task_ids, init_ids, *, batch_size: int | None = None, render_batch: int = 64,
-                  progress: bool | None = None) -> Demos:
-    """Roll the expert out on every (task, init) pair, keep the successes, drop no-ops, render."""
+def collect_demos(env: Env, task_ids, init_ids, *, split: str = "train", batch_size: int | None = None,
+                  render_batch: int = 64, progress: bool | None = None, render: bool = True) -> Demos:
+    """Roll the expert out on every (task, init) pair of ``split``'s initial states, keep the
+    successes, drop no-ops, render (unless ``render=False``: ``frames`` is None, for uses that
+    need only the actions and states)."""
     tid, iid = np.asarray(task_ids, np.int32), np.asarray(init_ids, np.int32)
     n = len(tid)
     bs = n if batch_size is None else min(batch_size, n)
@@ -126,7 +141,7 @@ def collect_demos(env: Env, task_ids, init_ids, *, batch_size: int | None = None
     succeeded = np.zeros(len(env.tasks), np.int64)
     dropped = np.zeros(len(env.tasks), np.int64)
     for _, k, t_ids, i_ids in padded_batches(tid, iid, bs):
-        rec = record_expert(env, t_ids, i_ids)
+        rec = record_expert(env, t_ids, i_ids, split=split)
         for b in range(k):
             ok = rec["solved"][:, b]
             if not ok.any():
@@ -143,29 +158,35 @@ def collect_demos(env: Env, task_ids, init_ids, *, batch_size: int | None = None
            for key in ("qpos", "mocap_pos", "mocap_quat", "state", "joint_state", "action")}
     N = int(lengths.sum())
     res = env.cfg.resolution
-    rbar = _Progress(f"{env.cfg.suite}: rendering", N, progress)
-    frames = (env.render_poses_batched(cat["qpos"], cat["mocap_pos"], cat["mocap_quat"], render_batch, rbar.update)
-              if N else np.zeros((0, 2, res, res, 3), np.uint8))
+    frames = None
+    if render:
+        rbar = _Progress(f"{env.cfg.suite}: rendering", N, progress)
+        frames = (env.render_poses_batched(cat["qpos"], cat["mocap_pos"], cat["mocap_quat"], render_batch, rbar.update)
+                  if N else np.zeros((0, 2, res, res, 3), np.uint8))
     kept = np.bincount(np.asarray([e[0] for e in eps], np.int64), weights=lengths, minlength=len(env.tasks))
-    summary = {"suite": env.cfg.suite, "physics": env.physics, "render": env.render_backend, "resolution": res,
+    summary = {"suite": env.cfg.suite, "split": split, "physics": env.physics, "render": env.render_backend,
+               "resolution": res,
                "episodes_attempted": int(n), "episodes_kept": len(eps), "steps": N,
                "expert_success": float(len(eps) / max(n, 1)),
                "tasks": [{"index": t, "instruction": env.tasks[t].instruction, "attempted": int(attempted[t]),
                           "succeeded": int(succeeded[t]), "steps": int(kept[t]), "noops_dropped": int(dropped[t])}
                          for t in range(len(env.tasks)) if attempted[t]]}
     f32 = lambda k: (cat[k] if cat[k] is not None else np.zeros((0, 8 if k == "state" else 7))).astype(np.float32)  # noqa: E731
-    return Demos(suite=env.cfg.suite, task_id=np.asarray([e[0] for e in eps], np.int32),
+    return Demos(suite=env.cfg.suite, split=split, task_id=np.asarray([e[0] for e in eps], np.int32),
                  init_id=np.asarray([e[1] for e in eps], np.int32),
                  instruction=[env.tasks[e[0]].instruction for e in eps], lengths=lengths,
                  state=f32("state"), joint_state=f32("joint_state"), action=f32("action"), frames=frames,
                  summary=summary)
 
 
-def init_ids_for(episodes_per_task: int, seed: int = 0) -> np.ndarray:
-    """Which initial states a run uses: the first N for seed 0, else N drawn without replacement."""
-    n = tasks_lib.NUM_INIT_STATES
+def init_ids_for(episodes_per_task: int, seed: int = 0, split: str = "eval") -> np.ndarray:
+    """Which initial states of ``split`` a run uses: the first N for seed 0, else N drawn without
+    replacement."""
+    from envs.initstates import num_states
+
+    n = num_states(split)
     if not 1 <= episodes_per_task <= n:
-        raise ValueError(f"episodes_per_task: expected 1..{n}, got {episodes_per_task}")
+        raise ValueError(f"episodes_per_task: expected 1..{n} ({split} initial states per task), got {episodes_per_task}")
     if seed == 0:
         return np.arange(episodes_per_task, dtype=np.int32)
     return np.sort(np.random.default_rng(seed).choice(n, episodes_per_task, replace=False)).astype(np.int32)

@@ -141,13 +141,18 @@ class Env:
     # ----- initial states -----
     @functools.cached_property
     def init_states(self) -> initstates.InitStates:
-        return initstates.generate(self.scene)
+        """The evaluation split: the 50 fixed states per task that policies are scored on."""
+        return initstates.generate(self.scene, split="eval")
 
     @functools.cached_property
-    def _init_arrays(self):
-        s = self.init_states
-        return (jnp.asarray(s.qpos, jnp.float32), jnp.asarray(s.mocap_pos, jnp.float32),
-                jnp.asarray(s.mocap_quat, jnp.float32))
+    def train_init_states(self) -> initstates.InitStates:
+        """The training split: where demonstrations start (disjoint from ``init_states``)."""
+        return initstates.generate(self.scene, split="train")
+
+    def states(self, split: str) -> initstates.InitStates:
+        if split not in tasks_lib.SPLITS:
+            raise EnvInputError(f"split: expected one of {list(tasks_lib.SPLITS)}, got {split!r}")
+        return self.init_states if split == "eval" else self.train_init_states
 
     @functools.lru_cache(maxsize=8)
     def _blank_data(self, batch: int):
@@ -158,7 +163,7 @@ class Env:
         return jax.jit(jax.vmap(lambda _: mjx.make_data(self.model, impl=impl, **kw)))(jnp.arange(batch))
 
     # ----- checks before jit -----
-    def _check_ids(self, task_ids, init_ids):
+    def _check_ids(self, task_ids, init_ids, split: str = "eval"):
         task_ids = np.asarray(task_ids)
         if task_ids.ndim != 1 or task_ids.size == 0 or not np.issubdtype(task_ids.dtype, np.integer):
             raise EnvInputError(f"task_ids: expected a non-empty 1-D int array, got shape {task_ids.shape} "
@@ -170,9 +175,9 @@ class Env:
         if init_ids.shape != task_ids.shape or not np.issubdtype(init_ids.dtype, np.integer):
             raise EnvInputError(f"init_ids: expected an int array of shape {task_ids.shape}, got shape "
                                 f"{init_ids.shape} dtype {init_ids.dtype}")
-        n = self.init_states.qpos.shape[1]
+        n = initstates.num_states(split)
         if init_ids.min() < 0 or init_ids.max() >= n:
-            raise EnvInputError(f"init_ids: each task has initial states 0..{n - 1}, got values in "
+            raise EnvInputError(f"init_ids: each task has {split} initial states 0..{n - 1}, got values in "
                                 f"[{init_ids.min()}, {init_ids.max()}]")
         return jnp.asarray(task_ids, jnp.int32), jnp.asarray(init_ids, jnp.int32)
 
@@ -185,14 +190,20 @@ class Env:
         return jnp.asarray(action, jnp.float32)
 
     # ----- API -----
-    def reset(self, rng, task_ids, init_ids=None) -> State:
-        """Episodes for the given tasks; ``init_ids=None`` draws initial states from ``rng``."""
+    def reset(self, rng, task_ids, init_ids=None, split: str = "eval") -> State:
+        """Episodes for the given tasks from initial states ``init_ids`` of ``split`` ("eval", the
+        default: the states policies are scored on; "train": where demonstrations start);
+        ``init_ids=None`` draws them from ``rng``."""
+        if split not in tasks_lib.SPLITS:
+            raise EnvInputError(f"split: expected one of {list(tasks_lib.SPLITS)}, got {split!r}")
         if init_ids is None:
-            n = tasks_lib.NUM_INIT_STATES
+            n = initstates.num_states(split)
             init_ids = np.asarray(jax.random.randint(rng, (len(np.asarray(task_ids)),), 0, n))
-        task_ids, init_ids = self._check_ids(task_ids, init_ids)
-        _ = self._init_arrays
-        return self._reset(self._blank_data(int(task_ids.shape[0])), task_ids, init_ids)
+        task_ids, init_ids = self._check_ids(task_ids, init_ids, split)
+        s, t, i = self.states(split), np.asarray(task_ids), np.asarray(init_ids)
+        poses = (jnp.asarray(s.qpos[t, i], jnp.float32), jnp.asarray(s.mocap_pos[t, i], jnp.float32),
+                 jnp.asarray(s.mocap_quat[t, i], jnp.float32))
+        return self._reset(self._blank_data(int(task_ids.shape[0])), task_ids, init_ids, *poses)
 
     def step(self, state: State, action) -> State:
         return self._step(state, self.check_action(state, action))
@@ -269,14 +280,12 @@ class Env:
         return [self.tasks[int(i)].instruction for i in np.asarray(task_ids)]
 
     # ----- jitted bodies -----
-    def _reset_impl(self, blank, task_ids, init_ids):
-        qpos0, mpos0, mquat0 = self._init_arrays
+    def _reset_impl(self, blank, task_ids, init_ids, qpos, mocap_pos, mocap_quat):
         B = task_ids.shape[0]
-        qpos = qpos0[task_ids, init_ids]
         ctrl = jnp.zeros((B, self.model.nu), jnp.float32)
         ctrl = ctrl.at[:, self.scene.arm_act].set(self._home).at[:, self.scene.finger_act].set(GRIPPER_OPEN)
-        data = blank.replace(qpos=qpos, qvel=jnp.zeros_like(blank.qvel), ctrl=ctrl,
-                             mocap_pos=mpos0[task_ids, init_ids], mocap_quat=mquat0[task_ids, init_ids])
+        data = blank.replace(qpos=qpos, qvel=jnp.zeros_like(blank.qvel), ctrl=ctrl, mocap_pos=mocap_pos,
+                             mocap_quat=mocap_quat)
         data = self._forward(data)
         z = jnp.zeros((B,), bool)
         return State(data=data, task_id=task_ids, init_id=init_ids, t=jnp.zeros((B,), jnp.int32),

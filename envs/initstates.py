@@ -1,7 +1,14 @@
 """Per-task initial states, regenerated deterministically (like LIBERO's init files).
 
-State i of a task comes from ``numpy.random.default_rng([INIT_STATES_VERSION, suite#, task, i])``:
-movable objects placed on the table get +-1.5 cm of xy noise and +-0.15 rad of yaw, stacked
+Two splits, from one generator with the same noise and disjoint seed streams:
+
+* ``eval``: state i of a task comes from ``numpy.random.default_rng([INIT_STATES_VERSION, suite#,
+  task, i])``, 50 per task. Policies are scored on these, as on LIBERO's fixed init files.
+* ``train``: ``default_rng([INIT_STATES_VERSION, suite#, task, i, TRAIN_STREAM])``, 100 per task.
+  Demonstrations start from these, so a policy never sees an evaluation state in training
+  (tests/test_envs.py checks that no training state equals an evaluation state, task by task).
+
+Movable objects placed on the table get +-1.5 cm of xy noise and +-0.15 rad of yaw, stacked
 objects +-0.5 cm, fixtures +-0.5 cm. The layout is then settled for 0.25 s in C MuJoCo with the
 robot holding its home pose, so every state starts at rest. Changing layouts or noise means
 bumping ``tasks.INIT_STATES_VERSION``.
@@ -20,6 +27,7 @@ from envs.objects import get as get_spec
 from envs.scene import GRIPPER_OPEN, HOME_QPOS, TABLE_Z, Scene, instance_kind, park_position
 
 SETTLE_STEPS = 50
+TRAIN_STREAM = 1      # the train split's extra seed word
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,6 +41,13 @@ class InitStates:
         for a in (self.qpos, self.mocap_pos, self.mocap_quat):
             h.update(np.ascontiguousarray(a, np.float32).tobytes())
         return h.hexdigest()[:16]
+
+
+def num_states(split: str) -> int:
+    """Initial states per task of a split."""
+    if split not in tasks_lib.SPLITS:
+        raise ValueError(f"split: expected one of {list(tasks_lib.SPLITS)}, got {split!r}")
+    return tasks_lib.NUM_INIT_STATES if split == "eval" else tasks_lib.NUM_TRAIN_STATES
 
 
 def yaw_quat(yaw: float) -> np.ndarray:
@@ -54,7 +69,13 @@ def _support_top(scene: Scene, d: mujoco.MjData, task, ref: str, inside: bool) -
     return d.xpos[b] + np.array([0, 0, height]), d.xmat[b].reshape(3, 3)
 
 
-def generate(scene: Scene, num: int = tasks_lib.NUM_INIT_STATES, settle: int = SETTLE_STEPS) -> InitStates:
+def generate(scene: Scene, num: int | None = None, settle: int = SETTLE_STEPS, split: str = "eval") -> InitStates:
+    """``num`` states per task of ``split`` (default: the split's full count)."""
+    if split not in tasks_lib.SPLITS:
+        raise ValueError(f"split: expected one of {list(tasks_lib.SPLITS)}, got {split!r}")
+    if num is None:
+        num = num_states(split)
+    stream = () if split == "eval" else (TRAIN_STREAM,)
     m = scene.model
     tasks = tasks_lib.suite_tasks(scene.suite)
     suite_no = tasks_lib.SUITES.index(scene.suite)
@@ -64,7 +85,7 @@ def generate(scene: Scene, num: int = tasks_lib.NUM_INIT_STATES, settle: int = S
     mquat = np.zeros((len(tasks), num, m.nmocap, 4))
     for t, task in enumerate(tasks):
         for i in range(num):
-            rng = np.random.default_rng([tasks_lib.INIT_STATES_VERSION, suite_no, t, i])
+            rng = np.random.default_rng([tasks_lib.INIT_STATES_VERSION, suite_no, t, i, *stream])
             place(scene, d, task, rng)
             for _ in range(settle):
                 mujoco.mj_step(m, d)

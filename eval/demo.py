@@ -71,7 +71,8 @@ def run_demo(cfg: DemoConfig, overrides: dict | None = None, log=print, progress
     times = {}
 
     log(f"[1/3] demonstrations: the {cfg.suite} experts on tasks {cfg.tasks or 'all'}, "
-        f"{cfg.demo_episodes_per_task} episodes per task, {cfg.resolution}x{cfg.resolution} frames, on {device}")
+        f"{cfg.demo_episodes_per_task} episodes per task from training initial states, "
+        f"{cfg.resolution}x{cfg.resolution} frames, on {device}")
     t0 = time.perf_counter()
     src = memory.from_rollouts(cfg.suite, cfg.demo_episodes_per_task, resolution=cfg.resolution, tasks=cfg.tasks,
                                seed=cfg.seed, progress=progress)
@@ -82,7 +83,8 @@ def run_demo(cfg: DemoConfig, overrides: dict | None = None, log=print, progress
     log(f"[2/3] training {cfg.config} ({run.train.mode}) for {cfg.steps} steps at batch {cfg.batch_size}")
     t0 = time.perf_counter()
     summary = train(run, src, run_dir, progress=progress, log=log,
-                    data_info={"in_memory": {"suite": cfg.suite, "tasks": None if cfg.tasks is None else list(cfg.tasks),
+                    data_info={"in_memory": {"suite": cfg.suite, "split": "train",
+                                             "tasks": None if cfg.tasks is None else list(cfg.tasks),
                                              "episodes_per_task": cfg.demo_episodes_per_task,
                                              "resolution": cfg.resolution, "episodes": n_eps, "steps": n_steps}})
     times["training_s"] = round(time.perf_counter() - t0, 1)

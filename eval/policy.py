@@ -12,7 +12,9 @@ for it, or not). Four kinds go through the same loop:
 * ``FunctionPolicy(fn, chunk)``: any callable ``fn(frames, state, instructions) -> (B, K, 7)``;
 * ``ExpertPolicy(env)``: the scripted expert, which reads the simulator state (privileged) and
   keeps its phase machine's memory between queries;
-* ``RandomPolicy(chunk, seed)``: uniform actions in [-1, 1] and a random gripper, a floor.
+* ``RandomPolicy(chunk, seed)``: uniform actions in [-1, 1] and a random gripper, a floor;
+* ``ReplayPolicy``: recorded demonstration actions replayed open loop (the diagnostic ladder's
+  first rung, ``eval/ladder.py``).
 
 ``frames`` are the environment's rendered cameras, uint8 (B, 2, H, W, 3) (agentview, wrist);
 ``state`` is its (B, 8) LIBERO state (eef position, axis-angle, finger joints); ``instructions``
@@ -106,6 +108,59 @@ class ExpertPolicy(Policy):
         a, st = self.env.expert_action(inp.env_state.replace(expert=self._memory))
         self._memory = st.expert
         return a[:, None]
+
+
+class ReplayPolicy(Policy):
+    """Recorded actions replayed open loop: the episode that starts from (task, initial state) gets
+    that demonstration's actions, indexed by the environment's step count (``State.t``, which
+    the wait steps leave at 0), ``chunk`` at a time. Past a demonstration's end the arm holds
+    still and the gripper keeps its last command. ``sequences``: {(task, init): (L, 7) actions}."""
+
+    name, needs_frames = "replay", False
+
+    def __init__(self, sequences: dict, chunk: int = 8):
+        if not sequences:
+            raise PolicyError("ReplayPolicy: no recorded episodes")
+        self.sequences = {(int(t), int(i)): np.asarray(a, np.float32) for (t, i), a in sequences.items()}
+        for k, a in self.sequences.items():
+            if a.ndim != 2 or a.shape[1] != 7 or len(a) == 0:
+                raise PolicyError(f"ReplayPolicy: episode (task, init) {k}: expected (L>0, 7) actions, got {a.shape}")
+        self.chunk, self._table = int(chunk), None
+
+    @classmethod
+    def from_episodes(cls, episodes, chunk: int = 8) -> "ReplayPolicy":
+        """From an ``Episodes`` store of our demonstrations (disk or memory): each episode's
+        ``file_path`` (``cogvla/<suite>/task07/train12``) names its task and initial state."""
+        import re
+
+        seqs = {}
+        for e, fp in enumerate(episodes.file_path):
+            m = re.fullmatch(r"cogvla/\w+/task(\d+)/(?:train|init)(\d+)", fp)
+            if m is None:
+                raise PolicyError(f"ReplayPolicy: episode {e}'s file_path {fp!r} does not name a task and an initial "
+                                  "state (expected cogvla/<suite>/task<T>/train<I> or .../init<I>)")
+            lo = int(episodes.starts[e])
+            seqs[(int(m.group(1)), int(m.group(2)))] = np.asarray(episodes.action[lo:lo + int(episodes.lengths[e])])
+        return cls(seqs, chunk)
+
+    def reset(self, *, task_ids, init_ids, seed):
+        missing = [(int(t), int(i)) for t, i in zip(task_ids, init_ids) if (int(t), int(i)) not in self.sequences]
+        if missing:
+            raise PolicyError(f"ReplayPolicy: no recorded episode for (task, init) {missing[:5]}")
+        seqs = [self.sequences[(int(t), int(i))] for t, i in zip(task_ids, init_ids)]
+        L = max(len(a) for a in seqs) + self.chunk
+        table = np.zeros((len(seqs), L, 7), np.float32)
+        for b, a in enumerate(seqs):
+            table[b, :len(a)] = a
+            table[b, len(a):, 6] = a[-1, 6]          # hold: a still arm, the last gripper command
+        self._table = table
+
+    def act(self, inp: PolicyInput) -> jax.Array:
+        if self._table is None:
+            raise PolicyError("ReplayPolicy.act before reset")
+        t = np.minimum(np.asarray(inp.env_state.t), self._table.shape[1] - self.chunk)
+        idx = t[:, None] + np.arange(self.chunk)[None]
+        return jnp.asarray(np.take_along_axis(self._table, idx[..., None], 1))
 
 
 class RandomPolicy(Policy):

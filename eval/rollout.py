@@ -87,11 +87,12 @@ def settle(run, state: State, K: int, wait_steps: int, carry, video) -> State:
 
 def run_batch(env: Env, policy: Policy, task_ids: np.ndarray, init_ids: np.ndarray, *, replan: int,
               max_steps: int, wait_steps: int = tasks_lib.NUM_WAIT_STEPS, seed: int = 0, video=(),
-              video_slots: int = 0, real: int | None = None, on_done=None) -> dict:
+              video_slots: int = 0, real: int | None = None, on_done=None, split: str = "eval") -> dict:
     """One lockstep batch. ``video``: batch indices whose poses are kept every step (for videos),
     padded to ``video_slots`` (a fixed count keeps one compilation across batches).
     ``on_done(k)`` is called with the number of episodes that finished since the last call, of the
-    first ``real`` (the rest pad the batch)."""
+    first ``real`` (the rest pad the batch). ``split``: which initial states ``init_ids`` index
+    ("eval", LIBERO's protocol; "train" only for diagnostics such as replaying demonstrations)."""
     B = len(task_ids)
     tm = dict(sim=0.0, render=0.0, policy=0.0, queries=0, latency=[])
     video = [int(v) for v in video]
@@ -101,7 +102,7 @@ def run_batch(env: Env, policy: Policy, task_ids: np.ndarray, init_ids: np.ndarr
     K = max(CHUNK_SLOTS, replan)
     run = _chunk_fn(env, K)
     t0 = time.perf_counter()
-    state = env.reset(jax.random.PRNGKey(seed), task_ids, init_ids)
+    state = env.reset(jax.random.PRNGKey(seed), task_ids, init_ids, split=split)
     state = settle(run, state, K, wait_steps, carry, vid)
     jax.block_until_ready(state.t)
     tm["sim"] += time.perf_counter() - t0
@@ -154,7 +155,7 @@ def run_batch(env: Env, policy: Policy, task_ids: np.ndarray, init_ids: np.ndarr
 
 def run_episodes(env: Env, policy: Policy, task_ids, init_ids, *, replan: int, batch_size: int,
                  max_steps: int | None = None, wait_steps: int = tasks_lib.NUM_WAIT_STEPS, seed: int = 0,
-                 videos: bool = True, on_done=None) -> Episodes:
+                 videos: bool = True, on_done=None, split: str = "eval") -> Episodes:
     """Every (task, init) episode, ``batch_size`` at a time; a video of the first episode per task."""
     tid, iid = np.asarray(task_ids, np.int32), np.asarray(init_ids, np.int32)
     E = len(tid)
@@ -173,7 +174,7 @@ def run_episodes(env: Env, policy: Policy, task_ids, init_ids, *, replan: int, b
                     want[int(t_ids[j])] = j
         out = run_batch(env, policy, t_ids, i_ids, replan=replan, max_steps=T, wait_steps=wait_steps,
                         seed=seed + b, video=tuple(want.values()), video_slots=slots, real=k,
-                        on_done=on_done)
+                        on_done=on_done, split=split)
         sl = slice(lo, lo + k)
         succ[sl], length[sl], div[sl] = out["success"][:k], out["length"][:k], out["diverged"][:k]
         final[sl] = out["final_state"][:k]

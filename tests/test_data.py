@@ -421,7 +421,8 @@ def test_demos_cli_writes_a_dataset_that_reads_back(demos_report):
     s = r["summary"]
     assert s["episodes_attempted"] == r["episodes"] and s["episodes_kept"] >= 1
     assert s["tasks"][0]["succeeded"] == s["episodes_kept"] and s["steps"] == sum(r["disk"]["lengths"])
-    assert all(fp.startswith("cogvla/spatial/task00/init") for fp in r["disk"]["file_path"])
+    assert all(fp.startswith("cogvla/spatial/task00/train") for fp in r["disk"]["file_path"])
+    assert r["summary"]["split"] == "train"
     assert "steps/observation/joint_state" in r["stdout"] and "action mask" in r["stdout"]
 
 

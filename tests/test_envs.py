@@ -114,6 +114,25 @@ def test_initial_states_deterministic_settled_and_distinct(goal_scene):
             assert d.xmat[b_].reshape(3, 3)[2, 2] > 0.95, f"{task.name}: {name} tipped over"
 
 
+def test_training_and_evaluation_initial_states_are_disjoint():
+    """Every task: no training state is an evaluation state. Compared on the placements (the
+    objects' free-joint poses and the fixtures' mocap poses before settling; settling is a
+    deterministic function of them): every training placement differs from every evaluation
+    placement by more than 1 mm somewhere."""
+    for suite in tasks.SUITES:
+        sc = build_scene(suite, tasks.suite_instances(suite), predicates.sensor_pairs_for(suite))
+        ev = initstates.generate(sc, settle=0, split="eval")
+        tr = initstates.generate(sc, settle=0, split="train")
+        assert ev.qpos.shape[1] == tasks.NUM_INIT_STATES and tr.qpos.shape[1] == tasks.NUM_TRAIN_STATES
+        for t in range(len(tasks.suite_tasks(suite))):
+            a = np.concatenate([ev.qpos[t], ev.mocap_pos[t].reshape(len(ev.qpos[t]), -1)], 1)
+            b = np.concatenate([tr.qpos[t], tr.mocap_pos[t].reshape(len(tr.qpos[t]), -1)], 1)
+            gap = np.abs(a[:, None] - b[None]).max(-1)            # (eval, train) largest coordinate difference
+            assert gap.min() > 1e-3, f"{suite} task {t}: a training state is an evaluation state ({gap.min():.2e})"
+    with pytest.raises(ValueError, match="split: expected one of"):
+        initstates.generate(sc, num=1, split="test")
+
+
 def _status(scene, task_id, d):
     g = predicates.compile_goals(scene)
     return np.asarray(predicates.goal_status(g, task_id, d.xpos, d.xmat.reshape(-1, 3, 3), d.qpos, d.sensordata))

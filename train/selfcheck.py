@@ -58,7 +58,7 @@ def write_synthetic_rlds(out_dir: str, episodes: int, length: int, res: int, see
     from train.data import rlds
 
     a = synthetic_arrays(episodes, length, res, seed)
-    demos = Demos(suite="spatial", task_id=np.arange(episodes, dtype=np.int32) % 10,
+    demos = Demos(suite="spatial", split="train", task_id=np.arange(episodes, dtype=np.int32) % 10,
                   init_id=np.arange(episodes, dtype=np.int32), instruction=a["instruction"], lengths=a["lengths"],
                   state=a["state"], joint_state=a["joint_state"], action=a["action"], frames=a["frames"],
                   summary={"synthetic": True, "episodes": episodes})

@@ -19,6 +19,9 @@ from train.data.episodes import ArrayImages, Episodes
 
 def from_demos(demos, name: str | None = None, device: bool = True) -> Episodes:
     """An ``Episodes`` store of ``envs.demos.Demos``; frames moved to the default device unless ``device=False``."""
+    if demos.frames is None:
+        raise ValueError("demos: these were collected with render=False and hold no frames; a training "
+                         "source needs them (collect with render=True)")
     put = jax.device_put if device else (lambda x: x)
     return Episodes(name=name or f"cogvla_{demos.suite}", lengths=demos.lengths, action=demos.action,
                     state=demos.state, joint_state=demos.joint_state, instruction=list(demos.instruction),
@@ -30,14 +33,16 @@ def from_demos(demos, name: str | None = None, device: bool = True) -> Episodes:
 
 def from_rollouts(suite: str, episodes_per_task: int, resolution: int = 128, tasks=None, seed: int = 0,
                   physics: str = "auto", batch_size: int | None = None, name: str | None = None,
-                  progress: bool | None = None) -> Episodes:
-    """Roll the experts out on ``episodes_per_task`` initial states of each task and keep the result."""
+                  progress: bool | None = None, split: str = "train") -> Episodes:
+    """Roll the experts out on ``episodes_per_task`` initial states of each task (of the training
+    split unless told otherwise: never the states ``cogvla eval`` scores) and keep the result."""
     from envs.demos import collect_demos, init_ids_for
     from envs.env import episode_grid, make_env
 
     env = make_env(suite, physics=physics, resolution=resolution)
-    tid, iid = episode_grid(range(len(env.tasks)) if tasks is None else list(tasks), init_ids_for(episodes_per_task, seed))
-    return from_demos(collect_demos(env, tid, iid, batch_size=batch_size, progress=progress), name=name)
+    tid, iid = episode_grid(range(len(env.tasks)) if tasks is None else list(tasks),
+                            init_ids_for(episodes_per_task, seed, split=split))
+    return from_demos(collect_demos(env, tid, iid, split=split, batch_size=batch_size, progress=progress), name=name)
 
 
 def from_arrays(name: str, lengths, action, state, joint_state, instruction, file_path, image, wrist_image) -> Episodes:

@@ -99,6 +99,9 @@ def write_demos(demos, out_dir: str, name: str | None = None, overwrite: bool = 
         raise DataError(f"output directory {out_dir} exists; pass --overwrite to replace it")
     if demos.num_episodes == 0:
         raise DataError(f"no successful expert episodes to write for suite {demos.suite!r} (an empty dataset)")
+    if demos.frames is None:
+        raise DataError("demos: these were collected with render=False and hold no frames; collect them with "
+                        "render=True to write a dataset")
     res = int(demos.frames.shape[2])
     features = _features(res)
     examples = list(episode_examples(demos))

@@ -38,7 +38,7 @@ def run(workdir: str, suite: str = "spatial", task: int = 0, episodes: int = 2, 
     # run 1 through the library (its Demos also feed the in-memory source), run 2 through the CLI;
     # both compile the same rollout once (same env, same batch)
     env = make_env(suite, physics="auto", resolution=resolution)
-    iids = init_ids_for(episodes, 0)
+    iids = init_ids_for(episodes, 0, split="train")
     demos = collect_demos(env, np.full(len(iids), task, np.int32), iids, progress=False)
     rlds.write_demos(demos, d1)
     base = ["demos", "--suite", suite, "--tasks", str(task), "--episodes-per-task", str(episodes),
