@@ -38,6 +38,9 @@ Differences from using C MuJoCo directly:
   float64 within a control step and the result is rounded once per control step.
 * **The default floating-point environment.** JAX runs callbacks on threads with flush-to-zero
   set; the workers reset it, so results equal plain ``mj_step`` bit for bit.
+* **Warnings go to the console only.** MuJoCo also appends every warning to ``MUJOCO_LOG.TXT``
+  in the working directory; building a Host turns that file off for the process (MuJoCo's global
+  ``MjLogConfig.logto_file``), so a diverged episode does not leave a file wherever it ran.
 
 Against MJX-Warp (the GPU default, stepped on Warp's CPU device), the same actions give end-effector
 and object trajectories within about 5e-5 m over 50 control steps; MJX-JAX differs by centimetres,
@@ -152,6 +155,9 @@ class Host:
             raise ValueError(f"substeps: expected a positive int, got {substeps!r}")
         self.model = copy.copy(model)
         self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+        log = mujoco.MjLogConfig.get()
+        log.logto_file = False                      # console only (module docstring)
+        mujoco.MjLogConfig.set(log)
         self.substeps = substeps
         self.threads = default_threads() if threads is None else threads
         if not isinstance(self.threads, int) or self.threads <= 0:

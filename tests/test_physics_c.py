@@ -9,6 +9,8 @@ tests/test_eval.py); the 40-task expert table is bench/results/experts-cpu-mujoc
 
 from __future__ import annotations
 
+import os
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -107,10 +109,13 @@ def test_batch_one_steps_and_the_expert_runs(env):
 
 
 @pytest.mark.parametrize("value", [float("nan"), 1e12], ids=["nan", "blowup"])
-def test_divergence_is_contained(env, value):
+def test_divergence_is_contained(env, value, tmp_path, monkeypatch):
     """NaN velocities, and a finite blow-up that MuJoCo's own check catches (it would auto-reset
-    the data to qpos0): env 0 is marked diverged and frozen, env 1 steps on."""
+    the data to qpos0): env 0 is marked diverged and frozen, env 1 steps on. MuJoCo's warning
+    leaves no MUJOCO_LOG.TXT behind."""
+    monkeypatch.chdir(tmp_path)
     r = selfcheck.check_divergence("spatial", env=env, value=value)
+    assert os.listdir(tmp_path) == []
     assert r["diverged"] == [True, False], r
     assert r["finite"] and r["env0_frozen"] and r["env1_moved"], r
     assert r["success"][0] is False
