@@ -2,6 +2,7 @@
 
 Base configs:
   tiny               a few layers and small widths; a CPU forward takes well under a second
+  small              about 10M parameters at 128 px, to learn the suites from scratch on one GPU
   openvla-7b         full size: DINOv2 ViT-L/14-reg4 + SigLIP so400m/14 + Llama-2-7B (alias cogvla-7b; cogvla-7b-VARIANT names its variants too)
   dense-openvla-7b   the OFT-like dense baseline at full size (alias dense-tiny for tiny)
 
@@ -61,7 +62,24 @@ def tiny() -> CogVLAConfig:
         image_size=56, tokenizer="byte")
 
 
-BASES: dict[str, Callable[[], CogVLAConfig]] = {"openvla-7b": openvla_7b, "tiny": tiny}
+def small() -> CogVLAConfig:
+    """Sized to learn the MJX suites from scratch on one GPU in minutes (docs/model.md, *small*):
+    128-pixel frames in 8-pixel patches, 256 patches per image as at 224/14, so that Stage 1's
+    factors 1..8 (256..32 aggregation tokens per tower) and Stage 2's keep into an 8-layer decoder
+    stay meaningful."""
+    return CogVLAConfig(
+        name="small",
+        dino=dataclasses.replace(_dino(192, 5, 3, 768), patch_size=8),
+        siglip=dataclasses.replace(_siglip(192, 5, 3, 768), patch_size=8),
+        llm=LLMConfig(width=256, depth=8, num_heads=4, mlp_dim=512, vocab_size=ByteTokenizer.vocab_size,
+                      max_prompt_tokens=160),
+        efa=EFAConfig(num_agg_tokens=64, gate_hidden=128),
+        lfp=LFPConfig(eta=0.5, film_hidden=128),
+        action=ActionConfig(chunk=8, dim=7, proprio_dim=8),
+        image_size=128, tokenizer="byte")
+
+
+BASES: dict[str, Callable[[], CogVLAConfig]] = {"openvla-7b": openvla_7b, "tiny": tiny, "small": small}
 ALIASES = {"cogvla-7b": "openvla-7b", "dense-openvla-7b": "openvla-7b-dense", "dense-tiny": "tiny-dense"}
 
 

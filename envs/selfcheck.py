@@ -85,7 +85,8 @@ EQUIV_STEPS = 50
 
 
 def replay(env, task_ids, init_ids, actions) -> dict:
-    """Open-loop replay of (T, B, 7) ``actions`` from reset (LIBERO's wait steps first, as
+    """Open-loop replay of (T, B, 7) ``actions`` from evaluation initial states ``init_ids``
+    (LIBERO's wait steps first, as
     ``WAIT_ACTION`` rows); per control step (T, B, ...) host arrays: ``eef`` position, ``objects``
     (every body with a free joint: (T, B, nfree, 3)) and ``diverged``."""
     from envs.env import WAIT_ACTION
@@ -132,7 +133,7 @@ def check_equivalence(suite: str = "spatial", tasks=None, steps: int = EQUIV_STE
     iids = np.zeros(len(tids), np.int32)
     t0 = time.perf_counter()
     env_o, env_r = make_env(suite, physics=other), make_env(suite, physics=reference)
-    actions = record_expert(env_o, tids, iids, num_steps=steps)["action"]
+    actions = record_expert(env_o, tids, iids, num_steps=steps, split="eval")["action"]   # replay() resets to eval states
     a, b = replay(env_o, tids, iids, actions), replay(env_r, tids, iids, actions)
     eef = np.linalg.norm(a["eef"] - b["eef"], axis=-1).max(-1)                  # (T,)
     obj = np.linalg.norm(a["objects"] - b["objects"], axis=-1).max((-1, -2))    # (T,)

@@ -137,3 +137,23 @@ def test_blockwise_init_matches_the_model_tree_and_initializers(tiny):
         else:  # random ones: same distribution (sample std within 5 sigma), different draws
             assert not np.array_equal(a, b), name
             assert abs(b.std() / a.std() - 1) < 5 / np.sqrt(2 * a.size) + 0.02, name
+
+
+def test_small_shapes_budget_and_compile_once():
+    """`small` (the from-scratch config of docs/model.md): its parameter budget (a bf16 checkpoint
+    of at most 25 MB for every allocation), 256 patches per 128-px image, the (B, 8, 7) chunk,
+    and one compilation across contents and instructions."""
+    from cogvla_jax.model import param_shapes
+
+    cfg = configs.get("small")
+    assert cfg.image_size == 128 and cfg.num_patches == 256 and cfg.num_visual_tokens == 128
+    for v in ("", "-alloc1x8", "-alloc8x1", "-alloc2x4", "-alloc4x2", "-alloc2x2", "-alloc4x4", "-dense"):
+        total = sum(int(np.prod(x.shape)) for x in jax.tree.leaves(param_shapes(configs.get("small" + v))))
+        assert 8e6 < total <= 12e6, f"small{v}: {total} parameters"
+    rng = np.random.default_rng(0)   # host random weights: the forward's compile is the test's only one
+    params = jax.tree.map(lambda x: (0.05 * rng.standard_normal(x.shape)).astype(x.dtype), param_shapes(cfg))
+    apply = make_apply(cfg)
+    outs = [np.asarray(apply(params, make_obs(cfg, batch=2, seed=s, instructions=ins)))
+            for s, ins in enumerate([INSTRUCTIONS[:2], ["turn on the stove", "x" * 60]])]
+    assert outs[0].shape == (2, 8, 7) and np.isfinite(outs[0]).all() and not np.allclose(outs[0], outs[1])
+    assert apply.jitted._cache_size() == 1

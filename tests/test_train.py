@@ -56,6 +56,10 @@ def test_presets_and_roundtrip():
     assert tiny.train.mode == "full" and tiny.train.optim.lr == 3e-4 and tiny.model.lfp.eta == 0.3
     back = tc.RunConfig.from_dict(json.loads(json.dumps(tiny.to_dict())))
     assert back == tiny
+    import configs
+    assert set(tc.PRESETS) == set(configs.BASES), "every base config needs its training preset"
+    small = tc.get("small-alloc2x2")
+    assert (small.train.mode, small.train.batch_size) == ("full", 64) and small.model.efa.num_agg_tokens == 128
     with pytest.raises(ConfigError, match="unknown field"):
         tc.RunConfig.from_dict({"model": tiny.to_dict()["model"], "train": {**tiny.to_dict()["train"], "bogus": 1}})
 

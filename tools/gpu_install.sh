@@ -13,5 +13,8 @@ if [[ ! -f /tmp/site/warp/bin/warp.so ]]; then
   python3 -m zipfile -e "$_b/warp_nobin.zip" /tmp/site || return 1
   cat /tmp/gpu-stage/warp.so.xz.aa "$_b"/warp.so.xz.a[b-z] | xz -d > /tmp/site/warp/bin/warp.so || return 1
 fi
-export PYTHONPATH=/tmp/site${PYTHONPATH:+:$PYTHONPATH} MJX_WARP_ENABLED=true
+export PYTHONPATH=$PWD:/tmp/site${PYTHONPATH:+:$PYTHONPATH} MJX_WARP_ENABLED=true PYTHONUNBUFFERED=1
 python3 -c "import mujoco, warp, mujoco.mjx as mjx; print('gpu stack:', mujoco.__version__, warp.__version__)" || return 1
+# the trainer logs to TensorBoard: tensorboardX, staged with the wheels of call 1
+python3 -c "import tensorboardX" 2>/dev/null || python3 -m pip install -q --no-index --no-deps --target /tmp/site /tmp/gpu-stage/wheels/*.whl
+nvidia-smi -L

@@ -12,9 +12,6 @@
 # checkpoint (one every 250 steps) come back even when the steps (default 3000) do not fit one call.
 #   source tools/gpu_install.sh && tools/gpu_reference.sh eval [SECONDS_FOR_EXPERTS]
 set -u
-export PYTHONPATH=$PWD:${PYTHONPATH:-} PYTHONUNBUFFERED=1
-python3 -c "import tensorboardX" 2>/dev/null || python3 -m pip install -q --no-index --no-deps --target /tmp/site /tmp/gpu-stage/wheels/*.whl
-nvidia-smi -L
 case ${1:-train} in
 train)
   rm -rf /tmp/ref && mkdir -p /tmp/ref

@@ -145,6 +145,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     # from scratch on a CPU: every parameter trained, a short warm-up, small batches
     "tiny": {"mode": "full", "batch_size": 8, "steps": 2000, "ckpt_every": 500,
              "optim": {"lr": 1e-3, "warmup_steps": 50, "weight_decay": 0.0}},
+    # from scratch on one GPU (a starting point, not yet tuned by measurement: docs/model.md)
+    "small": {"mode": "full", "batch_size": 64, "steps": 10000, "ckpt_every": 1000,
+              "optim": {"lr": 3e-4, "warmup_steps": 500, "weight_decay": 0.01}},
 }
 
 

@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Device calls for a from-scratch learning run (issue "Policies that learn"), in two stages that
+# each fit one call, on the same warm machine:
+#   train:  SUITE expert demonstrations in memory from *training* initial states (EPISODES per
+#           task, 128x128) -> CONFIG trained from scratch for STEPS at batch BATCH into
+#           /tmp/learn/run (kept on the warm machine); the logs, metrics and run.json into $OUT
+#   eval:   the newest checkpoint on all 50 *evaluation* initial states of every task of SUITE
+#           (cogvla eval), the report into $OUT/eval
+# Usage (after the two-call install of tools/gpu_install.sh, with .gpu/a/wheels staged in call 1):
+#   source tools/gpu_install.sh && tools/gpu_learn.sh train [SECONDS [CONFIG [SUITE [EPISODES [STEPS [BATCH]]]]]]
+#   source tools/gpu_install.sh && tools/gpu_learn.sh eval [SUITE]
+# The train stage stops itself after SECONDS (default 500); a checkpoint is written every 500
+# steps, so the newest one is evaluated even when the steps do not fit one call.
+set -u
+case ${1:-train} in
+train)
+  config=${3:-small} suite=${4:-spatial}
+  rm -rf /tmp/learn && mkdir -p /tmp/learn
+  echo "$config $suite" > /tmp/learn/what
+  t0=$(date +%s.%N)
+  timeout -s INT "${2:-500}" python3 -m cogvla_jax.cli train --config "$config" --in-memory "$suite" \
+    --episodes-per-task "${5:-50}" --resolution 128 --steps "${6:-10000}" --batch-size "${7:-64}" --out /tmp/learn/run \
+    --set train.keep=1 --set train.ckpt_every=500 --json > "$OUT/train-summary.json" 2> "$OUT/train.log"
+  rc=$?; t1=$(date +%s.%N)
+  tr '\r' '\n' < "$OUT/train.log" | grep -E "expert rollouts|rendering|train:" | awk 'NR%25==1' > "$OUT/train-progress.txt"
+  echo "train rc=$rc total $(python3 -c "print(round($t1-$t0,1))") s (expert rollouts + rendering + training)"
+  grep -v "^Module" "$OUT/train.log" | tr '\r' '\n' | grep -v "train:" | tail -6
+  cp /tmp/learn/run/metrics.jsonl /tmp/learn/run/run.json "$OUT/" 2>/dev/null; ls /tmp/learn/run/checkpoints
+  python3 -c "import json;s=json.load(open('$OUT/train-summary.json'));print({k:s.get(k) for k in ('wall_s','compile_s','first_loss','final_loss','device','steps')})" 2>/dev/null
+  tail -1 "$OUT/metrics.jsonl" 2>/dev/null
+  ;;
+eval)
+  suite=${2:-spatial}
+  t0=$(date +%s)
+  python3 -m cogvla_jax.cli eval --ckpt /tmp/learn/run --suites "$suite" --episodes-per-task 50 --out "$OUT/eval" \
+    --quiet --json > "$OUT/eval.json" 2> "$OUT/eval.log"
+  echo "eval rc=$? $(( $(date +%s) - t0 )) s"; grep -v "^Module" "$OUT/eval.log" | tail -3
+  python3 -c "import json;r=json.load(open('$OUT/eval.json'));print(r['success_rate'],r['ci95'],r['wall_s'],r['policy'],[round(t['success_rate'],2) for t in r['suites']['$suite']['tasks']])"
+  ;;
+esac
