@@ -210,6 +210,7 @@ def cmd_demos(args) -> int:
 
 
 def cmd_ladder(args) -> int:
+    from bench import commit
     from envs.tasks import SUITES
     from eval import ladder
 
@@ -217,25 +218,31 @@ def cmd_ladder(args) -> int:
         print(f"cogvla ladder: the rungs built are 'replay'; got {args.rung!r} (the state and vision rungs are not "
               "built yet)", file=sys.stderr)
         return 2
-    if args.suite not in SUITES:
-        print(f"cogvla ladder: --suite expects one of {list(SUITES)}; got {args.suite!r}", file=sys.stderr)
+    suites = SUITES if args.suite == "all" else (args.suite,)
+    if any(s not in SUITES for s in suites):
+        print(f"cogvla ladder: --suite expects one of {list(SUITES)} or 'all'; got {args.suite!r}", file=sys.stderr)
         return 2
+    provenance = {"command": "cogvla " + " ".join(shlex.quote(a) for a in args.argv), "commit": commit()}
     try:
         tasks = _parse_tasks(args.tasks)
-        with _stdout_to_stderr():
-            res = ladder.replay(args.suite, args.episodes_per_task, tasks=tasks, physics=args.physics, seed=args.seed,
-                                log=lambda m: print(m, file=sys.stderr, flush=True))
+        if tasks is not None and len(suites) != 1:
+            raise ValueError("--tasks needs one --suite, not 'all'")
+        results = []
+        for s in suites:
+            with _stdout_to_stderr():
+                results.append(ladder.replay(s, args.episodes_per_task, tasks=tasks, physics=args.physics,
+                                             seed=args.seed, log=lambda m: print(m, file=sys.stderr, flush=True)))
     except ValueError as e:
         print(f"cogvla ladder: {e}", file=sys.stderr)
         return 2
-    res["command"] = "cogvla " + " ".join(shlex.quote(a) for a in args.argv)
+    res = {**provenance, **results[0]} if len(results) == 1 else {**provenance, "suites": results}
     if args.out:
         from cogvla_jax.atomic import write_json
 
         write_json(args.out, res)
         print(f"wrote {args.out}", file=sys.stderr)
-    print(json.dumps(res, indent=2) if args.json else ladder.table(res))
-    return 0 if res["met"] else 1
+    print(json.dumps(res, indent=2) if args.json else "\n".join(ladder.table(r) for r in results))
+    return 0 if all(r["met"] for r in results) else 1
 
 
 def cmd_data(args) -> int:
@@ -560,8 +567,8 @@ def main(argv=None) -> int:
     pl = sub.add_parser("ladder", help="the diagnostic ladder: `cogvla ladder replay` replays the demonstrations "
                                        "through the evaluation loop (eval/ladder.py)")
     pl.add_argument("rung", help="replay")
-    pl.add_argument("--suite", required=True, help="spatial | object | goal | long")
-    pl.add_argument("--tasks", default=None, help="comma-separated task indices (default: all 10)")
+    pl.add_argument("--suite", required=True, help="spatial | object | goal | long | all")
+    pl.add_argument("--tasks", default=None, help="comma-separated task indices of the one suite (default: all 10)")
     pl.add_argument("--episodes-per-task", type=int, default=10, help="training initial states per task")
     pl.add_argument("--seed", type=int, default=0, help="which training states: 0 takes the first N, others draw N")
     pl.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"])
