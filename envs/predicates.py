@@ -9,7 +9,7 @@ Semantics (LIBERO's):
   and a touches the region's fixture part.
 * Open/Close: drawer qpos < -0.14 / > 0.0; door qpos < -1.3 / > -0.005. Turnon: knob qpos >= 0.5.
 Positions are body origins (the bottom centre of every object). Contact comes from MuJoCo contact
-sensors, one per (geom of a, geom of b) pair, so the same code runs on MJX-JAX and MJX-Warp.
+sensors, one per (geom of a, geom of b) pair, so the same code runs on MJX-JAX, MJX-Warp and C MuJoCo.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 * ``warp``: MJX-Warp's batch ray-tracer (``mjx.create_render_context`` / ``refit_bvh`` /
   ``render`` / ``get_rgb``). On NVIDIA GPUs it renders the physics data directly; on CPU (and
-  whenever physics runs on MJX-JAX) a Warp copy of the model receives qpos and mocap poses and
+  whenever physics is not MJX-Warp) a Warp copy of the model receives qpos and mocap poses and
   runs forward kinematics before rendering.
 * ``mujoco``: MuJoCo's C renderer (``mujoco.Renderer``) over the batch on the host, through
   EGL (``MUJOCO_GL=egl``). Same cameras, same intrinsics (fovy) and extrinsics.

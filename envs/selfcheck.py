@@ -7,7 +7,8 @@ For each suite it builds the model, resets a batch of two episodes, rolls the sc
 closed-loop for the suite's max steps (after LIBERO's 10 wait steps) and records success, and it
 checks that a NaN in one environment marks only that one diverged. With ``--render`` it renders
 both cameras of two tasks; with ``--equivalence`` it replays the same actions under C MuJoCo and
-MJX-JAX and reports how far the trajectories drift apart (``check_equivalence``). The test suite's
+MJX-Warp (on Warp's CPU device without a GPU) and reports how far the trajectories drift apart
+(``check_equivalence``; ``reference="jax"`` compares with MJX-JAX). The test suite's
 background check (eval/selfcheck.py) calls these functions.
 """
 
@@ -117,7 +118,7 @@ def _replay_fn(env, free: tuple[int, ...]):
     return jax.jit(run)
 
 
-def check_equivalence(suite: str = "spatial", tasks=None, steps: int = EQUIV_STEPS, reference: str = "jax",
+def check_equivalence(suite: str = "spatial", tasks=None, steps: int = EQUIV_STEPS, reference: str = "warp",
                       other: str = "mujoco") -> dict:
     """The same actions from the same initial states under two physics backends.
 
@@ -152,7 +153,7 @@ def main(argv=None) -> int:
     p.add_argument("--suites", default="spatial,object,goal,long")
     p.add_argument("--physics", default="auto")
     p.add_argument("--render", action="store_true")
-    p.add_argument("--equivalence", action="store_true", help="C MuJoCo against MJX-JAX on each suite's sample")
+    p.add_argument("--equivalence", action="store_true", help="C MuJoCo against MJX-Warp on each suite's sample")
     p.add_argument("--json", action="store_true")
     p.add_argument("--out", default=None, help="also write the JSON here")
     a = p.parse_args(argv)
@@ -161,7 +162,7 @@ def main(argv=None) -> int:
         res["suites"][s] = check_suite(s, physics=a.physics)
         print(f"selfcheck {s}: {res['suites'][s]}", file=sys.stderr, flush=True)
         if a.equivalence:
-            res.setdefault("equivalence", {})[s] = check_equivalence(s)
+            res.setdefault("equivalence", {})[s] = check_equivalence(s, reference="warp")
             print(f"equivalence {s}: {res['equivalence'][s]}", file=sys.stderr, flush=True)
     res["divergence"] = check_divergence(physics=a.physics)
     if a.render:
