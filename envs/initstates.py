@@ -71,10 +71,8 @@ def _support_top(scene: Scene, d: mujoco.MjData, task, ref: str, inside: bool) -
 
 def generate(scene: Scene, num: int | None = None, settle: int = SETTLE_STEPS, split: str = "eval") -> InitStates:
     """``num`` states per task of ``split`` (default: the split's full count)."""
-    if split not in tasks_lib.SPLITS:
-        raise ValueError(f"split: expected one of {list(tasks_lib.SPLITS)}, got {split!r}")
-    if num is None:
-        num = num_states(split)
+    full = num_states(split)          # checks the split
+    num = full if num is None else num
     stream = () if split == "eval" else (TRAIN_STREAM,)
     m = scene.model
     tasks = tasks_lib.suite_tasks(scene.suite)

@@ -139,10 +139,10 @@ class _Scratch:
     """One thread's MjData, numpy views of its fields in MJX's layout, and the rollout driver."""
 
     def __init__(self, model, layout, names):
-        from mujoco import _rollout
+        from mujoco import rollout
         self.data = mujoco.MjData(model)
         self.views = {n: np.asarray(getattr(self.data, n)).reshape(layout[n][0]) for n in names if n != "time"}
-        self.roll = _rollout.Rollout(nthread=0)     # runs on the calling thread, without the GIL
+        self.roll = rollout.Rollout(nthread=0)      # runs on the calling thread, without the GIL
         self.models, self.datas = [model], [self.data]
 
 
@@ -249,8 +249,8 @@ class Host:
             if nstep:
                 # mj_setState, warm start, USER inputs per substep, nstep mj_step calls, all in C
                 # without the GIL (mujoco's rollout on this thread's data, which keeps the last step)
-                s.roll.rollout(s.models, s.datas, nstep, USER_SPEC, state0[i:i + 1], warm0[i:i + 1],
-                               user[i:i + 1], None, None, 1)
+                s.roll.rollout(s.models, s.datas, state0[i:i + 1], user[i:i + 1], control_spec=USER_SPEC,
+                               skip_checks=True, nstep=nstep, initial_warmstart=warm0[i:i + 1], chunk_size=1)
                 t = state0[i, 0]
                 for _ in range(nstep):
                     t += dt                   # mj_step's own clock update, so equal when all ran
