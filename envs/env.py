@@ -10,8 +10,9 @@
 Physics (``physics=``): MJX-Warp (``"warp"``) on NVIDIA GPUs, MuJoCo's C engine on the host
 (``"mujoco"``, ``envs.physics_c``) when JAX runs on the CPU, MJX-JAX (``"jax"``) on other
 accelerators; ``"auto"`` picks in that order and any of the three can be named. The State, the
-controller, the predicates and the expert are the same on all three. Images are rendered upright (row 0 is the top of the view), unlike LIBERO's raw
-frames, which OpenVLA flips. Inputs are checked before jit; bad ones raise EnvInputError.
+controller, the predicates and the expert are the same on all three. Images are rendered upright
+(row 0 is the top of the view), unlike LIBERO's raw frames, which OpenVLA flips. Inputs are
+checked before jit; bad ones raise EnvInputError.
 """
 
 from __future__ import annotations
@@ -194,13 +195,11 @@ class Env:
         """Episodes for the given tasks from initial states ``init_ids`` of ``split`` ("eval", the
         default: the states policies are scored on; "train": where demonstrations start);
         ``init_ids=None`` draws them from ``rng``."""
-        if split not in tasks_lib.SPLITS:
-            raise EnvInputError(f"split: expected one of {list(tasks_lib.SPLITS)}, got {split!r}")
+        s = self.states(split)                     # checks the split
         if init_ids is None:
-            n = initstates.num_states(split)
-            init_ids = np.asarray(jax.random.randint(rng, (len(np.asarray(task_ids)),), 0, n))
+            init_ids = np.asarray(jax.random.randint(rng, (len(np.asarray(task_ids)),), 0, s.qpos.shape[1]))
         task_ids, init_ids = self._check_ids(task_ids, init_ids, split)
-        s, t, i = self.states(split), np.asarray(task_ids), np.asarray(init_ids)
+        t, i = np.asarray(task_ids), np.asarray(init_ids)
         poses = (jnp.asarray(s.qpos[t, i], jnp.float32), jnp.asarray(s.mocap_pos[t, i], jnp.float32),
                  jnp.asarray(s.mocap_quat[t, i], jnp.float32))
         return self._reset(self._blank_data(int(task_ids.shape[0])), task_ids, init_ids, *poses)

@@ -200,6 +200,10 @@ def test_bad_actions_and_ids_raise_before_jit():
         env.reset(None, np.array([0, 1]), np.array([0, 50]))
     with pytest.raises(EnvInputError, match="init_ids"):
         env.reset(None, np.array([0, 1]), np.array([0]))
+    with pytest.raises(EnvInputError, match=r"init_ids: each task has train initial states 0\.\.99"):
+        env.reset(None, np.array([0, 1]), np.array([0, 100]), split="train")
+    with pytest.raises(EnvInputError, match=r"split: expected one of \['eval', 'train'\], got 'test'"):
+        env.reset(None, np.array([0, 1]), np.array([0, 1]), split="test")
 
     class FakeState:
         task_id = np.zeros(2, np.int32)
