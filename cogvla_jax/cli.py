@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import shlex
 import os
 import sys
 
@@ -149,9 +148,10 @@ def cmd_experts(args) -> int:
     if args.out:
         from bench import device_name
         from cogvla_jax.atomic import write_json
+        from eval.evaluate import command_line
 
-        write_json(args.out, {"bench": "experts", "command": "cogvla " + " ".join(shlex.quote(a) for a in args.argv),
-                              **provenance, "device": device_name(), "suites": results})
+        write_json(args.out, {"bench": "experts", "command": command_line(args.argv), **provenance,
+                              "device": device_name(), "suites": results})
         print(f"wrote {args.out}", file=sys.stderr)
     if args.json:
         print(json.dumps(results[0] if len(results) == 1 else results, indent=2))
@@ -213,6 +213,7 @@ def cmd_ladder(args) -> int:
     from bench import commit
     from envs.tasks import SUITES
     from eval import ladder
+    from eval.evaluate import command_line
 
     if args.rung != "replay":
         print(f"cogvla ladder: the rungs built are 'replay'; got {args.rung!r} (the state and vision rungs are not "
@@ -222,7 +223,7 @@ def cmd_ladder(args) -> int:
     if any(s not in SUITES for s in suites):
         print(f"cogvla ladder: --suite expects one of {list(SUITES)} or 'all'; got {args.suite!r}", file=sys.stderr)
         return 2
-    provenance = {"command": "cogvla " + " ".join(shlex.quote(a) for a in args.argv), "commit": commit()}
+    provenance = {"command": command_line(args.argv), "commit": commit()}
     try:
         tasks = _parse_tasks(args.tasks)
         if tasks is not None and len(suites) != 1:

@@ -72,6 +72,7 @@ USER = (("ctrl", 64), ("qfrc_applied", 128), ("xfrc_applied", 256), ("eq_active"
 STATE = tuple(n for n, _ in FULLPHYSICS) + ("qacc_warmstart",)
 INPUTS = STATE + tuple(n for n, _ in USER)
 USER_SPEC = int(mujoco.mjtState.mjSTATE_USER)
+FULLPHYSICS_SPEC = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
 # MuJoCo's own blow-up checks; after one of these the step counts as diverged (see _run_rows)
 BAD = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                              mujoco.mjtWarning.mjWARN_BADQACC))
@@ -141,7 +142,7 @@ class _Scratch:
     def __init__(self, model, layout, names):
         from mujoco import rollout
         self.data = mujoco.MjData(model)
-        self.views = {n: np.asarray(getattr(self.data, n)).reshape(layout[n][0]) for n in names if n != "time"}
+        self.views = {n: np.asarray(getattr(self.data, n)).reshape(layout[n][0]) for n in names if n != "time"}  # outputs
         self.roll = rollout.Rollout(nthread=0)      # runs on the calling thread, without the GIL
         self.models, self.datas = [model], [self.data]
 
@@ -162,17 +163,15 @@ class Host:
         self.threads = default_threads() if threads is None else threads
         if not isinstance(self.threads, int) or self.threads <= 0:
             raise ValueError(f"threads: expected a positive int, got {threads!r}")
-        layout = _layout(self.model)
-        self.layout = layout
-        self.size = {n: int(np.prod(s)) for n, (s, _) in layout.items()}
-        present = [n for n in layout if self.size[n] > 0]
+        self.layout = layout = _layout(self.model)
+        size = {n: int(np.prod(s)) for n, (s, _) in layout.items()}
+        present = [n for n in layout if size[n] > 0]
         self.inputs = tuple(n for n in INPUTS if n in present)
         self.outputs = tuple(n for n in present if n not in INPUTS or n in STATE)
         self._full = [n for n, _ in FULLPHYSICS if n in self.inputs]
         self._user = [n for n, _ in USER if n in self.inputs]
-        self.nstate = mujoco.mj_stateSize(self.model, int(mujoco.mjtState.mjSTATE_FULLPHYSICS))
-        self.nuser = mujoco.mj_stateSize(self.model, USER_SPEC)
-        if sum(self.size[n] for n in self._full) != self.nstate or sum(self.size[n] for n in self._user) != self.nuser:
+        if (sum(size[n] for n in self._full) != mujoco.mj_stateSize(self.model, FULLPHYSICS_SPEC)
+                or sum(size[n] for n in self._user) != mujoco.mj_stateSize(self.model, USER_SPEC)):
             raise RuntimeError("physics_c: mjx.Data's fields do not add up to MuJoCo's state vectors; "
                                "this mujoco/mujoco-mjx pair is not supported")
         self._local = threading.local()
@@ -219,7 +218,7 @@ class Host:
     def _scratch(self) -> _Scratch:
         s = getattr(self._local, "scratch", None)
         if s is None:
-            s = self._local.scratch = _Scratch(self.model, self.layout, set(self.inputs) | set(self.outputs))
+            s = self._local.scratch = _Scratch(self.model, self.layout, self.outputs)
         return s
 
     def run_host(self, args, nstep: int) -> tuple[np.ndarray, ...]:
@@ -232,20 +231,20 @@ class Host:
             packed = packed[:2] + (np.ascontiguousarray(np.repeat(packed[2][:, None], nstep, 1)),)
         outs = [np.empty((B, *self.layout[n][0]), self.layout[n][1]) for n in self.outputs]
         bounds = np.linspace(0, B, min(self.threads, B) + 1).astype(int)
-        futs = [self._pool.submit(self._run_rows, fields, packed, outs, int(lo), int(hi), nstep)
+        futs = [self._pool.submit(self._run_rows, packed, outs, int(lo), int(hi), nstep)
                 for lo, hi in zip(bounds[:-1], bounds[1:]) if hi > lo]
         for f in futs:
             f.result()
         return tuple(outs)
 
-    def _run_rows(self, fields, packed, outs, lo: int, hi: int, nstep: int) -> None:
+    def _run_rows(self, packed, outs, lo: int, hi: int, nstep: int) -> None:
         s = self._scratch()
-        m, d, views = self.model, s.data, s.views
+        m, d = self.model, s.data
         state0, warm0, user = packed
-        out_pairs = [(views.get(n), y) for n, y in zip(self.outputs, outs)]
-        in_pairs = [(views[n], fields[n]) for n in self.inputs if n != "time"]
+        out_pairs = [(s.views.get(n), y) for n, y in zip(self.outputs, outs)]
         dt, iq = m.opt.timestep, self.outputs.index("qpos")
         for i in range(lo, hi):
+            cut = False
             if nstep:
                 # mj_setState, warm start, USER inputs per substep, nstep mj_step calls, all in C
                 # without the GIL (mujoco's rollout on this thread's data, which keeps the last step)
@@ -254,16 +253,17 @@ class Host:
                 t = state0[i, 0]
                 for _ in range(nstep):
                     t += dt                   # mj_step's own clock update, so equal when all ran
-                if d.time != t:               # a warning stopped the rollout early
+                cut = d.time != t             # a warning stopped the rollout early
+                if cut:
                     self._warned([w.number for w in d.warning], i)
             else:
-                d.time = float(fields["time"][i])
-                for v, x in in_pairs:
-                    v[...] = x[i]
+                mujoco.mj_setState(m, d, state0[i], FULLPHYSICS_SPEC)
+                mujoco.mj_setState(m, d, user[i], USER_SPEC)
+                d.qacc_warmstart[:] = warm0[i]
                 mujoco.mj_forward(m, d)
             for v, y in out_pairs:
                 y[i] = d.time if v is None else v
-            if nstep and d.time != t:
+            if cut:
                 outs[iq][i] = np.nan          # MuJoCo's blow-up check fired: diverged
 
     def _warned(self, warned, i: int) -> None:

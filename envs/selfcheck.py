@@ -86,17 +86,18 @@ EQUIV_STEPS = 50
 
 
 def replay(env, task_ids, init_ids, actions) -> dict:
-    """Open-loop replay of (T, B, 7) ``actions`` from evaluation initial states ``init_ids``
-    (LIBERO's wait steps first, as
-    ``WAIT_ACTION`` rows); per control step (T, B, ...) host arrays: ``eef`` position, ``objects``
-    (every body with a free joint: (T, B, nfree, 3)) and ``diverged``."""
+    """Open-loop replay of (T, B, 7) ``actions`` from evaluation initial states ``init_ids``, after
+    LIBERO's wait steps (``WAIT_ACTION`` rows in front, in the same scan, so one compilation
+    serves both); per control step (T, B, ...) host arrays: ``eef`` position, ``objects`` (every
+    body with a free joint: (T, B, nfree, 3)) and ``diverged``."""
     from envs.env import WAIT_ACTION
+    from envs.tasks import NUM_WAIT_STEPS
 
     fn = _replay_fn(env, tuple(_free_bodies(env)))
     st = env.reset(jax.random.PRNGKey(0), task_ids, init_ids)
-    wait = np.broadcast_to(np.asarray(WAIT_ACTION, np.float32), (10, len(task_ids), 7))
+    wait = np.broadcast_to(np.asarray(WAIT_ACTION, np.float32), (NUM_WAIT_STEPS, len(task_ids), 7))
     out = fn(st, jnp.asarray(np.concatenate([wait, np.asarray(actions, np.float32)])))
-    return {k: np.asarray(v)[10:] for k, v in out.items()}
+    return {k: np.asarray(v)[NUM_WAIT_STEPS:] for k, v in out.items()}
 
 
 def _free_bodies(env) -> list[int]:

@@ -127,22 +127,6 @@ class ReplayPolicy(Policy):
                 raise PolicyError(f"ReplayPolicy: episode (task, init) {k}: expected (L>0, 7) actions, got {a.shape}")
         self.chunk, self._table = int(chunk), None
 
-    @classmethod
-    def from_episodes(cls, episodes, chunk: int = 8) -> "ReplayPolicy":
-        """From an ``Episodes`` store of our demonstrations (disk or memory): each episode's
-        ``file_path`` (``cogvla/<suite>/task07/train12``) names its task and initial state."""
-        import re
-
-        seqs = {}
-        for e, fp in enumerate(episodes.file_path):
-            m = re.fullmatch(r"cogvla/\w+/task(\d+)/(?:train|init)(\d+)", fp)
-            if m is None:
-                raise PolicyError(f"ReplayPolicy: episode {e}'s file_path {fp!r} does not name a task and an initial "
-                                  "state (expected cogvla/<suite>/task<T>/train<I> or .../init<I>)")
-            lo = int(episodes.starts[e])
-            seqs[(int(m.group(1)), int(m.group(2)))] = np.asarray(episodes.action[lo:lo + int(episodes.lengths[e])])
-        return cls(seqs, chunk)
-
     def reset(self, *, task_ids, init_ids, seed):
         missing = [(int(t), int(i)) for t, i in zip(task_ids, init_ids) if (int(t), int(i)) not in self.sequences]
         if missing:

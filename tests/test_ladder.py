@@ -42,10 +42,6 @@ def test_replay_policy_errors():
         pol.act(_inp([0]))
     with pytest.raises(PolicyError, match=r"no recorded episode for \(task, init\) \[\(1, 1\)\]"):
         pol.reset(task_ids=np.array([0, 1]), init_ids=np.array([1, 1]), seed=0)
-    eps = types.SimpleNamespace(file_path=["/libero/demo_0.hdf5"], starts=np.array([0]), lengths=np.array([3]),
-                                action=np.zeros((3, 7)))
-    with pytest.raises(PolicyError, match="does not name a task and an initial state"):
-        ReplayPolicy.from_episodes(eps)
 
 
 def test_replay_rung_cli(tmp_path, capsys):
