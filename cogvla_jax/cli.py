@@ -75,7 +75,7 @@ def cmd_info(args) -> int:
 def cmd_configs(args) -> int:
     import configs
 
-    print("\n".join(configs.names()))
+    print("\n".join(configs.names() + [f"{n}  (a state policy)" for n in configs.STATE_POLICIES]))
     return 0
 
 
@@ -215,9 +215,14 @@ def cmd_ladder(args) -> int:
     from eval import ladder
     from eval.evaluate import command_line
 
-    if args.rung != "replay":
-        print(f"cogvla ladder: the rungs built are 'replay'; got {args.rung!r} (the state and vision rungs are not "
-              "built yet)", file=sys.stderr)
+    from cogvla_jax.config import ConfigError
+    from train.checkpoint import CheckpointError
+    from train.data.spec import DataError
+    from train.trainer import RunDirError
+
+    if args.rung not in ("replay", "state"):
+        print(f"cogvla ladder: the rungs are 'replay' and 'state' (the vision rung is `cogvla train --config small`, "
+              f"then `cogvla eval`); got {args.rung!r}", file=sys.stderr)
         return 2
     suites = SUITES if args.suite == "all" else (args.suite,)
     if any(s not in SUITES for s in suites):
@@ -228,12 +233,27 @@ def cmd_ladder(args) -> int:
         tasks = _parse_tasks(args.tasks)
         if tasks is not None and len(suites) != 1:
             raise ValueError("--tasks needs one --suite, not 'all'")
+        if args.rung == "state" and (tasks is not None or args.seed):
+            raise ValueError("the state rung trains on every task of a suite from the first training states "
+                             "(no --tasks or --seed)")
         results = []
+        log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
         for s in suites:
             with _stdout_to_stderr():
-                results.append(ladder.replay(s, args.episodes_per_task, tasks=tasks, physics=args.physics,
-                                             seed=args.seed, log=lambda m: print(m, file=sys.stderr, flush=True)))
-    except ValueError as e:
+                if args.rung == "replay":
+                    results.append(ladder.replay(s, args.episodes_per_task or 10, tasks=tasks, physics=args.physics,
+                                                 seed=args.seed, log=log))
+                    continue
+                sets = _parse_sets(args.set)
+                if args.steps is not None:
+                    sets["train.steps"] = str(args.steps)
+                run_dir = args.run_dir or os.path.join("runs", "ladder", f"state-{s}")
+                if len(suites) > 1 and args.run_dir:
+                    run_dir = os.path.join(args.run_dir, s)
+                results.append(ladder.state(s, run_dir, args.episodes_per_task or 50, args.eval_episodes_per_task,
+                                            sets=sets, physics=args.physics, resume=args.resume,
+                                            noise=args.demo_noise, log=log))
+    except (ValueError, ConfigError, DataError, RunDirError, CheckpointError) as e:
         print(f"cogvla ladder: {e}", file=sys.stderr)
         return 2
     res = {**provenance, **results[0]} if len(results) == 1 else {**provenance, "suites": results}
@@ -322,15 +342,19 @@ def _train_sources(args, cfg):
         tasks = _parse_tasks(args.tasks)
     except ValueError as e:
         raise UsageError(str(e)) from None
-    res = args.resolution or cfg.image_size
+    from cogvla_jax.models import is_state_policy
+
+    state_only = is_state_policy(cfg)      # a state policy reads the privileged state: nothing to render
+    res = None if state_only else (args.resolution or cfg.image_size)
     print(f"cogvla train: rolling out the {args.in_memory} experts ({args.episodes_per_task} episodes per task "
-          f"from training initial states, {res}x{res} frames) for the in-memory dataset ...", file=sys.stderr)
+          f"from training initial states, {'no frames: the privileged state' if state_only else f'{res}x{res} frames'}) "
+          f"for the in-memory dataset ...", file=sys.stderr)
     with _stdout_to_stderr():
-        src = memory.from_rollouts(args.in_memory, args.episodes_per_task, resolution=res, tasks=tasks,
-                                   physics=args.physics)
+        src = memory.from_rollouts(args.in_memory, args.episodes_per_task, resolution=res or 32, tasks=tasks,
+                                   physics=args.physics, render=not state_only, noise=args.demo_noise)
     return src, {"in_memory": {"suite": args.in_memory, "split": "train", "episodes_per_task": args.episodes_per_task,
                                "tasks": tasks, "resolution": res, "episodes": int(len(src.lengths)),
-                               "steps": int(src.num_steps)}}
+                               "steps": int(src.num_steps), "privileged": state_only, "noise": args.demo_noise}}
 
 
 def cmd_train(args) -> int:
@@ -567,10 +591,20 @@ def main(argv=None) -> int:
 
     pl = sub.add_parser("ladder", help="the diagnostic ladder: `cogvla ladder replay` replays the demonstrations "
                                        "through the evaluation loop (eval/ladder.py)")
-    pl.add_argument("rung", help="replay")
+    pl.add_argument("rung", help="replay (the demonstrations, open loop) | state (a state policy, trained and "
+                                 "scored on held-out states)")
     pl.add_argument("--suite", required=True, help="spatial | object | goal | long | all")
     pl.add_argument("--tasks", default=None, help="comma-separated task indices of the one suite (default: all 10)")
-    pl.add_argument("--episodes-per-task", type=int, default=10, help="training initial states per task")
+    pl.add_argument("--episodes-per-task", type=int, default=None,
+                    help="training initial states per task (demonstrations): default 10 for replay, 50 for state")
+    pl.add_argument("--eval-episodes-per-task", type=int, default=50, help="state: held-out evaluation states per task")
+    pl.add_argument("--steps", type=int, default=None, help="state: training steps (default: the state-mlp preset's)")
+    pl.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="state: a state-mlp or train.* override, e.g. --set hidden=1024 --set train.optim.lr=3e-4")
+    pl.add_argument("--run-dir", default=None, help="state: the training run directory (default runs/ladder/state-SUITE)")
+    pl.add_argument("--resume", action="store_true", help="state: continue the run in --run-dir")
+    pl.add_argument("--demo-noise", type=float, default=0.0, metavar="STD",
+                    help="state: DART noise on the experts' executed arm actions (cogvla train --demo-noise)")
     pl.add_argument("--seed", type=int, default=0, help="which training states: 0 takes the first N, others draw N")
     pl.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"])
     pl.add_argument("--out", default=None, help="also write the result as JSON (atomically)")
@@ -623,6 +657,9 @@ def main(argv=None) -> int:
     ptr.add_argument("--tasks", default=None, help="with --in-memory: comma-separated task indices (default: all 10)")
     ptr.add_argument("--resolution", type=int, default=None, help="with --in-memory: frame size (default: the model's)")
     ptr.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"], help="with --in-memory")
+    ptr.add_argument("--demo-noise", type=float, default=0.0, metavar="STD",
+                     help="with --in-memory: Gaussian noise (std, action units) on the experts' executed arm actions; "
+                          "the expert's own actions are the labels (DART recovery data)")
     ptr.add_argument("--steps", type=int, default=None)
     ptr.add_argument("--batch-size", type=int, default=None)
     ptr.add_argument("--out", default=None, help="run directory (default runs/<config>)")

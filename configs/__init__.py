@@ -12,6 +12,9 @@ Every base has the ablation and allocation variants, named ``<base>-<variant>``:
   causal, bidirectional, dense, aloha (K=25, D=14, 3 cameras, 14-D proprio),
   1img / 3img, and the sparsity allocations alloc1x8, alloc8x1, alloc2x4, alloc4x2, alloc2x2,
   alloc4x4 (Stage-1 factor s1 x Stage-2 factor s2; the paper's Tables 5 and 9).
+
+State policies (not CogVLA; ``cogvla_jax/statemlp.py``, the diagnostic ladder's second rung):
+  state-mlp          an MLP on privileged simulator state and the instruction
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from typing import Callable
 from cogvla_jax.config import (IMAGENET_MEAN, IMAGENET_STD, ActionConfig, CogVLAConfig, ConfigError, EFAConfig,
                                LFPConfig, LLMConfig, VisionTowerConfig, override)
 from cogvla_jax.lfp import solve_eta
+from cogvla_jax.statemlp import StateMLPConfig
 from cogvla_jax.tokenizer import ByteTokenizer
 
 ALLOCATIONS = ((1, 8), (8, 1), (2, 4), (4, 2), (2, 2), (4, 4))
@@ -145,13 +149,20 @@ VARIANTS: dict[str, Callable[[CogVLAConfig], CogVLAConfig]] = {
 }
 
 
+STATE_POLICIES: dict[str, Callable[[], StateMLPConfig]] = {"state-mlp": StateMLPConfig}
+
+
 def names() -> list[str]:
+    """The CogVLA configs (``STATE_POLICIES`` are listed apart)."""
     out = list(BASES) + [f"{b}-{v}" for b in BASES for v in VARIANTS] + list(ALIASES)
     return sorted(out)
 
 
 def get(name: str, overrides: dict | None = None) -> CogVLAConfig:
     """The named config, with optional ``{"lfp.eta": "0.3"}`` overrides applied last."""
+    if name in STATE_POLICIES:
+        cfg = STATE_POLICIES[name]()
+        return override(cfg, overrides) if overrides else cfg
     full = ALIASES.get(name, name)
     for short, base in ALIASES.items():  # cogvla-7b-no-stage1 is openvla-7b-no-stage1
         if base in BASES and full.startswith(short + "-"):
@@ -161,7 +172,7 @@ def get(name: str, overrides: dict | None = None) -> CogVLAConfig:
     else:
         base = next((b for b in BASES if full.startswith(b + "-") and full[len(b) + 1:] in VARIANTS), None)
         if base is None:
-            raise ConfigError(f"unknown config name {name!r}; known: {', '.join(names())}")
+            raise ConfigError(f"unknown config name {name!r}; known: {', '.join(names() + list(STATE_POLICIES))}")
         cfg = VARIANTS[full[len(base) + 1:]](BASES[base]())
     cfg = dataclasses.replace(cfg, name=name)
     return override(cfg, overrides) if overrides else cfg

@@ -26,10 +26,11 @@ import sys
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from envs import tasks as tasks_lib
-from envs.env import Env, padded_batches, settle
+from envs.env import PRIVILEGED_DIM, Env, padded_batches, settle
 
 NOOP_THRESHOLD = 1e-4
 
@@ -49,6 +50,7 @@ class Demos:
     action: np.ndarray        # (N, 7) float32, as sent to the environment (gripper -1 open, +1 close)
     frames: np.ndarray | None  # (N, 2, H, W, 3) uint8: agentview, wrist; upright (None: not rendered)
     summary: dict             # per task: attempted, succeeded, steps kept and dropped
+    privileged: np.ndarray | None = None  # (N, PRIVILEGED_DIM) float32: ``Env.privileged`` before each action
 
     @property
     def num_episodes(self) -> int:
@@ -80,32 +82,40 @@ def noop_mask(action: np.ndarray) -> np.ndarray:
 
 @functools.lru_cache(maxsize=None)
 def _record_fn(env: Env, T: int, wait_steps: int):
-    """jit: State -> per-step (T, B, ...) arrays of the closed-loop expert, after the wait steps."""
+    """jit: (State, key, noise) -> per-step (T, B, ...) arrays of the closed-loop expert, after the
+    wait steps. With ``noise`` > 0 the executed arm actions get Gaussian noise of that standard
+    deviation (in action units, clipped to [-1, 1]) while the expert's own actions are recorded
+    (DART: the data show how the expert recovers from the states the noise leads to)."""
     sc = env.scene
 
-    def run(state):
+    def run(state, key, noise):
         state = settle(env, state, wait_steps)
 
-        def body(s, _):
+        def body(s, k):
             d = s.data
             obs = dict(qpos=d.qpos, mocap_pos=d.mocap_pos, mocap_quat=d.mocap_quat, state=env.proprio(s),
-                       joint_state=d.qpos[:, sc.arm_qpos_adr])
+                       joint_state=d.qpos[:, sc.arm_qpos_adr], privileged=env._privileged_impl(s))
             a, s = env._expert_impl(s)
-            s = env._step_impl(s, a)                 # also latches ``solved`` (goals held, not diverged)
+            eps = noise * jax.random.normal(k, a[:, :6].shape, a.dtype)
+            executed = a.at[:, :6].set(jnp.clip(a[:, :6] + eps, -1.0, 1.0))
+            s = env._step_impl(s, executed)          # also latches ``solved`` (goals held, not diverged)
             return s, dict(obs, action=a, solved=s.solved)
 
-        return jax.lax.scan(body, state, None, length=T)
+        return jax.lax.scan(body, state, jax.random.split(key, T))
 
     return jax.jit(run)
 
 
 def record_expert(env: Env, task_ids, init_ids, num_steps: int | None = None,
-                  wait_steps: int = tasks_lib.NUM_WAIT_STEPS, split: str = "train") -> dict:
+                  wait_steps: int = tasks_lib.NUM_WAIT_STEPS, split: str = "train", noise: float = 0.0,
+                  seed: int = 0) -> dict:
     """Roll the expert out on a batch from initial states ``init_ids`` of ``split`` and return host
-    arrays, time-major (T, B, ...)."""
+    arrays, time-major (T, B, ...). ``noise``: see ``_record_fn`` (0: the expert's actions are run)."""
+    if not (isinstance(noise, (int, float)) and 0.0 <= noise <= 1.0):
+        raise ValueError(f"noise: expected a standard deviation in [0, 1] (action units); got {noise!r}")
     state = env.reset(jax.random.PRNGKey(0), task_ids, init_ids, split=split)
     T = env.max_steps if num_steps is None else num_steps
-    _, rec = _record_fn(env, T, wait_steps)(state)
+    _, rec = _record_fn(env, T, wait_steps)(state, jax.random.PRNGKey(seed), jnp.float32(noise))
     return jax.tree.map(np.asarray, rec)
 
 
@@ -128,10 +138,12 @@ class _Progress:
 
 
 def collect_demos(env: Env, task_ids, init_ids, *, split: str = "train", batch_size: int | None = None,
-                  render_batch: int = 64, progress: bool | None = None, render: bool = True) -> Demos:
+                  render_batch: int = 64, progress: bool | None = None, render: bool = True,
+                  noise: float = 0.0) -> Demos:
     """Roll the expert out on every (task, init) pair of ``split``'s initial states, keep the
     successes, drop no-ops, render (unless ``render=False``: ``frames`` is None, for uses that
-    need only the actions and states)."""
+    need only the actions and states). ``noise`` > 0: DART-style noise on the executed arm
+    actions (``_record_fn``); the recorded actions stay the expert's, so they do not replay."""
     tid, iid = np.asarray(task_ids, np.int32), np.asarray(init_ids, np.int32)
     n = len(tid)
     bs = n if batch_size is None else min(batch_size, n)
@@ -140,8 +152,8 @@ def collect_demos(env: Env, task_ids, init_ids, *, split: str = "train", batch_s
     attempted = np.bincount(tid, minlength=len(env.tasks))
     succeeded = np.zeros(len(env.tasks), np.int64)
     dropped = np.zeros(len(env.tasks), np.int64)
-    for _, k, t_ids, i_ids in padded_batches(tid, iid, bs):
-        rec = record_expert(env, t_ids, i_ids, split=split)
+    for b, (_, k, t_ids, i_ids) in enumerate(padded_batches(tid, iid, bs)):
+        rec = record_expert(env, t_ids, i_ids, split=split, noise=noise, seed=b)
         for b in range(k):
             ok = rec["solved"][:, b]
             if not ok.any():
@@ -155,7 +167,7 @@ def collect_demos(env: Env, task_ids, init_ids, *, split: str = "train", batch_s
         bar.update(k)
     lengths = np.asarray([len(e[2]["action"]) for e in eps], np.int64)
     cat = {key: (np.concatenate([e[2][key] for e in eps]) if eps else None)
-           for key in ("qpos", "mocap_pos", "mocap_quat", "state", "joint_state", "action")}
+           for key in ("qpos", "mocap_pos", "mocap_quat", "state", "joint_state", "action", "privileged")}
     N = int(lengths.sum())
     res = env.cfg.resolution
     frames = None
@@ -165,7 +177,7 @@ def collect_demos(env: Env, task_ids, init_ids, *, split: str = "train", batch_s
                   if N else np.zeros((0, 2, res, res, 3), np.uint8))
     kept = np.bincount(np.asarray([e[0] for e in eps], np.int64), weights=lengths, minlength=len(env.tasks))
     summary = {"suite": env.cfg.suite, "split": split, "physics": env.physics, "render": env.render_backend,
-               "resolution": res,
+               "resolution": res, "noise": float(noise),
                "episodes_attempted": int(n), "episodes_kept": len(eps), "steps": N,
                "expert_success": float(len(eps) / max(n, 1)),
                "tasks": [{"index": t, "instruction": env.tasks[t].instruction, "attempted": int(attempted[t]),
@@ -176,6 +188,7 @@ def collect_demos(env: Env, task_ids, init_ids, *, split: str = "train", batch_s
                  init_id=np.asarray([e[1] for e in eps], np.int32),
                  instruction=[env.tasks[e[0]].instruction for e in eps], lengths=lengths,
                  state=f32("state"), joint_state=f32("joint_state"), action=f32("action"), frames=frames,
+                 privileged=(cat["privileged"] if N else np.zeros((0, PRIVILEGED_DIM))).astype(np.float32),
                  summary=summary)
 
 

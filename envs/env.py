@@ -35,6 +35,10 @@ CONTROL_HZ = 20
 MAX_QVEL = 1e3
 WAIT_ACTION = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0)   # LIBERO's settle action: still, gripper open
 PHYSICS = ("auto", "jax", "warp", "mujoco")
+# The privileged state (``Env.privileged``) pads qpos to one width for every suite (long's nq, 161,
+# is the largest), so that one state policy can serve any suite or a mix of them.
+PRIVILEGED_QPOS = 168
+PRIVILEGED_DIM = 8 + 7 + 7 + PRIVILEGED_QPOS
 
 
 class EnvInputError(ValueError):
@@ -137,6 +141,7 @@ class Env:
         self._expert = jax.jit(self._expert_impl)
         self._success = jax.jit(self._success_impl)
         self._goal_status = jax.jit(self._goal_status_impl)
+        self._privileged = jax.jit(self._privileged_impl)
         self._renderers: dict[int, object] = {}
 
     # ----- initial states -----
@@ -217,6 +222,18 @@ class Env:
     def proprio(self, state: State) -> jax.Array:
         """(B, 8): eef position, eef axis-angle, the two finger joints (LIBERO's state)."""
         return _proprio(self.scene, state.data)
+
+    def privileged(self, state: State) -> jax.Array:
+        """(B, PRIVILEGED_DIM) float32, what a state policy reads: the proprio (8); the controller's
+        lead, q_cmd - q (7: the joint command integrates the actions, so it is state that neither
+        LIBERO's proprio nor a frame shows), and the arm's joint velocities (7); the whole qpos
+        (robot joints, every object's pose, drawers and doors), zero-padded to PRIVILEGED_QPOS."""
+        return self._privileged(state)
+
+    def _privileged_impl(self, state: State):
+        d, sc = state.data, self.scene
+        return privileged_features(_proprio(sc, d), state.q_cmd - d.qpos[:, sc.arm_qpos_adr],
+                                   d.qvel[:, sc.arm_dof_adr], d.qpos)
 
     def done(self, state: State) -> jax.Array:
         return state.solved | state.diverged | (state.t >= self.max_steps)
@@ -370,6 +387,16 @@ def _proprio(scene: Scene, d) -> jax.Array:
     R = d.site_xmat[:, scene.eef_site].reshape(-1, 3, 3)
     aa = _quat_to_axis_angle(_mat_to_quat(R))
     return jnp.concatenate([pos, aa, d.qpos[:, scene.finger_qpos_adr]], -1).astype(jnp.float32)
+
+
+def privileged_features(proprio, lead, arm_qvel, qpos):
+    """(..., 8) proprio, (..., 7) lead, (..., 7) arm joint velocities, (..., nq) qpos ->
+    (..., PRIVILEGED_DIM) float32 (qpos zero-padded)."""
+    nq = qpos.shape[-1]
+    if nq > PRIVILEGED_QPOS:
+        raise EnvInputError(f"qpos has {nq} entries; the privileged state holds at most PRIVILEGED_QPOS={PRIVILEGED_QPOS}")
+    pad = jnp.zeros(qpos.shape[:-1] + (PRIVILEGED_QPOS - nq,), qpos.dtype)
+    return jnp.concatenate([proprio, lead, arm_qvel, qpos, pad], -1).astype(jnp.float32)
 
 
 def make_env(suite: str, **kw) -> Env:

@@ -92,8 +92,9 @@ def preflight(cfg: EvalConfig):
             raise EvalError(f"--ckpt {cfg.ckpt}: config '{model.name}' predicts {a.dim}-D actions from "
                             f"{a.proprio_dim}-D proprio; the LIBERO suites need action.dim={ACTION_DIM} "
                             f"(dpos, drot, gripper) and action.proprio_dim={STATE_DIM}")
-        if model.num_images > NUM_CAMERAS:
-            raise EvalError(f"--ckpt {cfg.ckpt}: config '{model.name}' takes {model.num_images} images; the "
+        from cogvla_jax.models import num_images
+        if num_images(model) > NUM_CAMERAS:
+            raise EvalError(f"--ckpt {cfg.ckpt}: config '{model.name}' takes {num_images(model)} images; the "
                             f"suites render {NUM_CAMERAS} cameras (agentview, wrist)")
         chunk = a.chunk
     shortest = min(cfg.max_steps or tasks_lib.MAX_STEPS[s] for s in cfg.suites)
@@ -125,6 +126,9 @@ def resolution_for(cfg: EvalConfig, loaded) -> int:
     data = loaded.data or {}
     if isinstance(data.get("in_memory"), dict) and data["in_memory"].get("resolution"):
         return int(data["in_memory"]["resolution"])
+    from cogvla_jax.models import is_state_policy
+    if is_state_policy(loaded.config):
+        return 128     # a state policy sees no frames: the size of the videos only
     return 256 if loaded.config.image_size >= 224 else loaded.config.image_size
 
 

@@ -1,7 +1,8 @@
 """The diagnostic ladder: rungs that each add one layer of the learning problem, so that a
 policy that fails points at the layer that broke.
 
-    cogvla ladder replay --suite spatial --episodes-per-task 10 [--out runs/ladder/replay]
+    cogvla ladder replay --suite spatial --episodes-per-task 10 [--out runs/ladder/replay.json]
+    cogvla ladder state --suite spatial --episodes-per-task 50 [--steps N] [--run-dir runs/ladder/state-spatial]
 
 1. **replay** (``replay``): the experts' demonstrations, recorded from training initial states
    exactly as the training data holds them (no-ops dropped), replayed open loop through the
@@ -10,7 +11,15 @@ policy that fails points at the layer that broke.
    the demonstrations, the wait steps and the chunk timing agree with the environment; the
    target is at least 98%.
 
-Rung 2 (a policy on privileged state) and rung 3 (vision) are not built yet.
+2. **state** (``state``): the state policy (``state-mlp``, ``cogvla_jax/statemlp.py``: an MLP on
+   the proprio, every object's pose and the instruction) trained by the trainer, on the loader,
+   with the normalization and chunking CogVLA trains with, on the experts' demonstrations from
+   training initial states (rendered never: the privileged state is all it reads), then scored
+   by the evaluation loop on the held-out evaluation states through ``CheckpointPolicy``. Success
+   here means the action path (normalization, gripper, chunk offset, open-loop execution) is
+   right; the target is at least 90% on spatial.
+
+Rung 3 (vision) is the ``small`` CogVLA: ``cogvla train --config small`` and ``cogvla eval``.
 """
 
 from __future__ import annotations
@@ -20,6 +29,7 @@ import time
 import numpy as np
 
 REPLAY_TARGET = 0.98
+STATE_TARGET = 0.90
 
 
 def replay(suite: str, episodes_per_task: int = 10, tasks=None, physics: str = "auto", seed: int = 0,
@@ -64,6 +74,63 @@ def replay(suite: str, episodes_per_task: int = 10, tasks=None, physics: str = "
     return out
 
 
+def state(suite: str, run_dir: str, episodes_per_task: int = 50, eval_episodes_per_task: int = 50,
+          sets: dict | None = None, physics: str = "auto", resume: bool = False, batch_size: int | None = None,
+          noise: float = 0.0, progress: bool = False, log=None) -> dict:
+    """Rung 2: train ``state-mlp`` (its preset, then ``sets``: ``{"train.steps": "4000"}``) on
+    ``episodes_per_task`` expert demonstrations per task from training states into ``run_dir``,
+    then score its newest checkpoint on ``eval_episodes_per_task`` evaluation states per task
+    (``noise``: DART noise on the experts' executed actions, ``envs.demos.collect_demos``)."""
+    import jax
+
+    from envs.demos import init_ids_for
+    from envs.env import episode_grid, make_env
+    from eval.evaluate import auto_nenv
+    from eval.policy import CheckpointPolicy
+    from eval.report import suite_results
+    from eval.rollout import run_episodes
+    from train import checkpoint as ckpt_lib
+    from train import config as train_config
+    from train.data import memory
+    from train.trainer import preflight, train
+
+    log = log or (lambda m: None)
+    run = train_config.get("state-mlp", dict(sets or {}))
+    preflight(run, run_dir, resume)                       # a clash with run_dir fails before any rollout
+    t0 = time.perf_counter()
+    src = memory.from_rollouts(suite, episodes_per_task, physics=physics, render=False, split="train",
+                               batch_size=batch_size, progress=progress, noise=noise)
+    t_demos = time.perf_counter() - t0
+    log(f"ladder state: {suite}: {src.num_episodes} expert episodes ({src.num_steps} steps) from training states "
+        f"in {t_demos:.1f} s; training {run.train.steps} steps at batch {run.train.batch_size}")
+    info = {"in_memory": {"suite": suite, "split": "train", "episodes_per_task": episodes_per_task,
+                          "episodes": src.num_episodes, "steps": src.num_steps, "privileged": True, "noise": noise}}
+    summary = train(run, src, run_dir, resume=resume, progress=progress, data_info=info, log=log)
+    loaded = ckpt_lib.load(run_dir)
+    policy = CheckpointPolicy(loaded)
+    env = make_env(suite, physics=physics, resolution=32)    # nothing is rendered
+    tid, iid = episode_grid(range(len(env.tasks)), init_ids_for(eval_episodes_per_task, 0, split="eval"))
+    t1 = time.perf_counter()
+    ep = run_episodes(env, policy, tid, iid, replan=policy.chunk, batch_size=batch_size or auto_nenv(len(tid)),
+                      videos=False, split="eval")
+    res = suite_results(suite, env.tasks, ep)
+    out = {"rung": "state", "suite": suite, "split": "eval", "physics": env.physics,
+           "device": str(jax.devices()[0].device_kind), "config": loaded.config.name, "run_dir": run_dir,
+           "step": loaded.step, "train": {k: summary[k] for k in ("steps", "first_loss", "final_loss", "wall_s", "compile_s")},
+           "recipe": {"batch_size": run.train.batch_size, "lr": run.train.optim.lr, "steps": run.train.steps,
+                      "hidden": run.model.hidden, "depth": run.model.depth, "chunk": run.model.action.chunk},
+           "demonstrations": {"split": "train", "episodes_per_task": episodes_per_task, "episodes": src.num_episodes,
+                              "steps": src.num_steps, "noise": noise},
+           "eval_episodes_per_task": eval_episodes_per_task,
+           **{k: res[k] for k in ("success_rate", "ci95", "successes", "episodes", "diverged", "tasks")},
+           "target": STATE_TARGET, "met": bool(res["success_rate"] >= STATE_TARGET),
+           "wall_s": {"demonstrations": round(t_demos, 2), "training": round(summary["wall_s"], 2),
+                      "evaluation": round(time.perf_counter() - t1, 2)}}
+    log(f"ladder state: {suite}: {out['successes']}/{out['episodes']} held-out episodes succeed "
+        f"({out['success_rate']:.3f}, 95% CI {out['ci95']}); target {STATE_TARGET}")
+    return out
+
+
 def _kept(tid, iid, demos) -> np.ndarray:
     """(attempted,) bool: whether each attempted (task, init) episode's expert succeeded (was kept)."""
     kept = set(zip(demos.task_id.tolist(), demos.init_id.tolist()))
@@ -71,6 +138,14 @@ def _kept(tid, iid, demos) -> np.ndarray:
 
 
 def table(res: dict) -> str:
+    if res["rung"] == "state":
+        lines = [f"ladder state: {res['suite']} ({res['physics']} physics, {res['device']}): {res['config']} step "
+                 f"{res['step']}, trained on {res['demonstrations']['episodes']} demonstrations from training states",
+                 f"  held-out: {res['successes']}/{res['episodes']} succeed = {res['success_rate']:.3f} "
+                 f"(95% CI {res['ci95'][0]:.3f}-{res['ci95'][1]:.3f}); target >= {res['target']}: "
+                 f"{'met' if res['met'] else 'MISSED'}"]
+        lines += [f"    task {t['index']}: {t['successes']}/{t['episodes']}  {t['instruction']}" for t in res["tasks"]]
+        return "\n".join(lines)
     lines = [f"ladder replay: {res['suite']} ({res['physics']} physics, {res['device']}), training initial "
              f"states, chunks of {res['chunk']}",
              f"  expert: {res['expert']['successes']}/{res['expert']['episodes']} episodes kept "

@@ -8,7 +8,8 @@ The episode loop (``eval/rollout.py``) talks to every policy through one interfa
 -> (B, K, 7) environment actions, with ``chunk`` (K) and ``needs_frames`` (render the cameras
 for it, or not). Four kinds go through the same loop:
 
-* ``CheckpointPolicy``: a CogVLA checkpoint (below);
+* ``CheckpointPolicy``: a CogVLA checkpoint (below), or a state policy's (``state-mlp``: it reads
+  the privileged state, ``PolicyInput.privileged``, in place of the cameras);
 * ``FunctionPolicy(fn, chunk)``: any callable ``fn(frames, state, instructions) -> (B, K, 7)``;
 * ``ExpertPolicy(env)``: the scripted expert, which reads the simulator state (privileged) and
   keeps its phase machine's memory between queries;
@@ -36,7 +37,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cogvla_jax.model import make_apply
+from cogvla_jax import models
+from cogvla_jax.statemlp import StateObservation
 from cogvla_jax.tokenizer import load_tokenizer, tokenize_instructions
 from cogvla_jax.types import Observation
 from train.data import augment
@@ -57,6 +59,7 @@ class PolicyInput:
     instructions: list[str]      # (B,)
     task_ids: np.ndarray         # (B,) within the suite
     env_state: object            # envs.env.State: the full simulator state (privileged policies only)
+    privileged: jax.Array | None = None  # (B, P) ``Env.privileged``: proprio + padded qpos; None unless needs_privileged
 
 
 class Policy:
@@ -65,6 +68,7 @@ class Policy:
     name = "policy"
     chunk = 1
     needs_frames = True
+    needs_privileged = False
 
     def reset(self, *, task_ids: np.ndarray, init_ids: np.ndarray, seed: int) -> None:
         """A new batch of episodes starts (stateless policies ignore it)."""
@@ -173,6 +177,7 @@ def _random_chunk(key, b: int, k: int):
 
 class CheckpointPolicy(Policy):
     needs_frames = True
+    needs_privileged = False
 
     def __init__(self, loaded, dataset: str | None = None):
         cfg = loaded.config
@@ -199,7 +204,14 @@ class CheckpointPolicy(Policy):
         st = loaded.statistics[dataset]
         self._a = {k: jnp.asarray(v) for k, v in stats_lib.arrays(st, "action").items()}
         self._p = {k: jnp.asarray(v) for k, v in stats_lib.arrays(st, "proprio").items()}
-        self._apply = make_apply(cfg)
+        self.state_policy = models.is_state_policy(cfg)
+        if self.state_policy:
+            if "privileged" not in st:
+                raise PolicyError(f"checkpoint {loaded.path}: a state policy, but its statistics for {dataset!r} "
+                                  f"have no 'privileged' group to normalize the simulator state with")
+            self._s = {k: jnp.asarray(v) for k, v in stats_lib.arrays(st, "privileged").items()}
+            self.needs_frames, self.needs_privileged = False, True
+        self._apply = models.make_apply(cfg)
         self._prompts: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.name = f"{cfg.name} ({loaded.source}{'' if loaded.step is None else f', step {loaded.step}'})"
         self.loaded = loaded
@@ -220,12 +232,27 @@ class CheckpointPolicy(Policy):
                 "source": ld.source, "step": ld.step, "dataset": self.dataset, "center_crop": self.center_crop}
 
     def act(self, inp: PolicyInput) -> jax.Array:
+        if self.state_policy:
+            if inp.privileged is None:
+                raise PolicyError("a state policy needs PolicyInput.privileged (the loop fills it when needs_privileged)")
+            return _to_env(self._apply(self.params, self.state_observation(inp.privileged, inp.state, inp.instructions)), self._a)
         return self(inp.frames, inp.state, inp.instructions)
+
+    def state_observation(self, privileged, state, instructions) -> StateObservation:
+        """A state policy's StateObservation (the loader's normalization of state and proprio)."""
+        b = np.shape(privileged)[0]
+        if np.shape(privileged) != (b, self.cfg.state_dim):
+            raise PolicyError(f"privileged state must be (B, {self.cfg.state_dim}); got {np.shape(privileged)}")
+        if np.shape(state) != (b, 8) or len(instructions) != b:
+            raise PolicyError(f"state must be (B={b}, 8) and instructions {b}; got {np.shape(state)}, {len(instructions)}")
+        s, p = _preprocess_state(jnp.asarray(privileged, jnp.float32), jnp.asarray(state, jnp.float32), self._s, self._p)
+        tok, msk = self._tokens(instructions)
+        return StateObservation(state=s, prompt_tokens=jnp.asarray(tok), prompt_mask=jnp.asarray(msk), proprio=p)
 
     def _tokens(self, instructions):
         miss = sorted({s.lower() for s in instructions} - set(self._prompts))
         if miss:
-            tok, msk = tokenize_instructions(self.tokenizer, miss, self.cfg.llm.max_prompt_tokens)
+            tok, msk = tokenize_instructions(self.tokenizer, miss, models.max_prompt_tokens(self.cfg))
             self._prompts.update({s: (tok[i], msk[i]) for i, s in enumerate(miss)})
         rows = [self._prompts[s.lower()] for s in instructions]
         return np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows])
@@ -233,6 +260,9 @@ class CheckpointPolicy(Policy):
     def observation(self, frames, state, instructions) -> Observation:
         """The model's Observation for these environment observations (the loader's preprocessing)."""
         cfg = self.cfg
+        if self.state_policy:
+            raise PolicyError(f"config '{cfg.name}' is a state policy: it reads the privileged state, not frames "
+                              f"(CheckpointPolicy.act, or state_observation)")
         frames = jnp.asarray(frames)
         b = frames.shape[0]
         if frames.ndim != 5 or frames.shape[1] < cfg.num_images or frames.shape[-1] != 3 or frames.dtype != jnp.uint8:
@@ -263,6 +293,13 @@ def _preprocess(frames, state, p, size: int, center_crop: bool):
         x = augment.center_crop(x)
     proprio = stats_lib.normalize(proprio_of(state, jnp), p["q01"], p["q99"], p["mask"], p["min"], p["max"], jnp)
     return x.reshape(b, n, *x.shape[1:]), proprio.astype(jnp.float32)
+
+
+@jax.jit
+def _preprocess_state(privileged, state, s, p):
+    priv = stats_lib.zscore(privileged, s["mean"], s["std"], jnp)
+    proprio = stats_lib.normalize(proprio_of(state, jnp), p["q01"], p["q99"], p["mask"], p["min"], p["max"], jnp)
+    return priv.astype(jnp.float32), proprio.astype(jnp.float32)
 
 
 @jax.jit

@@ -119,7 +119,8 @@ def run_batch(env: Env, policy: Policy, task_ids: np.ndarray, init_ids: np.ndarr
             tm["render"] += time.perf_counter() - t0
         t0 = time.perf_counter()
         chunk = policy.act(PolicyInput(frames=frames, state=env.proprio(state), instructions=instructions,
-                                       task_ids=np.asarray(task_ids), env_state=state))
+                                       task_ids=np.asarray(task_ids), env_state=state,
+                                       privileged=env.privileged(state) if policy.needs_privileged else None))
         chunk = jax.block_until_ready(chunk)
         dt = time.perf_counter() - t0
         tm["policy"] += dt

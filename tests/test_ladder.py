@@ -1,5 +1,7 @@
 """The diagnostic ladder (eval/ladder.py): the replay rung end to end on a few CPU episodes, and
-the replay policy's indexing, hold and errors."""
+the replay policy's indexing, hold and errors; the state rung's policy (state-mlp): its training
+step, its checkpoint served through CheckpointPolicy with the loader's normalization, and the
+privileged state the evaluation loop gives it against the one its demonstrations recorded."""
 
 from __future__ import annotations
 
@@ -58,4 +60,120 @@ def test_replay_rung_cli(tmp_path, capsys):
     assert r["episodes"] == r["expert"]["successes"] == 4 and r["success_rate"] == 1.0 and r["met"]
     assert [t["index"] for t in r["tasks"]] == [0, 4]
     assert "replay: 4/4 succeed" in capsys.readouterr().out
-    assert cli.main(["ladder", "state", "--suite", "spatial"]) == 2
+    assert cli.main(["ladder", "vision", "--suite", "spatial"]) == 2
+    assert "the rungs are 'replay' and 'state'" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- the state rung
+
+def _state_store(episodes=8, length=24, seed=0):
+    """Synthetic episodes whose actions are a function of the privileged state and the instruction."""
+    from envs.env import PRIVILEGED_DIM
+    from train.data import memory
+    from train.selfcheck import synthetic_arrays
+
+    a = synthetic_arrays(episodes, length, 8, seed)
+    r = np.random.default_rng(seed)
+    priv = np.zeros((len(a["action"]), PRIVILEGED_DIM), np.float32)
+    priv[:, :8] = a["state"]
+    priv[:, 8:40] = r.normal(size=(len(priv), 32))
+    priv[:, 8:14] += a["action"][:, :6]                 # the action is readable from the state
+    return memory.from_arrays("synthetic_state", a["lengths"], a["action"], a["state"], a["joint_state"],
+                              a["instruction"], [f"synthetic/ep{e:03d}" for e in range(episodes)],
+                              a["frames"][:, 0], a["frames"][:, 1], privileged=priv)
+
+
+def test_state_policy_trains_and_serves_with_the_loaders_normalization(tmp_path):
+    from cogvla_jax.tokenizer import load_tokenizer
+    from eval.policy import CheckpointPolicy
+    from train import config as train_config
+    from train.checkpoint import load
+    from train.data.loader import Loader, LoaderConfig
+    from train.trainer import train
+
+    src = _state_store()
+    run = train_config.get("state-mlp", {"hidden": "64", "depth": "2", "train.steps": "150", "train.batch_size": "32",
+                                         "train.tensorboard": "false", "train.optim.warmup_steps": "10"})
+    assert run.train.augment is False and run.train.mode == "full"
+    s = train(run, src, str(tmp_path / "run"), progress=False, log=lambda m: None)
+    assert s["final_loss"] < 0.7 * s["first_loss"], s
+    ld = load(str(tmp_path / "run"))
+    assert ld.config.family == "state-mlp" and "privileged" in ld.statistics["synthetic_state"]
+    pol = CheckpointPolicy(ld)
+    assert (pol.needs_frames, pol.needs_privileged, pol.chunk) == (False, True, 8)
+    # the policy's preprocessing of raw (privileged, state, instruction) is the loader's, exactly
+    loader = Loader(src, LoaderConfig.for_model(ld.config, 6, shuffle=False), load_tokenizer("byte"))
+    idx = np.array([0, 5, 30, 61, 100, 150])
+    batch = loader.make_batch(np.zeros(6, np.int64), idx, 0)
+    eps = src.episode_of_step()[idx]
+    obs = pol.state_observation(src.privileged[idx], src.state[idx], [src.instruction[e] for e in eps])
+    for f in ("state", "proprio", "prompt_tokens", "prompt_mask"):
+        np.testing.assert_allclose(np.asarray(getattr(obs, f)), np.asarray(getattr(batch.observation, f)), atol=1e-6)
+    inp = PolicyInput(frames=None, state=jnp.asarray(src.state[idx]), instructions=[src.instruction[e] for e in eps],
+                      task_ids=np.zeros(6, np.int32), env_state=None, privileged=jnp.asarray(src.privileged[idx]))
+    chunk = np.asarray(pol.act(inp))
+    assert chunk.shape == (6, 8, 7) and set(np.unique(chunk[..., 6])) <= {-1.0, 1.0}
+    with pytest.raises(PolicyError, match="needs PolicyInput.privileged"):
+        pol.act(dataclasses_replace(inp, privileged=None))
+    with pytest.raises(PolicyError, match="is a state policy"):
+        pol.observation(np.zeros((1, 2, 8, 8, 3), np.uint8), np.zeros((1, 8)), ["x"])
+
+
+def dataclasses_replace(obj, **kw):
+    import dataclasses
+    return dataclasses.replace(obj, **kw)
+
+
+def test_state_policy_data_errors():
+    from cogvla_jax import models
+    from cogvla_jax.tokenizer import load_tokenizer
+    from train.data.loader import Loader, LoaderConfig
+    from train.data.spec import DataError
+    from train.selfcheck import synthetic_episodes
+
+    cfg = __import__("configs").get("state-mlp")
+    with pytest.raises(DataError, match="holds no privileged simulator state"):
+        Loader(synthetic_episodes("plain", 2, 12, 8), LoaderConfig.for_model(cfg, 4), load_tokenizer("byte"))
+    src = _state_store(2, 12)
+    src.images = {}
+    with pytest.raises(DataError, match="holds no camera frames"):
+        Loader(src, LoaderConfig(batch_size=4, chunk=8, image_size=8, max_prompt_tokens=160), load_tokenizer("byte"))
+    assert models.num_images(cfg) == 0 and models.kept_fractions(cfg) == {}
+    from envs.env import PRIVILEGED_DIM
+    assert cfg.state_dim == PRIVILEGED_DIM        # the model's input width is the environment's feature width
+    assert isinstance(models.config_from_dict(__import__("dataclasses").asdict(cfg)), type(cfg))
+
+
+def test_eval_loop_gives_the_state_policy_the_privileged_state_its_demonstrations_recorded():
+    """Spatial task 0, training state 0: the privileged state of the first query of the evaluation
+    loop (after its wait steps) is the demonstration's first recorded one (after the recorder's)."""
+    from envs.demos import collect_demos
+    from envs.env import PRIVILEGED_DIM, make_env
+    from eval.rollout import run_batch
+
+    env = make_env("spatial", resolution=32)
+    demos = collect_demos(env, [0], [0], split="train", progress=False, render=False)
+    assert demos.privileged.shape == (int(demos.lengths.sum()), PRIVILEGED_DIM)
+    assert np.abs(demos.action[0, :6]).sum() > 1e-4          # the first step was kept (not a no-op)
+    seen = []
+
+    class Recording(ReplayPolicy):
+        needs_privileged = True
+
+        def act(self, inp):
+            seen.append(np.asarray(inp.privileged))
+            return super().act(inp)
+
+    pol = Recording(demos.episode_actions(), chunk=8)
+    out = run_batch(env, pol, np.array([0]), np.array([0]), replan=8, max_steps=16, split="train")
+    assert len(seen) == 2 and seen[0].shape == (1, PRIVILEGED_DIM)
+    np.testing.assert_allclose(seen[0][0], demos.privileged[0], atol=1e-5)
+    assert np.isfinite(out["final_state"]).all()
+    # DART noise: the same start, another path (the labels stay the expert's own actions)
+    noisy = collect_demos(env, [0], [0], split="train", progress=False, render=False, noise=0.3)
+    assert noisy.summary["noise"] == 0.3 and demos.summary["noise"] == 0.0
+    np.testing.assert_allclose(noisy.privileged[0], demos.privileged[0], atol=1e-5)
+    n = min(len(noisy.privileged), len(demos.privileged), 40)
+    assert np.abs(noisy.privileged[1:n, :3] - demos.privileged[1:n, :3]).max() > 1e-3
+    with pytest.raises(ValueError, match="noise: expected a standard deviation in"):
+        collect_demos(env, [0], [0], progress=False, render=False, noise=-0.1)

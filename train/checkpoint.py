@@ -36,7 +36,8 @@ import tempfile
 import numpy as np
 import orbax.checkpoint as ocp
 
-from cogvla_jax.config import CogVLAConfig, ConfigError, from_dict, to_dict
+from cogvla_jax.config import CogVLAConfig, ConfigError, to_dict
+from cogvla_jax.models import config_from_dict
 from train import lora as lora_lib
 from train.data import stats as stats_lib
 from train.data.stats import write_json_atomic
@@ -200,7 +201,7 @@ def _params_meta(path: str):
         raise CheckpointError(f"parameter checkpoint {path}: {PARAMS_FILE} has format {meta.get('format')!r}; "
                               f"expected {PARAMS_FORMAT!r}")
     try:
-        return meta, from_dict(CogVLAConfig, meta["model"], "model")
+        return meta, config_from_dict(meta["model"], "model")
     except (ConfigError, KeyError) as e:
         raise CheckpointError(f"parameter checkpoint {path}: no valid model config ({e})") from None
 
@@ -254,7 +255,7 @@ def check_params(params, cfg: CogVLAConfig, where: str) -> None:
     """Raise CheckpointError unless ``params`` has exactly the tree and shapes of ``cfg``'s model."""
     from flax import traverse_util
 
-    from cogvla_jax.model import param_shapes
+    from cogvla_jax.models import param_shapes
 
     want = {k: tuple(v.shape) for k, v in traverse_util.flatten_dict(param_shapes(cfg)).items()}
     got = {k: tuple(np.shape(v)) for k, v in traverse_util.flatten_dict(params).items()}

@@ -134,7 +134,9 @@ class RunConfig:
         for k in ("model", "train"):
             if k not in d:
                 raise ConfigError(f"run config: missing section '{k}' (expected 'model' and 'train')")
-        return cls(model=from_dict(CogVLAConfig, d["model"], "model"), train=from_dict(TrainConfig, d["train"], "train"))
+        from cogvla_jax.models import config_from_dict
+
+        return cls(model=config_from_dict(d["model"], "model"), train=from_dict(TrainConfig, d["train"], "train"))
 
 
 # ----------------------------------------------------------------------------- presets
@@ -148,12 +150,17 @@ PRESETS: dict[str, dict[str, Any]] = {
     # from scratch on one GPU (a starting point, not yet tuned by measurement: docs/model.md)
     "small": {"mode": "full", "batch_size": 64, "steps": 10000, "ckpt_every": 1000,
               "optim": {"lr": 3e-4, "warmup_steps": 500, "weight_decay": 0.01}},
+    # the state policy (ladder rung 2): an MLP, trained in a few minutes on a CPU; no images to augment
+    "state-mlp": {"mode": "full", "batch_size": 256, "steps": 20000, "ckpt_every": 5000, "augment": False,
+                  "optim": {"lr": 1e-3, "warmup_steps": 500, "weight_decay": 0.0}},
 }
 
 
 def _base_of(model_name: str) -> str:
     import configs
 
+    if model_name in configs.STATE_POLICIES:
+        return model_name
     full = configs.ALIASES.get(model_name, model_name)
     for b in sorted(configs.BASES, key=len, reverse=True):
         if full == b or full.startswith(b + "-"):

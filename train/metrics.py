@@ -40,6 +40,10 @@ def peak_flops(device_kind: str, bf16: bool) -> float | None:
 
 
 def train_flops_per_sample(cfg: CogVLAConfig, mode: str) -> float:
+    from cogvla_jax import models, statemlp
+
+    if models.is_state_policy(cfg):
+        return 3.0 * statemlp.flops_per_sample(cfg)
     parts = breakdown(cfg)
     fwd = sum(parts.values())
     if mode == "full":

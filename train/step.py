@@ -19,8 +19,8 @@ import jax.numpy as jnp
 import optax
 from flax import struct, traverse_util
 
+from cogvla_jax import models
 from cogvla_jax.config import CogVLAConfig
-from cogvla_jax.model import CogVLA
 from train import lora as lora_lib
 from train import mesh as mesh_lib
 from train.config import TrainConfig
@@ -53,8 +53,9 @@ def _intermediate_metrics(inter: dict) -> dict:
     return out
 
 
-def make_loss(cfg: CogVLAConfig, lora_scale: float):
-    model = CogVLA(cfg)
+def make_loss(cfg, lora_scale: float):
+    """The L1 loss on normalized actions of any model family (``cogvla_jax.models``)."""
+    model = models.module(cfg)
 
     def loss_fn(trainable, frozen, obs, actions):
         pred, state = model.apply(variables(trainable, frozen, lora_scale), obs, mutable=["intermediates"])
@@ -75,10 +76,12 @@ def training_attention(cfg: CogVLAConfig) -> CogVLAConfig:
     cuDNN's attention is what ``auto`` picks for inference on a GPU; its training kernels (odd
     lengths padded, ``common.attention``) have not yet run on a GPU here, so training takes them
     only when asked for with ``attention_impl=cudnn``. The checkpoint keeps ``auto``."""
+    if models.is_state_policy(cfg):
+        return cfg
     return dataclasses.replace(cfg, attention_impl="xla") if cfg.attention_impl == "auto" else cfg
 
 
-def make_train_step(cfg: CogVLAConfig, tcfg: TrainConfig, optimizer, lr_schedule):
+def make_train_step(cfg, tcfg: TrainConfig, optimizer, lr_schedule):
     """The un-jitted step ``(state, frozen, batch) -> (state, metrics)``."""
     loss_fn = make_loss(training_attention(cfg), tcfg.lora.scale)
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)

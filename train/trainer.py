@@ -20,9 +20,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from cogvla_jax import models
 from cogvla_jax.config import ConfigError
-from cogvla_jax.lfp import schedule_for
-from cogvla_jax.model import init_params, seq_layout
 from train import checkpoint as ckpt_lib
 from train import lora as lora_lib
 from train import mesh as mesh_lib
@@ -90,7 +89,7 @@ _INIT_FREE_FIELDS = ("name", "dtype", "param_dtype", "remat", "attention_impl")
 
 def _initial_params(cfg, tcfg, log=print):
     if tcfg.init is None:
-        return init_params(cfg, jax.random.PRNGKey(tcfg.seed))
+        return models.init_params(cfg, jax.random.PRNGKey(tcfg.seed))
     ld = ckpt_lib.load(tcfg.init)
     from cogvla_jax.config import to_dict
 
@@ -202,8 +201,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     frozen_dir = os.path.join(out, "frozen")
     if start:
         # resuming: every value comes from the run directory; only shapes are needed here
-        from cogvla_jax.model import param_shapes
-        params = param_shapes(cfg)
+        params = models.param_shapes(cfg)
     elif params is not None:
         ckpt_lib.check_params(params, cfg, "params")
     else:
@@ -230,14 +228,14 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
         state, frozen = shapes.place(trainable, frozen, optimizer, tcfg.seed)
         if frozen:
             ckpt_lib.save_tree(frozen_dir, frozen)
-    layout = seq_layout(cfg)
+    seq_len = models.sequence_length(cfg)
     counts = {"trainable": lora_lib.count(state.trainable["params"]), "lora": lora_lib.count(state.trainable.get("lora", {})),
               "frozen": lora_lib.count(frozen)}
     ckpt_lib.write_json_atomic(os.path.join(out, ckpt_lib.RUN_FILE), {
         "config": run_dict, "data": data_info or {"datasets": loader.names}, "lora_scale": tcfg.lora.scale,
         "parameters": counts, "mesh": dict(mesh.shape), "platform": platform,
         "device": kind, "num_devices": int(mesh.devices.size),
-        "sequence_length": layout.length})
+        "sequence_length": seq_len})
 
     # ---- compile once (AOT), with XLA's own FLOP count
     step_fn = jit_train_step(make_train_step(cfg, tcfg, optimizer, lr_schedule), shapes.state_sh, shapes.frozen_sh, mesh)
@@ -257,7 +255,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     flops_sample = metrics_lib.train_flops_per_sample(cfg, tcfg.mode)
     peak = metrics_lib.peak_flops(kind, cfg.dtype == "bfloat16")
     n_dev = mesh.devices.size
-    kept = {f"lfp/kept_fraction/layer_{i}": k / cfg.num_visual_tokens for i, k in enumerate(schedule_for(cfg)) if k is not None}
+    kept = models.kept_fractions(cfg)
     log(f"training {cfg.name} ({tcfg.mode}, {cfg.dtype} compute) on {n_dev} x {kind}, mesh {dict(mesh.shape)}: "
         f"{counts['trainable'] + counts['lora']:,} trainable parameters ({counts['lora']:,} LoRA), "
         f"{counts['frozen']:,} frozen; batch {tcfg.batch_size}, steps {start}->{tcfg.steps}; step compiled in {compile_s:.1f} s")
@@ -279,7 +277,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
         dt = (now - last["t"]) / max(step_no - last["step"], 1)
         last["t"], last["step"] = now, step_no
         sps = tcfg.batch_size / dt
-        rec = {**s, "step_time_s": dt, "samples_per_s": sps, "tokens_per_s": sps * layout.length,
+        rec = {**s, "step_time_s": dt, "samples_per_s": sps, "tokens_per_s": sps * seq_len,
                "mfu": (sps * flops_sample / (peak * n_dev)) if peak else None, **kept}
         writer.write(step_no, rec)
         losses.setdefault("first", s["loss"])

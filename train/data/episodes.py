@@ -84,6 +84,9 @@ class Episodes:
     images: dict[str, ImageColumn]      # camera key (spec.CAMERAS) -> column of N frames
     where: str = "<memory>"             # the directory it came from, for error messages
     statistics: dict | None = None      # OpenVLA-layout entry; computed on first use
+    # (N, P) float32 privileged simulator state (``envs.env.Env.privileged``: proprio and padded qpos),
+    # for state policies; in-memory rollouts only. A store with it may hold no frames (images={}).
+    privileged: np.ndarray | None = None
 
     def __post_init__(self):
         self.lengths = np.asarray(self.lengths, np.int64)
@@ -94,7 +97,12 @@ class Episodes:
             if arr.shape != (N, d):
                 raise DataError(f"dataset {self.name!r} ({self.where}): '{key}' has shape {arr.shape}; "
                                 f"expected ({N}, {d}) for {E} episodes of {N} steps")
-        for key in CAMERAS:
+        if self.privileged is not None:
+            self.privileged = np.asarray(self.privileged, np.float32)
+            if self.privileged.ndim != 2 or len(self.privileged) != N:
+                raise DataError(f"dataset {self.name!r} ({self.where}): 'privileged' has shape {self.privileged.shape}; "
+                                f"expected ({N}, P) for {E} episodes of {N} steps")
+        for key in CAMERAS if (self.images or self.privileged is None) else ():
             if key not in self.images:
                 raise DataError(f"dataset {self.name!r} ({self.where}): missing image key 'observation/{key}'")
             if len(self.images[key]) != N:
@@ -124,5 +132,9 @@ class Episodes:
         """This dataset's OpenVLA-layout statistics entry (computed once, then kept)."""
         if self.statistics is None:
             from train.data.transforms import statistics
-            self.statistics = statistics(self.action, self.state, self.num_episodes)
+            self.statistics = statistics(self.action, self.state, self.num_episodes, self.privileged)
         return self.statistics
+
+    @property
+    def has_frames(self) -> bool:
+        return bool(self.images)

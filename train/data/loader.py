@@ -26,17 +26,20 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from cogvla_jax import models
+from cogvla_jax.statemlp import StateObservation
 from cogvla_jax.tokenizer import tokenize_instructions
 from cogvla_jax.types import Actions, Observation
 from train.data import stats as stats_lib
 from train.data.episodes import Episodes
 from train.data.spec import CAMERAS, DataError
-from train.data.transforms import TransformConfig, chunk_starts, make_batch_transform, stat_table
+from train.data.transforms import TransformConfig, chunk_starts, make_batch_transform, make_state_transform, stat_table
 
 
 @struct.dataclass
 class Batch:
-    observation: Observation    # images uint8 (B, N, S, S, 3), prompt tokens/mask (B, T), proprio (B, 8)
+    observation: Observation    # images uint8 (B, N, S, S, 3), prompt tokens/mask (B, T), proprio (B, 8);
+    #                             a StateObservation (privileged state (B, P) in place of images) for a state policy
     actions: Actions            # normalized (B, K, 7)
     dataset_id: jax.Array       # (B,) index into Loader.names
 
@@ -46,7 +49,7 @@ class LoaderConfig:
     batch_size: int
     chunk: int                   # K: the current action and K-1 future ones
     image_size: int
-    num_images: int = 2          # 1: the main camera; 2: main and wrist
+    num_images: int = 2          # 1: the main camera; 2: main and wrist; 0: none (privileged only)
     max_prompt_tokens: int = 64
     augment: bool = True         # training augmentations (OpenVLA's: crop 0.9 area, color jitter)
     crop: bool = True
@@ -54,15 +57,16 @@ class LoaderConfig:
     center_crop: bool = False    # without augment: OFT's inference center crop
     shuffle: bool = True
     balance_weights: bool = False  # multiply mixture weights by each dataset's transitions (OpenVLA's option)
+    privileged: bool = False     # batches of StateObservation: the privileged state, no images (state policies)
 
     def __post_init__(self):
         for f in ("batch_size", "chunk", "image_size", "max_prompt_tokens"):
             v = getattr(self, f)
             if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
                 raise DataError(f"loader config field '{f}' must be a positive int; got {v!r}")
-        if self.num_images not in (1, 2):
-            raise DataError(f"loader config field 'num_images' must be 1 or 2 (LIBERO data has cameras "
-                            f"{list(CAMERAS)}); got {self.num_images!r}")
+        if self.num_images not in ((0,) if self.privileged else (1, 2)):
+            raise DataError(f"loader config field 'num_images' must be {'0 with privileged=True' if self.privileged else '1 or 2'}"
+                            f" (LIBERO data has cameras {list(CAMERAS)}); got {self.num_images!r}")
 
     @classmethod
     def for_model(cls, cfg, batch_size: int, **kw) -> "LoaderConfig":
@@ -70,6 +74,10 @@ class LoaderConfig:
         if cfg.action.dim != 7 or cfg.action.proprio_dim != 8:
             raise DataError(f"config '{cfg.name}': LIBERO data has 7-D actions and 8-D proprio; the config "
                             f"wants action.dim={cfg.action.dim}, action.proprio_dim={cfg.action.proprio_dim}")
+        if models.is_state_policy(cfg):
+            kw = {**kw, "augment": False}         # nothing to augment: no images
+            return cls(batch_size=batch_size, chunk=cfg.action.chunk, image_size=1, num_images=0,
+                       max_prompt_tokens=cfg.max_prompt_tokens, privileged=True, **kw)
         return cls(batch_size=batch_size, chunk=cfg.action.chunk, image_size=cfg.image_size,
                    num_images=cfg.num_images, max_prompt_tokens=cfg.llm.max_prompt_tokens, **kw)
 
@@ -99,6 +107,13 @@ class Loader:
         self.config, self.tokenizer, self.seed = config, tokenizer, int(seed)
         self.sources = [e for e, _ in mix]
         self.names = [e.name for e in self.sources]
+        for e in self.sources:
+            if config.privileged and e.privileged is None:
+                raise DataError(f"dataset {e.name!r} ({e.where}) holds no privileged simulator state, which a state "
+                                f"policy reads: train it on in-memory demonstrations (cogvla train --in-memory SUITE)")
+            if config.num_images and not e.has_frames:
+                raise DataError(f"dataset {e.name!r} ({e.where}) holds no camera frames (collected without "
+                                f"rendering): only a state policy can train on it")
         K = config.chunk
         self.starts = []
         for e in self.sources:
@@ -121,7 +136,13 @@ class Loader:
             self.statistics = {n: statistics[n] for n in self.names}
         else:
             self.statistics = {e.name: e.get_statistics() for e in self.sources}
-        self._stats = stat_table([self.statistics[n] for n in self.names])
+        if config.privileged:
+            dims = {n: len(self.statistics[n].get("privileged", {}).get("q01", [])) for n in self.names}
+            want = {e.name: e.privileged.shape[1] for e in self.sources}
+            if dims != want:
+                raise DataError(f"statistics: the privileged state's entries have {dims} dimensions; the datasets "
+                                f"have {want}")
+        self._stats = stat_table([self.statistics[n] for n in self.names], privileged=config.privileged)
         # prompts: tokenized once per distinct (lowercased) instruction
         self._tok, self._tok_mask, self._ep_of_step = [], [], []
         for e in self.sources:
@@ -205,6 +226,8 @@ class Loader:
     def make_batch(self, src: np.ndarray, idx: np.ndarray, step: int) -> Batch:
         """The batch of the given (dataset, chunk start) samples; augmentation keyed by (seed, step)."""
         cfg, K = self.config, self.config.chunk
+        if cfg.privileged:
+            return self._state_batch(src, idx)
         B = len(idx)
         cams = CAMERAS[: cfg.num_images]
         images = None
@@ -231,6 +254,28 @@ class Loader:
         imgs, proprio, acts = self.transform(key, images, jnp.asarray(state), jnp.asarray(actions), st)
         obs = Observation(images=imgs, prompt_tokens=jnp.asarray(tokens), prompt_mask=jnp.asarray(mask),
                           proprio=proprio)
+        return Batch(observation=obs, actions=Actions(acts), dataset_id=jnp.asarray(src, jnp.int32))
+
+    def _state_batch(self, src: np.ndarray, idx: np.ndarray) -> Batch:
+        """A state policy's batch: the privileged state in place of images; no augmentation."""
+        K, B = self.config.chunk, len(idx)
+        P = self.sources[0].privileged.shape[1]
+        priv = np.empty((B, P), np.float32)
+        state = np.empty((B, 8), np.float32)
+        actions = np.empty((B, K, 7), np.float32)
+        tokens = np.empty((B, self.config.max_prompt_tokens), np.int32)
+        mask = np.empty((B, self.config.max_prompt_tokens), bool)
+        for s in np.unique(src):
+            sel = np.flatnonzero(src == s)
+            e, i = self.sources[s], idx[sel]
+            priv[sel], state[sel] = e.privileged[i], e.state[i]
+            actions[sel] = e.action[i[:, None] + np.arange(K)]
+            eps = self._ep_of_step[s][i]
+            tokens[sel], mask[sel] = self._tok[s][eps], self._tok_mask[s][eps]
+        st = {k: jnp.asarray(v[src]) for k, v in self._stats.items()}
+        priv, proprio, acts = make_state_transform()(jnp.asarray(priv), jnp.asarray(state), jnp.asarray(actions), st)
+        obs = StateObservation(state=priv, prompt_tokens=jnp.asarray(tokens), prompt_mask=jnp.asarray(mask),
+                               proprio=proprio)
         return Batch(observation=obs, actions=Actions(acts), dataset_id=jnp.asarray(src, jnp.int32))
 
 

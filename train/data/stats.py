@@ -31,8 +31,9 @@ LIBERO_ACTION_MASK = (True,) * 6 + (False,)
 
 
 def compute(actions: np.ndarray, proprio: np.ndarray, num_trajectories: int,
-            action_mask=LIBERO_ACTION_MASK) -> dict:
-    """One dataset's entry from its standardized (N, D) actions and (N, P) proprio."""
+            action_mask=LIBERO_ACTION_MASK, privileged: np.ndarray | None = None) -> dict:
+    """One dataset's entry from its standardized (N, D) actions and (N, P) proprio (and, for state
+    policies, an (N, S) 'privileged' group)."""
     if len(actions) == 0:
         raise DataError("statistics: the dataset has no transitions (an empty dataset)")
 
@@ -44,8 +45,11 @@ def compute(actions: np.ndarray, proprio: np.ndarray, num_trajectories: int,
 
     a = block(actions)
     a["mask"] = [bool(m) for m in action_mask]
-    return {"action": a, "proprio": block(proprio), "num_transitions": int(len(actions)),
-            "num_trajectories": int(num_trajectories)}
+    out = {"action": a, "proprio": block(proprio), "num_transitions": int(len(actions)),
+           "num_trajectories": int(num_trajectories)}
+    if privileged is not None:
+        out["privileged"] = block(privileged)
+    return out
 
 
 def write_json_atomic(path: str, obj) -> None:
@@ -86,7 +90,8 @@ def validate_entry(entry, name: str, path: str = "<statistics>", action_dim: int
     if missing:
         raise DataError(f"{where}: missing key(s) {missing}; OpenVLA's layout has action, proprio, "
                         f"num_transitions and num_trajectories")
-    for group, dim in (("action", action_dim), ("proprio", proprio_dim)):
+    groups = (("action", action_dim), ("proprio", proprio_dim)) + ((("privileged", None),) if "privileged" in entry else ())
+    for group, dim in groups:
         g = entry[group]
         if not isinstance(g, dict):
             raise DataError(f"{where}: '{group}' must be an object with keys {list(STAT_KEYS)}")
@@ -113,6 +118,14 @@ def normalize(x, q01, q99, mask, lo, hi, xp=np):
     y = xp.clip(2 * (x - q01) / (q99 - q01 + np.float32(1e-8)) - 1, -1, 1)
     y = xp.where(mask, y, x)
     return xp.where(lo == hi, xp.zeros_like(y), y)
+
+
+def zscore(x, mean, std, xp=np):
+    """(x - mean) / std, unclipped; dimensions that never vary (std ~ 0: padding, fixed objects)
+    become 0. The state policy's normalization of the privileged state: BOUNDS_Q99 clips the 1%
+    tails, and there a rare task's object poses (a bowl on the cabinet, in a drawer) live."""
+    ok = std > np.float32(1e-6)
+    return xp.where(ok, (x - mean) / xp.where(ok, std, np.float32(1.0)), xp.zeros_like(x))
 
 
 def unnormalize(y, q01, q99, mask, xp=np):

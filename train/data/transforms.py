@@ -37,10 +37,11 @@ def standardize(action, state, xp=np):
     return xp.concatenate([action[..., :6], grip], -1), proprio_of(state, xp)
 
 
-def statistics(action, state, num_trajectories: int) -> dict:
+def statistics(action, state, num_trajectories: int, privileged=None) -> dict:
     """One dataset's OpenVLA-layout statistics entry from its raw (N, 7) actions and (N, 8) states:
-    computed on the standardized values, as OpenVLA does."""
-    return stats_lib.compute(*standardize(action, state), num_trajectories)
+    computed on the standardized values, as OpenVLA does. With ``privileged`` (N, P), the entry
+    also has a 'privileged' group (as stored: it is simulator state, not LIBERO's convention)."""
+    return stats_lib.compute(*standardize(action, state), num_trajectories, privileged=privileged)
 
 
 def gripper_to_env(g, xp=np):
@@ -66,12 +67,13 @@ class TransformConfig:
     center_crop: bool = False    # without augment: OFT's inference-time center crop of area 0.9
 
 
-def stat_table(entries: list[dict]) -> dict[str, np.ndarray]:
-    """Stack the datasets' statistics: {"a_q01": (S, 7), ..., "p_mask": (S, 8)} for a per-sample gather."""
+def stat_table(entries: list[dict], privileged: bool = False) -> dict[str, np.ndarray]:
+    """Stack the datasets' statistics: {"a_q01": (S, 7), ..., "p_mask": (S, 8)} for a per-sample gather
+    (and "s_q01": (S, P), ... of the privileged state with ``privileged``)."""
     out = {}
-    for group, p in (("action", "a"), ("proprio", "p")):
+    for group, p in (("action", "a"), ("proprio", "p")) + ((("privileged", "s"),) if privileged else ()):
         arrs = [stats_lib.arrays(e, group) for e in entries]
-        for k in ("q01", "q99", "min", "max", "mask"):
+        for k in ("q01", "q99", "min", "max", "mask") + (("mean", "std") if p == "s" else ()):
             out[f"{p}_{k}"] = np.stack([a[k] for a in arrs])
     return out
 
@@ -86,10 +88,7 @@ def make_batch_transform(tc: TransformConfig):
     from train.data import augment as aug
 
     def fn(key, images, state, actions, st):
-        a, p = standardize(actions, state, jnp)
-        a = stats_lib.normalize(a, st["a_q01"][:, None], st["a_q99"][:, None], st["a_mask"][:, None],
-                                st["a_min"][:, None], st["a_max"][:, None], jnp)
-        p = stats_lib.normalize(p, st["p_q01"], st["p_q99"], st["p_mask"], st["p_min"], st["p_max"], jnp)
+        a, p = _normalized_actions_proprio(state, actions, st)
         B, N = images.shape[:2]
         x = images.reshape(B * N, *images.shape[2:])
         x = aug.resize(x, tc.image_size)
@@ -98,5 +97,32 @@ def make_batch_transform(tc: TransformConfig):
         elif tc.center_crop:
             x = aug.center_crop(x)
         return x.reshape(B, N, *x.shape[1:]), p.astype(jnp.float32), a.astype(jnp.float32)
+
+    return jax.jit(fn)
+
+
+def _normalized_actions_proprio(state, actions, st):
+    """Raw (B, 8) state and (B, K, 7) actions -> BOUNDS_Q99-normalized actions and proprio."""
+    import jax.numpy as jnp
+
+    a, p = standardize(actions, state, jnp)
+    a = stats_lib.normalize(a, st["a_q01"][:, None], st["a_q99"][:, None], st["a_mask"][:, None],
+                            st["a_min"][:, None], st["a_max"][:, None], jnp)
+    p = stats_lib.normalize(p, st["p_q01"], st["p_q99"], st["p_mask"], st["p_min"], st["p_max"], jnp)
+    return a, p
+
+
+@functools.lru_cache(maxsize=1)
+def make_state_transform():
+    """jit(privileged (B, P), state (B, 8), actions (B, K, 7), st) -> (privileged, proprio, actions),
+    normalized (the privileged state by ``stats.zscore``, the rest as CogVLA's): the batch
+    transform of a state policy (no images)."""
+    import jax
+    import jax.numpy as jnp
+
+    def fn(privileged, state, actions, st):
+        a, p = _normalized_actions_proprio(state, actions, st)
+        s = stats_lib.zscore(privileged, st["s_mean"], st["s_std"], jnp)
+        return s.astype(jnp.float32), p.astype(jnp.float32), a.astype(jnp.float32)
 
     return jax.jit(fn)
