@@ -6,7 +6,7 @@
 
 It reads what no camera policy may: the proprio, the controller's lead and the arm's velocities,
 and the whole qpos (every object's pose, padded to one width: ``envs.env.Env.privileged``),
-z-scored with the dataset's statistics, plus the proprio as CogVLA gets it, and the instruction
+BOUNDS_Q99-normalized with the dataset's statistics, plus the proprio as CogVLA gets it, and the instruction
 (embedded byte by byte, position by position, so that the tasks of a suite, whose instructions
 differ in a word, stay apart). Its output is CogVLA's: a (B, K, D) chunk of normalized actions,
 trained with the same L1 loss by the same trainer on the same loader, and unnormalized and run
@@ -30,6 +30,13 @@ from .tokenizer import ByteTokenizer
 from .types import InputError
 
 FAMILY = "state-mlp"
+# How the privileged state is normalized (``stats.normalize`` with these bounds, clipped to [-1, 1],
+# or a z-score): q99 is CogVLA's proprio normalization, and the one that scored best (docs/eval.md).
+STATE_NORMS = ("q99", "bounds", "zscore")
+# Which privileged inputs the model reads: all, or without the controller's state (the lead and
+# the arm velocities, entries 8..21), which neither LIBERO's proprio nor a frame shows.
+STATE_INPUTS = ("all", "no-controller")
+CONTROLLER_SLICE = (8, 22)
 
 
 @dataclass(frozen=True)
@@ -44,11 +51,15 @@ class StateMLPConfig:
     vocab_size: int = ByteTokenizer.vocab_size
     max_prompt_tokens: int = 160      # LIBERO's longest instruction is under 160 bytes
     tokenizer: str = "byte"
+    state_norm: str = "q99"
+    state_inputs: str = "all"
     dtype: str = "float32"
     param_dtype: str = "float32"
 
     def __post_init__(self):
         _require(self.family == FAMILY, "family", repr(FAMILY), self.family)
+        _require(self.state_norm in STATE_NORMS, "state_norm", f"one of {STATE_NORMS}", self.state_norm)
+        _require(self.state_inputs in STATE_INPUTS, "state_inputs", f"one of {STATE_INPUTS}", self.state_inputs)
         _positive_int(self, "", "state_dim", "hidden", "depth", "token_dim", "vocab_size", "max_prompt_tokens")
         _require(self.tokenizer == "byte", "tokenizer", "'byte' (the state policy embeds bytes)", self.tokenizer)
         _require(self.dtype in DTYPES, "dtype", f"one of {DTYPES}", self.dtype)
@@ -96,7 +107,11 @@ class StateMLP(nn.Module):
         dt, pdt = dtype_of(cfg.dtype), dtype_of(cfg.param_dtype)
         emb = nn.Embed(cfg.vocab_size, cfg.token_dim, param_dtype=pdt, name="tokens")(obs.prompt_tokens)
         emb = emb * obs.prompt_mask[..., None]
-        x = jnp.concatenate([obs.state.astype(dt), obs.proprio.astype(dt), emb.reshape(emb.shape[0], -1).astype(dt)], -1)
+        s = obs.state.astype(dt)
+        if cfg.state_inputs == "no-controller":
+            lo, hi = CONTROLLER_SLICE
+            s = s.at[:, lo:hi].set(0)
+        x = jnp.concatenate([s, obs.proprio.astype(dt), emb.reshape(emb.shape[0], -1).astype(dt)], -1)
         for i in range(cfg.depth):
             x = nn.Dense(cfg.hidden, dtype=dt, param_dtype=pdt, name=f"hidden_{i}")(x)
             x = nn.LayerNorm(dtype=dt, param_dtype=pdt, name=f"norm_{i}")(x)

@@ -152,6 +152,14 @@ VARIANTS: dict[str, Callable[[CogVLAConfig], CogVLAConfig]] = {
 STATE_POLICIES: dict[str, Callable[[], StateMLPConfig]] = {"state-mlp": StateMLPConfig}
 
 
+def get_model(name: str, overrides: dict | None = None):
+    """A CogVLA config (``get``) or a state policy's (``STATE_POLICIES``): what the trainer takes."""
+    if name in STATE_POLICIES:
+        cfg = STATE_POLICIES[name]()
+        return override(cfg, overrides) if overrides else cfg
+    return get(name, overrides)
+
+
 def names() -> list[str]:
     """The CogVLA configs (``STATE_POLICIES`` are listed apart)."""
     out = list(BASES) + [f"{b}-{v}" for b in BASES for v in VARIANTS] + list(ALIASES)
@@ -161,8 +169,8 @@ def names() -> list[str]:
 def get(name: str, overrides: dict | None = None) -> CogVLAConfig:
     """The named config, with optional ``{"lfp.eta": "0.3"}`` overrides applied last."""
     if name in STATE_POLICIES:
-        cfg = STATE_POLICIES[name]()
-        return override(cfg, overrides) if overrides else cfg
+        raise ConfigError(f"'{name}' is a state policy, not a CogVLA config: `cogvla train --config {name}` and "
+                          f"`cogvla ladder state` take it")
     full = ALIASES.get(name, name)
     for short, base in ALIASES.items():  # cogvla-7b-no-stage1 is openvla-7b-no-stage1
         if base in BASES and full.startswith(short + "-"):

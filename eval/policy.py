@@ -245,7 +245,8 @@ class CheckpointPolicy(Policy):
             raise PolicyError(f"privileged state must be (B, {self.cfg.state_dim}); got {np.shape(privileged)}")
         if np.shape(state) != (b, 8) or len(instructions) != b:
             raise PolicyError(f"state must be (B={b}, 8) and instructions {b}; got {np.shape(state)}, {len(instructions)}")
-        s, p = _preprocess_state(jnp.asarray(privileged, jnp.float32), jnp.asarray(state, jnp.float32), self._s, self._p)
+        s, p = _preprocess_state(jnp.asarray(privileged, jnp.float32), jnp.asarray(state, jnp.float32), self._s, self._p,
+                                 self.cfg.state_norm)
         tok, msk = self._tokens(instructions)
         return StateObservation(state=s, prompt_tokens=jnp.asarray(tok), prompt_mask=jnp.asarray(msk), proprio=p)
 
@@ -295,9 +296,9 @@ def _preprocess(frames, state, p, size: int, center_crop: bool):
     return x.reshape(b, n, *x.shape[1:]), proprio.astype(jnp.float32)
 
 
-@jax.jit
-def _preprocess_state(privileged, state, s, p):
-    priv = stats_lib.zscore(privileged, s["mean"], s["std"], jnp)
+@functools.partial(jax.jit, static_argnums=4)
+def _preprocess_state(privileged, state, s, p, norm: str):
+    priv = stats_lib.normalize_state(privileged, s, norm, jnp)
     proprio = stats_lib.normalize(proprio_of(state, jnp), p["q01"], p["q99"], p["mask"], p["min"], p["max"], jnp)
     return priv.astype(jnp.float32), proprio.astype(jnp.float32)
 

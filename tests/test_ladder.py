@@ -131,7 +131,12 @@ def test_state_policy_data_errors():
     from train.data.spec import DataError
     from train.selfcheck import synthetic_episodes
 
-    cfg = __import__("configs").get("state-mlp")
+    import configs
+    from cogvla_jax.config import ConfigError
+
+    cfg = configs.get_model("state-mlp")
+    with pytest.raises(ConfigError, match="'state-mlp' is a state policy, not a CogVLA config"):
+        configs.get("state-mlp")
     with pytest.raises(DataError, match="holds no privileged simulator state"):
         Loader(synthetic_episodes("plain", 2, 12, 8), LoaderConfig.for_model(cfg, 4), load_tokenizer("byte"))
     src = _state_store(2, 12)
@@ -170,8 +175,8 @@ def test_eval_loop_gives_the_state_policy_the_privileged_state_its_demonstration
     np.testing.assert_allclose(seen[0][0], demos.privileged[0], atol=1e-5)
     assert np.isfinite(out["final_state"]).all()
     # DART noise: the same start, another path (the labels stay the expert's own actions)
-    noisy = collect_demos(env, [0], [0], split="train", progress=False, render=False, noise=0.3)
-    assert noisy.summary["noise"] == 0.3 and demos.summary["noise"] == 0.0
+    noisy = collect_demos(env, [0], [0], split="train", progress=False, render=False, noise=0.05)
+    assert noisy.num_episodes == 1 and noisy.summary["noise"] == 0.05 and demos.summary["noise"] == 0.0
     np.testing.assert_allclose(noisy.privileged[0], demos.privileged[0], atol=1e-5)
     n = min(len(noisy.privileged), len(demos.privileged), 40)
     assert np.abs(noisy.privileged[1:n, :3] - demos.privileged[1:n, :3]).max() > 1e-3

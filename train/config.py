@@ -188,7 +188,7 @@ def get(model_name: str, overrides: dict[str, str] | None = None) -> RunConfig:
     overrides = dict(overrides or {})
     train_over = {k[len("train."):]: v for k, v in overrides.items() if k.startswith("train.")}
     model_over = {k: v for k, v in overrides.items() if not k.startswith("train.")}
-    model = configs.get(model_name, model_over)
+    model = configs.get_model(model_name, model_over)
     train = default_train(model_name)
     for k, v in train_over.items():
         train = _override_one(train, k.split("."), v, "train." + k)

@@ -58,6 +58,7 @@ class LoaderConfig:
     shuffle: bool = True
     balance_weights: bool = False  # multiply mixture weights by each dataset's transitions (OpenVLA's option)
     privileged: bool = False     # batches of StateObservation: the privileged state, no images (state policies)
+    privileged_norm: str = "q99"  # how the privileged state is normalized (stats.normalize_state)
 
     def __post_init__(self):
         for f in ("batch_size", "chunk", "image_size", "max_prompt_tokens"):
@@ -77,7 +78,7 @@ class LoaderConfig:
         if models.is_state_policy(cfg):
             kw = {**kw, "augment": False}         # nothing to augment: no images
             return cls(batch_size=batch_size, chunk=cfg.action.chunk, image_size=1, num_images=0,
-                       max_prompt_tokens=cfg.max_prompt_tokens, privileged=True, **kw)
+                       max_prompt_tokens=cfg.max_prompt_tokens, privileged=True, privileged_norm=cfg.state_norm, **kw)
         return cls(batch_size=batch_size, chunk=cfg.action.chunk, image_size=cfg.image_size,
                    num_images=cfg.num_images, max_prompt_tokens=cfg.llm.max_prompt_tokens, **kw)
 
@@ -273,7 +274,7 @@ class Loader:
             eps = self._ep_of_step[s][i]
             tokens[sel], mask[sel] = self._tok[s][eps], self._tok_mask[s][eps]
         st = {k: jnp.asarray(v[src]) for k, v in self._stats.items()}
-        priv, proprio, acts = make_state_transform()(jnp.asarray(priv), jnp.asarray(state), jnp.asarray(actions), st)
+        priv, proprio, acts = make_state_transform(self.config.privileged_norm)(jnp.asarray(priv), jnp.asarray(state), jnp.asarray(actions), st)
         obs = StateObservation(state=priv, prompt_tokens=jnp.asarray(tokens), prompt_mask=jnp.asarray(mask),
                                proprio=proprio)
         return Batch(observation=obs, actions=Actions(acts), dataset_id=jnp.asarray(src, jnp.int32))

@@ -120,12 +120,18 @@ def normalize(x, q01, q99, mask, lo, hi, xp=np):
     return xp.where(lo == hi, xp.zeros_like(y), y)
 
 
-def zscore(x, mean, std, xp=np):
-    """(x - mean) / std, unclipped; dimensions that never vary (std ~ 0: padding, fixed objects)
-    become 0. The state policy's normalization of the privileged state: BOUNDS_Q99 clips the 1%
-    tails, and there a rare task's object poses (a bowl on the cabinet, in a drawer) live."""
-    ok = std > np.float32(1e-6)
-    return xp.where(ok, (x - mean) / xp.where(ok, std, np.float32(1.0)), xp.zeros_like(x))
+def normalize_state(x, g: dict, how: str, xp=np):
+    """A state policy's privileged state, by ``how`` (``statemlp.STATE_NORMS``), with ``g`` a
+    group's arrays (``arrays``): q99 as ``normalize``; bounds: min..max to -1..1, clipped; zscore:
+    (x - mean) / std, unclipped, 0 where std ~ 0."""
+    if how == "q99":
+        return normalize(x, g["q01"], g["q99"], g["mask"], g["min"], g["max"], xp)
+    if how == "bounds":
+        return normalize(x, g["min"], g["max"], g["mask"], g["min"], g["max"], xp)
+    if how == "zscore":
+        ok = g["std"] > np.float32(1e-6)
+        return xp.where(ok, (x - g["mean"]) / xp.where(ok, g["std"], np.float32(1.0)), xp.zeros_like(x))
+    raise ValueError(f"state normalization: expected q99, bounds or zscore; got {how!r}")
 
 
 def unnormalize(y, q01, q99, mask, xp=np):

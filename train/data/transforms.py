@@ -112,17 +112,18 @@ def _normalized_actions_proprio(state, actions, st):
     return a, p
 
 
-@functools.lru_cache(maxsize=1)
-def make_state_transform():
+@functools.lru_cache(maxsize=4)
+def make_state_transform(norm: str = "q99"):
     """jit(privileged (B, P), state (B, 8), actions (B, K, 7), st) -> (privileged, proprio, actions),
-    normalized (the privileged state by ``stats.zscore``, the rest as CogVLA's): the batch
-    transform of a state policy (no images)."""
+    normalized (the privileged state by ``norm``, ``stats.normalize_state``; the rest as CogVLA's):
+    the batch transform of a state policy."""
     import jax
     import jax.numpy as jnp
 
     def fn(privileged, state, actions, st):
         a, p = _normalized_actions_proprio(state, actions, st)
-        s = stats_lib.zscore(privileged, st["s_mean"], st["s_std"], jnp)
+        g = {k: st[f"s_{k}"] for k in ("q01", "q99", "mask", "min", "max", "mean", "std")}
+        s = stats_lib.normalize_state(privileged, g, norm, jnp)
         return s.astype(jnp.float32), p.astype(jnp.float32), a.astype(jnp.float32)
 
     return jax.jit(fn)
