@@ -17,7 +17,6 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from envs import controller
 from envs import tasks as tasks_lib
 from envs.objects import get as get_spec
 from envs.predicates import THRESHOLDS, region_ref
@@ -61,7 +60,6 @@ class ProgramTable:
     height: np.ndarray      # object height (pre-grasp clearance)
     root: np.ndarray        # the target's root body (a fixture the target region belongs to)
     root_h: np.ndarray      # its height: a carry passes above it
-    open_g: np.ndarray      # gripper command while approaching a grasp: open just wider than the object
     tgt: np.ndarray         # target body
     tgt_local: np.ndarray   # (T, K, 3) target surface point in the target body frame
     offset: np.ndarray      # (T, K, 2) xy offset in world axes
@@ -78,7 +76,7 @@ def compile_programs(scene: Scene) -> ProgramTable:
     T, K = len(tasks), MAX_PRIMS
     i32 = lambda *s: np.zeros((T, K, *s), np.int32)  # noqa: E731
     f32 = lambda *s: np.zeros((T, K, *s), np.float32)  # noqa: E731
-    tab = dict(kind=i32(), obj=i32(), grasp=f32(3), grasp_yaw=f32(), radius=f32(), height=f32(), root=i32(), root_h=f32(), open_g=f32(), tgt=i32(), tgt_local=f32(3),
+    tab = dict(kind=i32(), obj=i32(), grasp=f32(3), grasp_yaw=f32(), radius=f32(), height=f32(), root=i32(), root_h=f32(), tgt=i32(), tgt_local=f32(3),
                offset=f32(2), lift=f32(), front=np.zeros((T, K), bool), site=i32(), fix=i32(), qadr=i32())
     n_prims = np.zeros((T,), np.int32)
     for t, task in enumerate(tasks):
@@ -102,10 +100,6 @@ def compile_programs(scene: Scene) -> ProgramTable:
                     tab["grasp"][t, k] = (c * gx - s_ * gy, s_ * gx + c * gy,
                                           max(gz, spec.half_extents[2] - HAND_CLEARANCE))
                     tab["grasp_yaw"][t, k] = spec.grasp.yaw + st.grasp_turn
-                    # per-finger opening: half the grasp width plus 2 cm, at most fully open; a
-                    # narrow opening keeps the outer finger off neighbours (a drawer's side wall)
-                    f = min(controller.FINGER_OPEN, spec.grasp.width / 2 + 0.02)
-                    tab["open_g"][t, k] = controller.gripper_for_finger(f)
                 root = st.target.partition("/")[0]
                 if root != "main_table":
                     tab["root"][t, k] = scene.body(root)
@@ -193,8 +187,11 @@ def _phases(k, p, view):
         jnp.where(fr, entry, jnp.concatenate([place[:2], carry_z[None]])),
         jnp.where(fr, inside, place), place, place,
         jnp.where(fr, view["anchor"] + jnp.array([-0.25, 0.0, 0.02]), view["anchor"] + 0.10 * up)])
-    og = p["open_g"]
-    pp_g = jnp.stack([og, og] + [jnp.asarray(CLOSE_G)] * 6 + [jnp.asarray(OPEN_G)] * 2)
+    # the gripper is only ever fully open or closed, as in LIBERO's demonstrations: a policy's
+    # binarized gripper (OpenVLA-OFT's protocol) can then do what its demonstrations did. (An
+    # approach "open just wider than the object" made every learned policy open wider than its
+    # data and fail the drawer and cabinet picks: docs/eval.md, the state rung.)
+    pp_g = jnp.asarray([OPEN_G] * 2 + [CLOSE_G] * 6 + [OPEN_G] * 2, jnp.float32)
     pp_s = jnp.array([FAST, SLOW, SLOW, FAST, FAST, FAST, SLOW, SLOW, SLOW, FAST])
     pp_tol = jnp.array([0.01, 0.006, 1.0, 0.02, 0.02, 0.015, 0.01, 0.012, 1.0, 0.02])
     pp_wait = jnp.array([0, 0, 8, 0, 0, 0, 0, 0, 8, 0])
@@ -266,7 +263,7 @@ def _phases(k, p, view):
 def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anchor, view):
     """One environment: (action (7,), prim, phase, timer, anchor)."""
     P = {f: jnp.asarray(getattr(prog, f))[task_id, jnp.minimum(es_prim, MAX_PRIMS - 1)]
-         for f in ("kind", "obj", "grasp", "grasp_yaw", "radius", "height", "root", "root_h", "open_g", "tgt", "tgt_local", "offset", "lift", "front", "site",
+         for f in ("kind", "obj", "grasp", "grasp_yaw", "radius", "height", "root", "root_h", "tgt", "tgt_local", "offset", "lift", "front", "site",
                    "fix", "qadr")}
     n_prims = jnp.asarray(prog.n_prims)[task_id]
     active = es_prim < n_prims

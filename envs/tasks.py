@@ -158,7 +158,9 @@ def _spatial() -> list[Task]:
     out = []
     # a bowl held by its side wall hangs 3 cm below the hand; the drawer's walls stand 6 cm above
     # its floor. With the default lift it caught the wall on the way out (C MuJoCo, state 0).
-    from_drawer = (Step("pick_place", BOWL, PLATE, grasp_turn=math.pi / 2, lift=0.10),)
+    # with the hand fully open (a binary gripper) the grasp yaw decides whether the outer finger
+    # clears the drawer's wall: 0.5 pi 44/50, 0.55 pi 49/50, 0.6 pi 48/50, 0.7 pi 0/50 (expert, eval states)
+    from_drawer = (Step("pick_place", BOWL, PLATE, grasp_turn=0.55 * math.pi, lift=0.10),)
     for i, (instr, lay, joints) in enumerate(rows):
         layout = {CABINET: CAB_POS, STOVE: STOVE_POS, **lay}
         out.append(Task("spatial", i, instr, on_plate, layout, from_drawer if i == 4 else prog, joints))
