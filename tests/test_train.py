@@ -57,7 +57,9 @@ def test_presets_and_roundtrip():
     back = tc.RunConfig.from_dict(json.loads(json.dumps(tiny.to_dict())))
     assert back == tiny
     import configs
-    assert set(tc.PRESETS) == set(configs.BASES), "every base config needs its training preset"
+    assert set(tc.PRESETS) == set(configs.BASES) | set(configs.STATE_POLICIES), "every base config needs its training preset"
+    state = tc.get("state-mlp", {"hidden": "64"})
+    assert tc.RunConfig.from_dict(json.loads(json.dumps(state.to_dict()))) == state and state.model.hidden == 64
     small = tc.get("small-alloc2x2")
     assert (small.train.mode, small.train.batch_size) == ("full", 64) and small.model.efa.num_agg_tokens == 128
     with pytest.raises(ConfigError, match="unknown field"):
