@@ -7,8 +7,8 @@
 Two families: CogVLA (``CogVLAConfig``, images and an instruction) and the state policy
 (``StateMLPConfig``, privileged simulator state and an instruction; ``cogvla_jax/statemlp.py``).
 Both map an observation to a (B, K, D) chunk of normalized actions; what differs is the
-observation (``uses_images``, ``uses_privileged``) and the bookkeeping (sequence length, pruning
-schedule, FLOPs), which this module answers per family.
+observation (``num_images``, ``is_state_policy``) and the bookkeeping (prompt bucket, sequence
+length, pruning schedule), which this module answers per family.
 """
 
 from __future__ import annotations

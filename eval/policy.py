@@ -59,7 +59,7 @@ class PolicyInput:
     instructions: list[str]      # (B,)
     task_ids: np.ndarray         # (B,) within the suite
     env_state: object            # envs.env.State: the full simulator state (privileged policies only)
-    privileged: jax.Array | None = None  # (B, P) ``Env.privileged``: proprio + padded qpos; None unless needs_privileged
+    privileged: jax.Array | None = None  # (B, P) ``Env.privileged``; None unless the policy needs_privileged
 
 
 class Policy:
@@ -292,15 +292,19 @@ def _preprocess(frames, state, p, size: int, center_crop: bool):
     x = augment.resize(frames.reshape(b * n, *frames.shape[2:]), size)
     if center_crop:
         x = augment.center_crop(x)
+    return x.reshape(b, n, *x.shape[1:]), _normalized_proprio(state, p)
+
+
+def _normalized_proprio(state, p):
+    """(B, 8) raw state -> the loader's BOUNDS_Q99-normalized proprio, float32."""
     proprio = stats_lib.normalize(proprio_of(state, jnp), p["q01"], p["q99"], p["mask"], p["min"], p["max"], jnp)
-    return x.reshape(b, n, *x.shape[1:]), proprio.astype(jnp.float32)
+    return proprio.astype(jnp.float32)
 
 
 @functools.partial(jax.jit, static_argnums=4)
 def _preprocess_state(privileged, state, s, p, norm: str):
     priv = stats_lib.normalize_state(privileged, s, norm, jnp)
-    proprio = stats_lib.normalize(proprio_of(state, jnp), p["q01"], p["q99"], p["mask"], p["min"], p["max"], jnp)
-    return priv.astype(jnp.float32), proprio.astype(jnp.float32)
+    return priv.astype(jnp.float32), _normalized_proprio(state, p)
 
 
 @jax.jit

@@ -84,7 +84,8 @@ class Episodes:
     images: dict[str, ImageColumn]      # camera key (spec.CAMERAS) -> column of N frames
     where: str = "<memory>"             # the directory it came from, for error messages
     statistics: dict | None = None      # OpenVLA-layout entry; computed on first use
-    # (N, P) float32 privileged simulator state (``envs.env.Env.privileged``: proprio and padded qpos),
+    # (N, P) float32 privileged simulator state (``envs.env.Env.privileged``: proprio, the controller's
+    # lead, arm velocities, padded qpos),
     # for state policies; in-memory rollouts only. A store with it may hold no frames (images={}).
     privileged: np.ndarray | None = None
 

@@ -224,18 +224,15 @@ class Loader:
         self.step += 1
         return batch
 
-    def make_batch(self, src: np.ndarray, idx: np.ndarray, step: int) -> Batch:
-        """The batch of the given (dataset, chunk start) samples; augmentation keyed by (seed, step)."""
-        cfg, K = self.config, self.config.chunk
-        if cfg.privileged:
-            return self._state_batch(src, idx)
-        B = len(idx)
-        cams = CAMERAS[: cfg.num_images]
-        images = None
+    def _gather(self, src: np.ndarray, idx: np.ndarray):
+        """The columns every batch has: raw state (B, 8), action chunks (B, K, 7), prompt tokens and
+        mask (B, T); and, per dataset present, (dataset, its batch rows, its step indices)."""
+        K, B, T = self.config.chunk, len(idx), self.config.max_prompt_tokens
         state = np.empty((B, 8), np.float32)
         actions = np.empty((B, K, 7), np.float32)
-        tokens = np.empty((B, cfg.max_prompt_tokens), np.int32)
-        mask = np.empty((B, cfg.max_prompt_tokens), bool)
+        tokens = np.empty((B, T), np.int32)
+        mask = np.empty((B, T), bool)
+        groups = []
         for s in np.unique(src):
             sel = np.flatnonzero(src == s)
             e, i = self.sources[s], idx[sel]
@@ -243,6 +240,20 @@ class Loader:
             actions[sel] = e.action[i[:, None] + np.arange(K)]
             eps = self._ep_of_step[s][i]
             tokens[sel], mask[sel] = self._tok[s][eps], self._tok_mask[s][eps]
+            groups.append((s, sel, i))
+        return state, actions, tokens, mask, groups
+
+    def make_batch(self, src: np.ndarray, idx: np.ndarray, step: int) -> Batch:
+        """The batch of the given (dataset, chunk start) samples; augmentation keyed by (seed, step)."""
+        cfg = self.config
+        if cfg.privileged:
+            return self._state_batch(src, idx)
+        B = len(idx)
+        cams = CAMERAS[: cfg.num_images]
+        state, actions, tokens, mask, groups = self._gather(src, idx)
+        images = None
+        for s, sel, i in groups:
+            e = self.sources[s]
             # gather this dataset's frames for the whole batch shape (padded), so the resize compiles
             # once per image size, not per number of samples
             full = np.concatenate([i, np.repeat(i[:1], B - len(i))])
@@ -259,22 +270,13 @@ class Loader:
 
     def _state_batch(self, src: np.ndarray, idx: np.ndarray) -> Batch:
         """A state policy's batch: the privileged state in place of images; no augmentation."""
-        K, B = self.config.chunk, len(idx)
-        P = self.sources[0].privileged.shape[1]
-        priv = np.empty((B, P), np.float32)
-        state = np.empty((B, 8), np.float32)
-        actions = np.empty((B, K, 7), np.float32)
-        tokens = np.empty((B, self.config.max_prompt_tokens), np.int32)
-        mask = np.empty((B, self.config.max_prompt_tokens), bool)
-        for s in np.unique(src):
-            sel = np.flatnonzero(src == s)
-            e, i = self.sources[s], idx[sel]
-            priv[sel], state[sel] = e.privileged[i], e.state[i]
-            actions[sel] = e.action[i[:, None] + np.arange(K)]
-            eps = self._ep_of_step[s][i]
-            tokens[sel], mask[sel] = self._tok[s][eps], self._tok_mask[s][eps]
+        state, actions, tokens, mask, groups = self._gather(src, idx)
+        priv = np.empty((len(idx), self.sources[0].privileged.shape[1]), np.float32)
+        for s, sel, i in groups:
+            priv[sel] = self.sources[s].privileged[i]
         st = {k: jnp.asarray(v[src]) for k, v in self._stats.items()}
-        priv, proprio, acts = make_state_transform(self.config.privileged_norm)(jnp.asarray(priv), jnp.asarray(state), jnp.asarray(actions), st)
+        priv, proprio, acts = make_state_transform(self.config.privileged_norm)(jnp.asarray(priv), jnp.asarray(state),
+                                                                               jnp.asarray(actions), st)
         obs = StateObservation(state=priv, prompt_tokens=jnp.asarray(tokens), prompt_mask=jnp.asarray(mask),
                                proprio=proprio)
         return Batch(observation=obs, actions=Actions(acts), dataset_id=jnp.asarray(src, jnp.int32))
