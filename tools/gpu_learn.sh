@@ -10,18 +10,26 @@
 # Usage (after the two-call install of tools/gpu_install.sh, with .gpu/a/wheels staged in call 1):
 #   source tools/gpu_install.sh && tools/gpu_learn.sh train [SECONDS [CONFIG [SUITE [EPISODES [STEPS [BATCH]]]]]]
 #   source tools/gpu_install.sh && tools/gpu_learn.sh eval [SUITE]
+#   tools/gpu_learn.sh resume [SECONDS [CONFIG [SUITE [EPISODES [STEPS [BATCH]]]]]]  (a later call on the
+#           same warm machine: the demonstrations are rolled out again from the same training states,
+#           and training continues from the newest checkpoint in /tmp/learn/run)
 # The train stage stops itself after SECONDS (default 500); a checkpoint is written every 500
 # steps, so the newest one is evaluated even when the steps do not fit one call.
 set -u
 case ${1:-train} in
-train)
-  config=${3:-small} suite=${4:-spatial}
-  rm -rf /tmp/learn && mkdir -p /tmp/learn
+train|resume)
+  config=${3:-small} suite=${4:-spatial} resume=()
+  if [[ $1 == resume ]]; then
+    [[ -d /tmp/learn/run/checkpoints ]] || { echo "gpu_learn.sh resume: no run in /tmp/learn/run (the machine was given back?)" >&2; exit 1; }
+    resume=(--resume)
+  else
+    rm -rf /tmp/learn && mkdir -p /tmp/learn
+  fi
   echo "$config $suite" > /tmp/learn/what
   t0=$(date +%s.%N)
   timeout -s INT "${2:-500}" python3 -m cogvla_jax.cli train --config "$config" --in-memory "$suite" \
     --episodes-per-task "${5:-50}" --resolution 128 --steps "${6:-10000}" --batch-size "${7:-64}" --out /tmp/learn/run \
-    --set train.keep=1 --set train.ckpt_every=500 --json > "$OUT/train-summary.json" 2> "$OUT/train.log"
+    --set train.keep=1 --set train.ckpt_every=500 "${resume[@]}" --json > "$OUT/train-summary.json" 2> "$OUT/train.log"
   rc=$?; t1=$(date +%s.%N)
   tr '\r' '\n' < "$OUT/train.log" | grep -E "expert rollouts|rendering|train:" | awk 'NR%25==1' > "$OUT/train-progress.txt"
   echo "train rc=$rc total $(python3 -c "print(round($t1-$t0,1))") s (expert rollouts + rendering + training)"
