@@ -136,7 +136,7 @@ def _spatial() -> list[Task]:
          {COOKIES: P(0.0, 0.0), BOWL: P(0.0, 0.0, on=COOKIES), BOWL2: P(-0.15, -0.17),
           PLATE: P(-0.14, 0.17), RAMEKIN: P(0.12, 0.0)}, {}),
         ("pick up the black bowl in the top drawer of the wooden cabinet and place it on the plate",
-         {BOWL: P(-0.02, 0.012, on=f"{CABINET}/top_region", inside=True), BOWL2: P(0.0, 0.0),
+         {BOWL: P(-0.02, 0.03, on=f"{CABINET}/top_region", inside=True), BOWL2: P(0.0, 0.0),
           PLATE: P(-0.12, -0.17), RAMEKIN: P(0.13, -0.05), COOKIES: P(-0.2, 0.05)},
          {f"{CABINET}/top_drawer": -0.175}),
         ("pick up the black bowl on the ramekin and place it on the plate",
@@ -159,7 +159,12 @@ def _spatial() -> list[Task]:
     # a bowl held by its side wall hangs 3 cm below the hand; the drawer's walls stand 6 cm above
     # its floor. With the default lift it caught the wall on the way out (C MuJoCo, state 0).
     # with the hand fully open (a binary gripper) the grasp yaw decides whether the outer finger
-    # clears the drawer's wall: 0.5 pi 44/50, 0.55 pi 49/50, 0.6 pi 48/50, 0.7 pi 0/50 (expert, eval states)
+    # clears the drawer's wall: 0.5 pi 44/50, 0.55 pi 49/50, 0.6 pi 48/50, 0.7 pi 0/50 (expert, eval states).
+    # With the bowl 1.2 cm off the region's centre line the outer finger still landed on the drawer's
+    # side wall in half the episodes and dragged the drawer up to 7 cm shut while the expert chased
+    # the bowl (15/30 training states moved it more than 1 cm): demonstrations a state policy could
+    # not follow (0-2/50). At 3 cm the finger clears the wall: 100/100 training and 50/50 evaluation
+    # states succeed and the drawer moves at most 3 mm (C MuJoCo; docs/eval.md, the state rung).
     from_drawer = (Step("pick_place", BOWL, PLATE, grasp_turn=0.55 * math.pi, lift=0.10),)
     for i, (instr, lay, joints) in enumerate(rows):
         layout = {CABINET: CAB_POS, STOVE: STOVE_POS, **lay}
