@@ -135,3 +135,62 @@ def test_compile_cache_stores_a_compiled_program_and_a_second_compile_finds_it(t
         jax.config.update("jax_compilation_cache_dir", before[0])
         jax.config.update("jax_persistent_cache_min_compile_time_secs", before[1])
         compilation_cache.reset_cache()
+
+
+# ---- bench.learn: the learning results assembled from device calls' folders
+
+def _learn_folders(tmp_path, suite="spatial", successes=(45, 40)):
+    import json as _json
+    tr, ev = tmp_path / "train", tmp_path / "eval"
+    tr.mkdir()
+    ev.mkdir()
+    (tr / "run.json").write_text(_json.dumps({
+        "config": {"model": {"name": "small"}, "train": {"steps": 10000, "batch_size": 64, "optim": {"lr": 3e-4}}},
+        "data": {"in_memory": {"suite": suite, "split": "train", "episodes_per_task": 50}},
+        "parameters": {"trainable": 11_580_000}, "device": "NVIDIA H100 80GB HBM3"}))
+    (tr / "metrics.jsonl").write_text("".join(_json.dumps({"step": 100 * (i + 1), "loss": 0.5 / (i + 1), "step_time_s": 0.03,
+                                                           "samples_per_s": 2000.0}) + "\n" for i in range(20)))
+    (tr / "output_tail.txt").write_text("gpu stack: 3.17.0\ntrain rc=130 total 512.5 s (expert rollouts + rendering + training)\n")
+    tasks = [{"index": i, "instruction": f"task {i}", "success_rate": k / 50, "ci95": [0.0, 1.0], "successes": k,
+              "episodes": 50, "mean_length": 100.0, "diverged": 0} for i, k in enumerate(successes)]
+    n = sum(successes)
+    (ev / "eval.json").write_text(_json.dumps({
+        "device": "NVIDIA H100 80GB HBM3", "physics": "warp", "resolution": 128, "wall_s": {"total": 90.0},
+        "policy": {"name": "small (run, step 8500)", "step": 8500},
+        "protocol": {"episodes_per_task": 50, "init_ids": list(range(50))},
+        "suites": {suite: {"success_rate": n / 100, "ci95": [0.8, 0.9], "successes": n, "episodes": 100, "tasks": tasks}}}))
+    return str(tr), str(ev)
+
+
+def test_learn_assembles_a_suite_and_keeps_the_others(tmp_path):
+    from bench import learn
+
+    tr, ev = _learn_folders(tmp_path)
+    res = learn.assemble("spatial", [tr], ev, "tools/gpu_learn.sh train ...", "abc1234")
+    assert res["success_rate"] == 0.85 and res["successes"] == 85 and res["target"] == 0.90 and not res["met"]
+    assert res["train"]["wall_s"] == 512.5 and res["train"]["within_budget"]
+    assert res["train"]["steps_done"] == 8500 and res["recipe"]["batch_size"] == 64
+    assert [t["successes"] for t in res["tasks"]] == [45, 40]
+    assert res["eval"]["init_ids"] == list(range(50))
+    out = tmp_path / "learn.json"
+    out.write_text('{"bench": "learn", "card": "NVIDIA H100 80GB HBM3", "suites": {"object": {"suite": "object"}}}')
+    doc = learn.merge(str(out), res)
+    assert sorted(doc["suites"]) == ["object", "spatial"]
+    rc = learn.main(["--suite", "spatial", "--train", tr, "--eval", ev, "--commit", "abc1234", "--out", str(tmp_path / "l2.json")])
+    assert rc == 0 and "85.0% [80.0, 90.0] (85/100)" in learn.table(json.load(open(tmp_path / "l2.json")))
+
+
+def test_learn_names_what_is_missing(tmp_path, capsys):
+    from bench import learn
+
+    tr, ev = _learn_folders(tmp_path)
+    os.remove(os.path.join(tr, "metrics.jsonl"))
+    assert learn.main(["--suite", "spatial", "--train", tr, "--eval", ev, "--commit", "c", "--out", str(tmp_path / "x.json")]) == 2
+    assert "metrics.jsonl is missing" in capsys.readouterr().err
+    with pytest.raises(learn.LearnInputError, match="no suite 'goal'"):
+        (tmp_path / "b").mkdir()
+        _tr, _ev = _learn_folders(tmp_path / "b")
+        learn.assemble("goal", [_tr], _ev, "", "c")
+    with pytest.raises(learn.LearnInputError, match="--suite must be one of"):
+        learn.assemble("kitchen", [tr], ev, "", "c")
+    assert not (tmp_path / "x.json").exists()

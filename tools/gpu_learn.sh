@@ -33,6 +33,8 @@ train|resume)
   rc=$?; t1=$(date +%s.%N)
   tr '\r' '\n' < "$OUT/train.log" | grep -E "expert rollouts|rendering|train:" | awk 'NR%25==1' > "$OUT/train-progress.txt"
   echo "train rc=$rc total $(python3 -c "print(round($t1-$t0,1))") s (expert rollouts + rendering + training)"
+  # the stage's wall time for bench/learn.py (python -m bench.learn --train <this call's folder>)
+  python3 -c "import json;json.dump({'stage':'$1','rc':$rc,'wall_s':round($t1-$t0,1),'config':'$config','suite':'$suite'},open('$OUT/stage.json','w'))"
   grep -v "^Module" "$OUT/train.log" | tr '\r' '\n' | grep -v "train:" | tail -6
   cp /tmp/learn/run/metrics.jsonl /tmp/learn/run/run.json "$OUT/" 2>/dev/null; ls /tmp/learn/run/checkpoints
   python3 -c "import json;s=json.load(open('$OUT/train-summary.json'));print({k:s.get(k) for k in ('wall_s','compile_s','first_loss','final_loss','device','steps')})" 2>/dev/null
