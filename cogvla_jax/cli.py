@@ -398,7 +398,8 @@ def cmd_export(args) -> int:
     from train.checkpoint import CheckpointError, export
 
     try:
-        path = export(args.ckpt, args.out, merge_lora=args.merge_lora, step=args.step, overwrite=args.overwrite)
+        path = export(args.ckpt, args.out, merge_lora=args.merge_lora, step=args.step, overwrite=args.overwrite,
+                      dtype=args.dtype)
     except CheckpointError as e:
         print(f"cogvla export: {e}", file=sys.stderr)
         return 2
@@ -676,6 +677,9 @@ def main(argv=None) -> int:
     pex.add_argument("--merge-lora", action="store_true", help="fold the LoRA factors into the kernels")
     pex.add_argument("--step", type=int, default=None, help="which checkpoint (default: the newest)")
     pex.add_argument("--overwrite", action="store_true")
+    pex.add_argument("--dtype", choices=("float32", "bfloat16"), default=None,
+                     help="store the parameters in this dtype (bfloat16: half the bytes, for shipping; "
+                          "loading casts them back to the config's param_dtype); default: as trained")
     pex.set_defaults(fn=cmd_export)
 
     pcv = sub.add_parser("convert", help="import an OpenVLA / OpenVLA-OFT / CogVLA PyTorch checkpoint (docs/weights.md)")

@@ -162,6 +162,17 @@ def test_lora_merge_equals_unmerged_and_export(lora_run, tiny, tmp_path):
     ld = ck.load(kept, merge_lora=False)
     assert ld.lora is not None and ld.lora_scale == pytest.approx(16.0 / 4)
     ck.check_params(ex.params, cfg, "export")
+    # shipped in bfloat16: half the bytes on disk, loaded back as the config's float32, within bf16 rounding
+    half = str(tmp_path / "half")
+    assert cli.main(["export", "--ckpt", out, "--merge-lora", "--dtype", "bfloat16", "--out", half]) == 0
+    hb = ck.load(half)
+    for k, v in _flat(merged.params).items():
+        got = _flat(hb.params)[k]
+        assert got.dtype == np.float32, k
+        np.testing.assert_allclose(got, v, rtol=2 ** -8, atol=1e-30, err_msg=k)
+    size = lambda d: sum(os.path.getsize(os.path.join(r, f)) for r, _, fs in os.walk(os.path.join(d, "params")) for f in fs)  # noqa: E731
+    assert size(half) < 0.7 * size(exp)
+    np.testing.assert_allclose(np.asarray(apply(hb.params, obs)), np.asarray(apply(merged.params, obs)), rtol=0.05, atol=0.05)
 
 
 def test_run_dir_guard_and_resume_mismatch(lora_run, capsys):

@@ -236,10 +236,11 @@ def _load_params(path: str, merge_lora: bool) -> Loaded:
     # a checkpoint converted from a pretrained model (cogvla convert --from openvla) may have no
     # statistics: it is a starting point for training, which computes its own
     statistics = {} if meta.get("statistics") is False else _stats(path)
-    params = restore_tree(os.path.join(path, "params"))
+    # parameters stored rounded (cogvla export --dtype bfloat16) compute as the config says
+    params = cast_floats(restore_tree(os.path.join(path, "params")), cfg.param_dtype)
     lora, lora_cfg = None, None
     if meta.get("lora"):
-        lora = restore_tree(os.path.join(path, "lora"))
+        lora = cast_floats(restore_tree(os.path.join(path, "lora")), cfg.param_dtype)
         try:
             lora_cfg = LoRAConfig(rank=int(meta["lora"]["rank"]), alpha=float(meta["lora"]["alpha"]))
         except (ConfigError, KeyError, TypeError, ValueError) as e:
@@ -307,9 +308,30 @@ def write_params_checkpoint(out: str, cfg: CogVLAConfig, params, statistics: dic
     return out
 
 
-def export(ckpt: str, out: str, merge_lora: bool, step: int | None = None, overwrite: bool = False) -> str:
-    """``cogvla export``: a training run's checkpoint as a parameter checkpoint."""
+STORE_DTYPES = ("float32", "bfloat16")
+
+
+def cast_floats(tree, dtype: str):
+    """``tree`` with every floating-point leaf cast to ``dtype`` (integer leaves untouched)."""
+    import jax
+    import jax.numpy as jnp
+
+    dt = jnp.dtype(dtype)
+    return jax.tree.map(lambda x: np.asarray(x).astype(dt) if jnp.issubdtype(np.asarray(x).dtype, jnp.floating) else x, tree)
+
+
+def export(ckpt: str, out: str, merge_lora: bool, step: int | None = None, overwrite: bool = False,
+           dtype: str | None = None) -> str:
+    """``cogvla export``: a training run's checkpoint as a parameter checkpoint. ``dtype``
+    ("bfloat16"): store the parameters rounded to it (half the bytes, for shipping); loading casts
+    them back to the config's param_dtype."""
+    if dtype is not None and dtype not in STORE_DTYPES:
+        raise CheckpointError(f"--dtype must be one of {STORE_DTYPES}; got {dtype!r}")
     ld = load(ckpt, step=step, merge_lora=merge_lora)
-    return write_params_checkpoint(out, ld.config, ld.params, ld.statistics, lora=ld.lora, lora_cfg=ld.lora_config,
+    params, lora = ld.params, ld.lora
+    if dtype is not None:
+        params = cast_floats(params, dtype)
+        lora = None if lora is None else cast_floats(lora, dtype)
+    return write_params_checkpoint(out, ld.config, params, ld.statistics, lora=lora, lora_cfg=ld.lora_config,
                                    tokenizer_path=ld.tokenizer_path, step=ld.step, source=ld.path,
                                    augment_crop=ld.augment_crop, data=ld.data, overwrite=overwrite)
