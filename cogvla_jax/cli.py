@@ -743,6 +743,10 @@ def main(argv=None) -> int:
     pdm.add_argument("--eval-episodes-per-task", type=int, default=None)
     pdm.add_argument("--seed", type=int, default=None)
     pdm.add_argument("--out", default=None)
+    pdm.add_argument("--shipped", default=None, metavar="PATH|none",
+                     help="the trained checkpoint scored after the tiny loop (default checkpoints/small-spatial; none: skip)")
+    pdm.add_argument("--shipped-episodes-per-task", type=int, default=None,
+                     help="held-out evaluation states per task for --shipped (default 2)")
     pdm.add_argument("--quiet", action="store_true", help="no progress bars")
     pdm.set_defaults(fn=cmd_demo)
 

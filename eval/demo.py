@@ -32,13 +32,17 @@ class DemoConfig:
     eval_episodes_per_task: int = 10
     seed: int = 0
     out: str = "runs/demo"
+    # the committed small checkpoint (issue "Policies that learn"), scored on a few held-out
+    # evaluation states per task after the tiny loop; None: skip it
+    shipped: str | None = "checkpoints/small-spatial"
+    shipped_episodes_per_task: int = 2
 
 
 PRESETS = {
     "cpu": DemoConfig(),
     # the GPU reference run (README): every spatial task, 500 evaluation episodes
     "gpu-reference": DemoConfig(tasks=None, demo_episodes_per_task=20, resolution=128, steps=3000, batch_size=64,
-                                eval_episodes_per_task=50, out="runs/reference"),
+                                eval_episodes_per_task=50, out="runs/reference", shipped=None),
 }
 
 
@@ -108,9 +112,42 @@ def run_demo(cfg: DemoConfig, overrides: dict | None = None, log=print, progress
                                                     "videos": [os.path.join(eval_dir, v) for v in res["videos"]]}}
     from cogvla_jax.atomic import write_json
 
+    if cfg.shipped:
+        out["shipped"] = _shipped(cfg, log, progress, command)
     write_json(os.path.join(cfg.out, "demo.json"), out)
     out["markdown"] = markdown(res)
+    if out.get("shipped"):
+        out["markdown"] += "\n\n" + out["shipped"].pop("markdown")
     return out
+
+
+def _shipped(cfg: DemoConfig, log, progress: bool, command: str) -> dict | None:
+    """Step 4: the shipped checkpoint on ``cfg.shipped_episodes_per_task`` evaluation states of each
+    task of the suite it was trained on (None, with a note, where the repository has none)."""
+    from eval.evaluate import EvalConfig, evaluate
+    from eval.report import markdown
+    from train import checkpoint as ckpt_lib
+
+    if not os.path.isdir(cfg.shipped):
+        log(f"[4/4] no shipped checkpoint at {cfg.shipped}: skipped")
+        return None
+    ld = ckpt_lib.load(cfg.shipped)
+    suite = ((ld.data or {}).get("in_memory") or {}).get("suite")
+    if suite is None:
+        raise ValueError(f"shipped checkpoint {cfg.shipped}: its params.json 'data' names no in-memory suite")
+    log(f"[4/4] the shipped checkpoint {cfg.shipped} ({ld.config.name}, step {ld.step}) on "
+        f"{cfg.shipped_episodes_per_task} held-out evaluation states per task of {suite}")
+    t0 = time.perf_counter()
+    res = evaluate(EvalConfig(policy="ckpt", ckpt=cfg.shipped, suites=(suite,),
+                              episodes_per_task=cfg.shipped_episodes_per_task, seed=cfg.seed,
+                              out=os.path.join(cfg.out, "shipped"), overwrite=True),
+                   progress=progress, command=command)
+    return {"checkpoint": cfg.shipped, "config": ld.config.name, "step": ld.step, "suite": suite,
+            "success_rate": res["success_rate"], "ci95": res["ci95"], "successes": res["successes"],
+            "episodes": res["episodes"], "evaluation_s": round(time.perf_counter() - t0, 1),
+            "tasks": [{"index": t["index"], "successes": t["successes"], "episodes": t["episodes"]}
+                      for t in res["suites"][suite]["tasks"]],
+            "files": res["files"], "markdown": markdown(res)}
 
 
 def main_args(args) -> int:
@@ -130,6 +167,8 @@ def main_args(args) -> int:
     try:
         if "tasks" in kw:
             kw["tasks"] = None if kw["tasks"] == "all" else tuple(_parse_tasks(kw["tasks"]))
+        if kw.get("shipped") == "none":
+            kw["shipped"] = None
         cfg = dataclasses.replace(base, **kw)
         with _stdout_to_stderr():    # MuJoCo Warp's native prints stay off the report
             out = run_demo(cfg, log=lambda m: print(m, file=sys.stderr, flush=True), progress=not args.quiet,
@@ -144,4 +183,9 @@ def main_args(args) -> int:
           f"{100 * out['success_rate']:.1f}% of {sum(x['episodes'] for x in out['tasks'])} episodes")
     print(f"report: {out['files']['md']}, plot {out['files']['plot']}, loss {out['files']['loss']}, "
           f"videos {', '.join(out['files']['videos'])}; summary {os.path.join(cfg.out, 'demo.json')}")
+    sh = out.get("shipped")
+    if sh:
+        print(f"shipped checkpoint {sh['checkpoint']} ({sh['config']}, step {sh['step']}): {sh['successes']}/{sh['episodes']} "
+              f"held-out {sh['suite']} episodes succeed ({100 * sh['success_rate']:.1f}%, 95% CI "
+              f"{100 * sh['ci95'][0]:.1f}-{100 * sh['ci95'][1]:.1f}%) in {sh['evaluation_s']} s; report {sh['files']['md']}")
     return 0
