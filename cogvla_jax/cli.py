@@ -336,8 +336,11 @@ def _train_sources(args, cfg):
     from envs.tasks import SUITES
     from train.data import memory
 
-    if args.in_memory not in SUITES:
-        raise UsageError(f"--in-memory expects one of {list(SUITES)}; got {args.in_memory!r}")
+    names = list(SUITES) if args.in_memory == "all" else args.in_memory.split(",")
+    bad = [n for n in names if n not in SUITES]
+    if bad or len(set(names)) != len(names):
+        raise UsageError(f"--in-memory expects a suite, a comma-separated list of distinct suites or 'all' "
+                         f"(suites: {list(SUITES)}); got {args.in_memory!r}")
     try:
         tasks = _parse_tasks(args.tasks)
     except ValueError as e:
@@ -346,15 +349,24 @@ def _train_sources(args, cfg):
 
     state_only = is_state_policy(cfg)      # a state policy reads the privileged state: nothing to render
     res = None if state_only else (args.resolution or cfg.image_size)
-    print(f"cogvla train: rolling out the {args.in_memory} experts ({args.episodes_per_task} episodes per task "
-          f"from training initial states, {'no frames: the privileged state' if state_only else f'{res}x{res} frames'}) "
-          f"for the in-memory dataset ...", file=sys.stderr)
-    with _stdout_to_stderr():
-        src = memory.from_rollouts(args.in_memory, args.episodes_per_task, resolution=res or 32, tasks=tasks,
-                                   physics=args.physics, render=not state_only, noise=args.demo_noise)
-    return src, {"in_memory": {"suite": args.in_memory, "split": "train", "episodes_per_task": args.episodes_per_task,
-                               "tasks": tasks, "resolution": res, "episodes": int(len(src.lengths)),
-                               "steps": int(src.num_steps), "privileged": state_only, "noise": args.demo_noise}}
+    stores = []
+    for suite in names:
+        print(f"cogvla train: rolling out the {suite} experts ({args.episodes_per_task} episodes per task "
+              f"from training initial states, {'no frames: the privileged state' if state_only else f'{res}x{res} frames'}) "
+              f"for the in-memory dataset ...", file=sys.stderr)
+        with _stdout_to_stderr():
+            stores.append(memory.from_rollouts(suite, args.episodes_per_task, resolution=res or 32, tasks=tasks,
+                                               physics=args.physics, render=not state_only, noise=args.demo_noise))
+    info = {"split": "train", "episodes_per_task": args.episodes_per_task, "tasks": tasks, "resolution": res,
+            "privileged": state_only, "noise": args.demo_noise}
+    if len(stores) == 1:
+        src = stores[0]
+        return src, {"in_memory": {"suite": names[0], **info, "episodes": int(len(src.lengths)), "steps": int(src.num_steps)}}
+    # one model for several suites: a mixture, each suite drawn equally often, each with its own
+    # statistics (named cogvla_<suite>; cogvla eval unnormalizes each suite with its own)
+    return [(s, 1.0) for s in stores], {"in_memory": {
+        "suites": names, **info, "datasets": [s.name for s in stores],
+        "episodes": int(sum(len(s.lengths) for s in stores)), "steps": int(sum(s.num_steps for s in stores))}}
 
 
 def cmd_train(args) -> int:
@@ -653,7 +665,9 @@ def main(argv=None) -> int:
     ptr.add_argument("--data", default=None, help="RLDS dataset directories (or names with --data-dir), "
                      "comma-separated, each with an optional :weight")
     ptr.add_argument("--data-dir", default=None)
-    ptr.add_argument("--in-memory", default=None, metavar="SUITE", help="train on expert rollouts of this suite, kept in memory")
+    ptr.add_argument("--in-memory", default=None, metavar="SUITE",
+                     help="train on expert rollouts of this suite, kept in memory; several suites "
+                          "(spatial,goal or all): one model on an equal mixture of them")
     ptr.add_argument("--episodes-per-task", type=int, default=2, help="with --in-memory")
     ptr.add_argument("--tasks", default=None, help="with --in-memory: comma-separated task indices (default: all 10)")
     ptr.add_argument("--resolution", type=int, default=None, help="with --in-memory: frame size (default: the model's)")

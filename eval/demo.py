@@ -132,21 +132,22 @@ def _shipped(cfg: DemoConfig, log, progress: bool, command: str) -> dict | None:
         log(f"[4/4] no shipped checkpoint at {cfg.shipped}: skipped")
         return None
     ld = ckpt_lib.load(cfg.shipped)
-    suite = ((ld.data or {}).get("in_memory") or {}).get("suite")
-    if suite is None:
+    mem = (ld.data or {}).get("in_memory") or {}
+    suites = tuple(mem.get("suites") or ([mem["suite"]] if mem.get("suite") else []))
+    if not suites:
         raise ValueError(f"shipped checkpoint {cfg.shipped}: its params.json 'data' names no in-memory suite")
     log(f"[4/4] the shipped checkpoint {cfg.shipped} ({ld.config.name}, step {ld.step}) on "
-        f"{cfg.shipped_episodes_per_task} held-out evaluation states per task of {suite}")
+        f"{cfg.shipped_episodes_per_task} held-out evaluation states per task of {', '.join(suites)}")
     t0 = time.perf_counter()
-    res = evaluate(EvalConfig(policy="ckpt", ckpt=cfg.shipped, suites=(suite,),
+    res = evaluate(EvalConfig(policy="ckpt", ckpt=cfg.shipped, suites=suites,
                               episodes_per_task=cfg.shipped_episodes_per_task, seed=cfg.seed,
                               out=os.path.join(cfg.out, "shipped"), overwrite=True),
                    progress=progress, command=command)
-    return {"checkpoint": cfg.shipped, "config": ld.config.name, "step": ld.step, "suite": suite,
+    return {"checkpoint": cfg.shipped, "config": ld.config.name, "step": ld.step, "suite": ",".join(suites),
             "success_rate": res["success_rate"], "ci95": res["ci95"], "successes": res["successes"],
             "episodes": res["episodes"], "evaluation_s": round(time.perf_counter() - t0, 1),
-            "tasks": [{"index": t["index"], "successes": t["successes"], "episodes": t["episodes"]}
-                      for t in res["suites"][suite]["tasks"]],
+            "tasks": [{"suite": s, "index": t["index"], "successes": t["successes"], "episodes": t["episodes"]}
+                      for s in suites for t in res["suites"][s]["tasks"]],
             "files": res["files"], "markdown": markdown(res)}
 
 

@@ -139,6 +139,26 @@ def auto_nenv(episodes: int) -> int:
     return min(episodes, 512 if has_nvidia_gpu() else 64)
 
 
+def checkpoint_policies(loaded, cfg: EvalConfig) -> dict:
+    """{suite: CheckpointPolicy}. One model trained on several suites holds each one's statistics
+    (cogvla_<suite>, as ``cogvla train --in-memory spatial,goal`` names them): without --dataset,
+    each suite is unnormalized with its own, as OpenVLA's LIBERO evaluation picks unnorm_key."""
+    from eval import policy as policy_lib
+
+    names = sorted(loaded.statistics)
+    if cfg.dataset is not None or len(names) <= 1:
+        pol = policy_lib.CheckpointPolicy(loaded, cfg.dataset)
+        return {s: pol for s in cfg.suites}
+    out = {}
+    for s in cfg.suites:
+        name = f"cogvla_{s}"
+        if name not in loaded.statistics:
+            raise EvalError(f"--dataset: the checkpoint has statistics for {names} and none named {name!r} for "
+                            f"suite {s!r}; name the dataset whose normalization to use")
+        out[s] = policy_lib.CheckpointPolicy(loaded, name)
+    return out
+
+
 def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = None, policy=None,
              log=None) -> dict:
     """Run the evaluation and write the report under ``cfg.out``. ``policy``: a ``Policy`` or a
@@ -160,7 +180,7 @@ def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = N
         from train.checkpoint import load
 
         loaded = load(cfg.ckpt, step=cfg.step)
-        ckpt_policy = policy_lib.CheckpointPolicy(loaded, cfg.dataset)
+        ckpt_policies = checkpoint_policies(loaded, cfg)
     res_px = resolution_for(cfg, loaded)
     init_ids = init_ids_for(cfg.episodes_per_task, cfg.seed)
     setup = time.perf_counter() - t_all
@@ -177,7 +197,7 @@ def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = N
             if policy is not None:
                 pol = policy(env) if not isinstance(policy, policy_lib.Policy) else policy
             elif cfg.policy == "ckpt":
-                pol = ckpt_policy
+                pol = ckpt_policies[suite]
             elif cfg.policy == "expert":
                 pol = policy_lib.ExpertPolicy(env)
             else:

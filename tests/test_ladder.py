@@ -6,6 +6,7 @@ privileged state the evaluation loop gives it against the one its demonstrations
 from __future__ import annotations
 
 import json
+import os
 import types
 
 import jax.numpy as jnp
@@ -190,3 +191,35 @@ def test_eval_loop_gives_the_state_policy_the_privileged_state_its_demonstration
     assert np.abs(noisy.privileged[1:n, :3] - demos.privileged[1:n, :3]).max() > 1e-3
     with pytest.raises(ValueError, match="noise: expected a standard deviation in"):
         collect_demos(env, [0], [0], progress=False, render=False, noise=-0.1)
+
+
+def test_one_model_for_several_suites_trains_and_evaluates_each_with_its_own_statistics(tmp_path, capsys):
+    """cogvla train --in-memory spatial,object: an equal mixture with one set of statistics per
+    suite; cogvla eval unnormalizes each suite with its own (state-mlp: no rendering, fast)."""
+    import json
+
+    from cogvla_jax import cli
+    from eval.evaluate import EvalConfig, EvalError, checkpoint_policies
+    from train.checkpoint import load
+
+    run = str(tmp_path / "run")
+    args = ["train", "--config", "state-mlp", "--in-memory", "spatial,object", "--tasks", "0", "--episodes-per-task", "1",
+            "--steps", "2", "--batch-size", "8", "--set", "hidden=32", "--set", "depth=1", "--set", "train.tensorboard=false",
+            "--out", run, "--quiet"]
+    assert cli.main(args) == 0
+    mem = json.load(open(os.path.join(run, "run.json")))["data"]["in_memory"]
+    assert mem["suites"] == ["spatial", "object"] and mem["datasets"] == ["cogvla_spatial", "cogvla_object"]
+    ld = load(run)
+    assert sorted(ld.statistics) == ["cogvla_object", "cogvla_spatial"]
+    pols = checkpoint_policies(ld, EvalConfig(ckpt=run, suites=("spatial", "object")))
+    assert {s: p.dataset for s, p in pols.items()} == {"spatial": "cogvla_spatial", "object": "cogvla_object"}
+    with pytest.raises(EvalError, match="none named 'cogvla_goal'"):
+        checkpoint_policies(ld, EvalConfig(ckpt=run, suites=("goal",)))
+    capsys.readouterr()
+    assert cli.main(["eval", "--ckpt", run, "--suites", "spatial,object", "--tasks", "0", "--episodes-per-task", "1",
+                     "--max-steps", "16", "--no-videos", "--out", str(tmp_path / "eval"), "--quiet", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert sorted(res["suites"]) == ["object", "spatial"] and res["episodes"] == 2
+    capsys.readouterr()
+    assert cli.main(["train", "--config", "state-mlp", "--in-memory", "spatial,kitchen", "--out", str(tmp_path / "x")]) == 2
+    assert "--in-memory expects a suite, a comma-separated list of distinct suites or 'all'" in capsys.readouterr().err
