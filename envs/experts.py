@@ -32,12 +32,6 @@ STROKE_TIMEOUT = 120       # a joint primitive's stroke (phase 2) ends on its co
 FAST, SLOW, DOOR_PUSH = 0.025, 0.010, 0.015
 DOOR_CLOSED = THRESHOLDS[("door", "Close")]
 OPEN_G, CLOSE_G = -1.0, 1.0
-# steps the hand holds still and open at a pick's grasp point before it closes. A policy runs its
-# chunks of 8 open loop: without the pause, a chunk predicted while the hand descends holds the
-# close at the step where the expert's descent would have arrived, so a policy a few steps behind
-# closed above the object (the state policy's drawer pick closed 4-5 cm high, 0/50). With it, the
-# close is predicted once the hand is seen at the grasp point (docs/eval.md, the state rung).
-GRASP_DWELL = 8
 HAND_CLEARANCE = 0.028     # TCP to the bottom of the hand's collision box is 0.033 m
 
 
@@ -200,7 +194,7 @@ def _phases(k, p, view):
     pp_g = jnp.asarray([OPEN_G] * 2 + [CLOSE_G] * 6 + [OPEN_G] * 2, jnp.float32)
     pp_s = jnp.array([FAST, SLOW, SLOW, FAST, FAST, FAST, SLOW, SLOW, SLOW, FAST])
     pp_tol = jnp.array([0.01, 0.006, 1.0, 0.02, 0.02, 0.015, 0.01, 0.012, 1.0, 0.02])
-    pp_wait = jnp.array([0, 0, 8 + GRASP_DWELL, 0, 0, 0, 0, 0, 8, 0])
+    pp_wait = jnp.array([0, 0, 8, 0, 0, 0, 0, 0, 8, 0])
     pp_yaw = _yaw_of(Ro) + p["grasp_yaw"]
 
     # --- joints: drawers, knob, door ---
@@ -277,7 +271,6 @@ def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anc
     (targets, grips, speeds, tols, waits, ends, yaw), n_ph = _phases(P["kind"], P, view)
     ph = jnp.clip(es_phase, 0, NUM_PHASES - 1)
     tgt, grip, speed, tol = targets[ph], grips[ph], speeds[ph], tols[ph]
-    grip = jnp.where((P["kind"] == PICK_PLACE) & (ph == 2) & (es_timer < GRASP_DWELL), OPEN_G, grip)
     tcp, R = view["tcp"], view["R"]
     dn = jnp.linalg.norm(tgt - tcp)
     # steer the commanded pose (where the servos are headed), not the lagging measured one

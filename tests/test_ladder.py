@@ -161,14 +161,6 @@ def test_eval_loop_gives_the_state_policy_the_privileged_state_its_demonstration
     demos = collect_demos(env, [0], [0], split="train", progress=False, render=False)
     assert demos.privileged.shape == (int(demos.lengths.sum()), PRIVILEGED_DIM)
     assert np.abs(demos.action[0, :6]).sum() > 1e-4          # the first step was kept (not a no-op)
-    # the expert holds still and open at the grasp point for GRASP_DWELL steps before it closes
-    from envs.experts import GRASP_DWELL
-
-    close = int(np.argmax(demos.action[:, 6] > 0))
-    assert close > GRASP_DWELL and (demos.action[close - GRASP_DWELL:close, 6] < 0).all()
-    still = demos.state[close - GRASP_DWELL:close + 1, :3]
-    assert np.linalg.norm(still - still[-1], axis=-1).max() < 0.01
-    assert np.linalg.norm(demos.state[close - 2 * GRASP_DWELL, :3] - still[-1]) > 0.02   # it descended before
     seen = []
 
     class Recording(ReplayPolicy):
