@@ -5,7 +5,7 @@
 #           task, 128x128) -> CONFIG trained from scratch for STEPS at batch BATCH into
 #           /tmp/learn/run (kept on the warm machine); the logs, metrics and run.json into $OUT
 #   eval:   the newest checkpoint on all 50 *evaluation* initial states of every task of SUITE
-#           (cogvla eval, no videos), the report into $OUT, and the checkpoint exported as
+#           (cogvla eval, no videos), the report into $OUT, and the checkpoint exported in bf16 as
 #           parameters, tarred and split into $OUT/ckpt.tar.part-* (at most 8 files come back)
 # Usage (after the two-call install of tools/gpu_install.sh, with .gpu/a/wheels staged in call 1):
 #   source tools/gpu_install.sh && tools/gpu_learn.sh train [SECONDS [CONFIG [SUITE [EPISODES [STEPS [BATCH]]]]]]
@@ -49,7 +49,7 @@ eval)
   grep -v "^Module" /tmp/learn/eval.log | tail -40 > "$OUT/eval-log-tail.txt"; cp /tmp/learn/eval/results.md "$OUT/" 2>/dev/null
   python3 -c "import json;r=json.load(open('$OUT/eval.json'));print(r['success_rate'],r['ci95'],r['wall_s'],r['policy'],[round(t['success_rate'],2) for t in r['suites']['$suite']['tasks']])"
   # the newest checkpoint as a parameter checkpoint, in pieces under the 16 MiB a returned file may have
-  rm -rf /tmp/learn/export && python3 -m cogvla_jax.cli export --ckpt /tmp/learn/run --out /tmp/learn/export > /dev/null \
+  rm -rf /tmp/learn/export && python3 -m cogvla_jax.cli export --ckpt /tmp/learn/run --dtype bfloat16 --out /tmp/learn/export > /dev/null \
     && tar cf - -C /tmp/learn export | split -b 15M - "$OUT/ckpt.tar.part-" && ls -la "$OUT"
   ;;
 esac
