@@ -361,6 +361,8 @@ class Env:
 
 
 def _quat_to_axis_angle(q):
+    """Unit quaternions (w, x, y, z) -> axis-angle, the angle 2 acos(w) in [0, 2 pi] (robosuite's
+    ``quat2axisangle``): continuous through pi where the quaternion is."""
     w = jnp.clip(q[..., 0], -1.0, 1.0)
     v = q[..., 1:]
     s = jnp.sqrt(jnp.maximum(1.0 - w * w, 0.0))
@@ -368,24 +370,27 @@ def _quat_to_axis_angle(q):
     return jnp.where(s[..., None] > 1e-6, v / jnp.maximum(s, 1e-6)[..., None] * angle[..., None], 0.0 * v)
 
 
-def _mat_to_quat(R):
-    """Rotation matrices (..., 3, 3) -> unit quaternions (w, x, y, z) with w >= 0."""
-    tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
-    w = jnp.sqrt(jnp.maximum(1.0 + tr, 1e-12)) / 2.0
-    x = jnp.copysign(jnp.sqrt(jnp.maximum(1.0 + R[..., 0, 0] - R[..., 1, 1] - R[..., 2, 2], 0.0)) / 2.0,
-                     R[..., 2, 1] - R[..., 1, 2])
-    y = jnp.copysign(jnp.sqrt(jnp.maximum(1.0 - R[..., 0, 0] + R[..., 1, 1] - R[..., 2, 2], 0.0)) / 2.0,
-                     R[..., 0, 2] - R[..., 2, 0])
-    z = jnp.copysign(jnp.sqrt(jnp.maximum(1.0 - R[..., 0, 0] - R[..., 1, 1] + R[..., 2, 2], 0.0)) / 2.0,
-                     R[..., 1, 0] - R[..., 0, 1])
-    q = jnp.stack([w, x, y, z], -1)
-    return q / jnp.linalg.norm(q, axis=-1, keepdims=True)
+def _quat_mul(a, b):
+    """Hamilton products of quaternions (w, x, y, z), broadcast."""
+    aw, ax, ay, az = (a[..., i] for i in range(4))
+    bw, bx, by, bz = (b[..., i] for i in range(4))
+    return jnp.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                      aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], -1)
+
+
+def eef_axis_angle(body_xquat, site_quat) -> jax.Array:
+    """The eef's axis-angle (..., 3) from its body's world quaternion (MuJoCo's ``xquat``, composed
+    joint by joint along the arm, so continuous in the joint angles) and the site's quaternion in
+    that body. This is LIBERO's state (robosuite reads the hand body's ``xquat``). A quaternion taken
+    from the rotation matrix with w >= 0 instead flips the axis-angle between (+pi, 0, .) and
+    (-pi, 0, .) at every small tilt of the home pose, where the hand points down and w = 0."""
+    return _quat_to_axis_angle(_quat_mul(body_xquat, jnp.asarray(site_quat, body_xquat.dtype)))
 
 
 def _proprio(scene: Scene, d) -> jax.Array:
     pos = d.site_xpos[:, scene.eef_site]
-    R = d.site_xmat[:, scene.eef_site].reshape(-1, 3, 3)
-    aa = _quat_to_axis_angle(_mat_to_quat(R))
+    m = scene.model
+    aa = eef_axis_angle(d.xquat[:, m.site_bodyid[scene.eef_site]], m.site_quat[scene.eef_site])
     return jnp.concatenate([pos, aa, d.qpos[:, scene.finger_qpos_adr]], -1).astype(jnp.float32)
 
 

@@ -300,3 +300,39 @@ def test_gripper_for_finger_inverts_finger_command():
     for f in (controller.FINGER_OPEN, 0.025, 0.0, controller.FINGER_CLOSED):
         assert float(controller.finger_command(controller.gripper_for_finger(f))) == pytest.approx(f, abs=1e-7)
     assert controller.gripper_for_finger(1.0) == -1.0 and controller.gripper_for_finger(-1.0) == 1.0
+
+
+
+def test_eef_axis_angle_is_continuous_about_the_home_pose(goal_scene):
+    """LIBERO's state holds the eef's axis-angle from the hand body's quaternion, which MuJoCo
+    composes along the arm: at home the hand points down (a half turn, w = 0) and a small tilt
+    either way, or a turn of the wrist, must move it a little, not flip it between +pi and -pi as
+    a w >= 0 quaternion did. And it must still be the eef's rotation (Rodrigues)."""
+    import jax.numpy as jnp
+
+    from envs.env import eef_axis_angle
+    from envs.scene import HOME_QPOS
+
+    sc = goal_scene
+    m, d = sc.model, mujoco.MjData(sc.model)
+    body, site_quat = m.site_bodyid[sc.eef_site], m.site_quat[sc.eef_site]
+    for joint, span in ((5, 0.1), (3, 0.1), (6, 0.55 * np.pi)):       # tilts and the wrist's yaw
+        xquat, xmat = [], []
+        for a in np.linspace(-span, span, 81):
+            d.qpos[:] = m.qpos0
+            d.qpos[sc.arm_qpos_adr] = HOME_QPOS
+            d.qpos[sc.arm_qpos_adr[joint]] += a
+            mujoco.mj_kinematics(m, d)
+            xquat.append(d.xquat[body].copy())
+            xmat.append(d.site_xmat[sc.eef_site].reshape(3, 3).copy())
+        aa = np.asarray(eef_axis_angle(jnp.asarray(np.stack(xquat), jnp.float32), site_quat), np.float64)
+        step, delta = np.abs(np.diff(aa, axis=0)).max(), 2 * span / 80
+        # near a half turn the axis-angle moves about pi/2 per radian of yaw; a flip moves it 2 pi
+        assert step < 2 * delta + 0.01, f"arm joint {joint}: the eef's axis-angle jumps by {step:.3f} in one {delta:.4f} rad step"
+        ang = np.linalg.norm(aa, axis=-1)
+        k = aa / ang[:, None]
+        K = np.zeros((len(k), 3, 3))
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+        K = K - K.transpose(0, 2, 1)
+        back = np.eye(3) + np.sin(ang)[:, None, None] * K + (1 - np.cos(ang))[:, None, None] * K @ K
+        np.testing.assert_allclose(back, np.stack(xmat), atol=2e-3)
