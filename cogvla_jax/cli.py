@@ -233,9 +233,8 @@ def cmd_ladder(args) -> int:
         tasks = _parse_tasks(args.tasks)
         if tasks is not None and len(suites) != 1:
             raise ValueError("--tasks needs one --suite, not 'all'")
-        if args.rung == "state" and (tasks is not None or args.seed):
-            raise ValueError("the state rung trains on every task of a suite from the first training states "
-                             "(no --tasks or --seed)")
+        if args.rung == "state" and args.seed:
+            raise ValueError("the state rung trains from the first training states of each task (no --seed)")
         results = []
         log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
         for s in suites:
@@ -252,7 +251,7 @@ def cmd_ladder(args) -> int:
                     run_dir = os.path.join(args.run_dir, s)
                 results.append(ladder.state(s, run_dir, args.episodes_per_task or 50, args.eval_episodes_per_task,
                                             sets=sets, physics=args.physics, resume=args.resume,
-                                            noise=args.demo_noise, log=log))
+                                            noise=args.demo_noise, log=log, tasks=tasks))
     except (ValueError, ConfigError, DataError, RunDirError, CheckpointError) as e:
         print(f"cogvla ladder: {e}", file=sys.stderr)
         return 2

@@ -76,11 +76,12 @@ def replay(suite: str, episodes_per_task: int = 10, tasks=None, physics: str = "
 
 def state(suite: str, run_dir: str, episodes_per_task: int = 50, eval_episodes_per_task: int = 50,
           sets: dict | None = None, physics: str = "auto", resume: bool = False, batch_size: int | None = None,
-          noise: float = 0.0, progress: bool = False, log=None) -> dict:
+          noise: float = 0.0, progress: bool = False, log=None, tasks=None) -> dict:
     """Rung 2: train ``state-mlp`` (its preset, then ``sets``: ``{"train.steps": "4000"}``) on
     ``episodes_per_task`` expert demonstrations per task from training states into ``run_dir``,
     then score its newest checkpoint on ``eval_episodes_per_task`` evaluation states per task
-    (``noise``: DART noise on the experts' executed actions, ``envs.demos.collect_demos``)."""
+    (``noise``: DART noise on the experts' executed actions, ``envs.demos.collect_demos``;
+    ``tasks``: train on and score only these task indices of the suite, default all)."""
     import jax
 
     from envs.demos import init_ids_for
@@ -99,17 +100,19 @@ def state(suite: str, run_dir: str, episodes_per_task: int = 50, eval_episodes_p
     preflight(run, run_dir, resume)                       # a clash with run_dir fails before any rollout
     t0 = time.perf_counter()
     src = memory.from_rollouts(suite, episodes_per_task, physics=physics, render=False, split="train",
-                               batch_size=batch_size, progress=progress, noise=noise)
+                               batch_size=batch_size, progress=progress, noise=noise, tasks=tasks)
     t_demos = time.perf_counter() - t0
     log(f"ladder state: {suite}: {src.num_episodes} expert episodes ({src.num_steps} steps) from training states "
         f"in {t_demos:.1f} s; training {run.train.steps} steps at batch {run.train.batch_size}")
-    info = {"in_memory": {"suite": suite, "split": "train", "episodes_per_task": episodes_per_task,
+    task_ids = sorted(set(tasks)) if tasks is not None else None
+    info = {"in_memory": {"suite": suite, "split": "train", "episodes_per_task": episodes_per_task, "tasks": task_ids,
                           "episodes": src.num_episodes, "steps": src.num_steps, "privileged": True, "noise": noise}}
     summary = train(run, src, run_dir, resume=resume, progress=progress, data_info=info, log=log)
     loaded = ckpt_lib.load(run_dir)
     policy = CheckpointPolicy(loaded)
     env = make_env(suite, physics=physics, resolution=32)    # nothing is rendered
-    tid, iid = episode_grid(range(len(env.tasks)), init_ids_for(eval_episodes_per_task, 0, split="eval"))
+    tid, iid = episode_grid(range(len(env.tasks)) if tasks is None else task_ids,
+                            init_ids_for(eval_episodes_per_task, 0, split="eval"))
     t1 = time.perf_counter()
     ep = run_episodes(env, policy, tid, iid, replan=policy.chunk, batch_size=batch_size or auto_nenv(len(tid)),
                       videos=False, split="eval")
@@ -119,6 +122,7 @@ def state(suite: str, run_dir: str, episodes_per_task: int = 50, eval_episodes_p
            "step": loaded.step, "train": {k: summary[k] for k in ("steps", "first_loss", "final_loss", "wall_s", "compile_s")},
            "recipe": {"batch_size": run.train.batch_size, "lr": run.train.optim.lr, "steps": run.train.steps,
                       "hidden": run.model.hidden, "depth": run.model.depth, "chunk": run.model.action.chunk},
+           "task_ids": task_ids if task_ids is not None else list(range(len(env.tasks))),
            "demonstrations": {"split": "train", "episodes_per_task": episodes_per_task, "episodes": src.num_episodes,
                               "steps": src.num_steps, "noise": noise},
            "eval_episodes_per_task": eval_episodes_per_task,

@@ -67,6 +67,26 @@ def test_replay_rung_cli(tmp_path, capsys):
 
 # ----------------------------------------------------------------------------- the state rung
 
+def test_state_rung_cli_on_chosen_tasks(tmp_path, capsys):
+    """`cogvla ladder state --tasks`: demonstrations, training and scoring of those tasks only,
+    end to end through the CLI (a 3-step, 32-wide MLP: the plumbing, not the rate)."""
+    from cogvla_jax import cli
+
+    out, run = tmp_path / "state.json", tmp_path / "run"
+    rc = cli.main(["ladder", "state", "--suite", "spatial", "--tasks", "2", "--episodes-per-task", "1",
+                   "--eval-episodes-per-task", "1", "--steps", "3", "--set", "hidden=32", "--set", "depth=1",
+                   "--set", "train.batch_size=8", "--set", "train.tensorboard=false", "--run-dir", str(run),
+                   "--out", str(out)])
+    r = json.loads(out.read_text())
+    assert rc == (0 if r["met"] else 1), r           # the exit code says whether the rung met its target
+    assert r["task_ids"] == [2] and [t["index"] for t in r["tasks"]] == [2], r["tasks"]
+    assert r["episodes"] == 1 and r["demonstrations"]["episodes"] == 1 and r["step"] == 3
+    assert json.loads((run / "run.json").read_text())["data"]["in_memory"]["tasks"] == [2]
+    capsys.readouterr()
+    assert cli.main(["ladder", "state", "--suite", "spatial", "--seed", "1", "--run-dir", str(tmp_path / "r2")]) == 2
+    assert "no --seed" in capsys.readouterr().err
+
+
 def _state_store(episodes=8, length=24, seed=0):
     """Synthetic episodes whose actions are a function of the privileged state and the instruction."""
     from envs.env import PRIVILEGED_DIM
