@@ -104,15 +104,14 @@ def state(suite: str, run_dir: str, episodes_per_task: int = 50, eval_episodes_p
     t_demos = time.perf_counter() - t0
     log(f"ladder state: {suite}: {src.num_episodes} expert episodes ({src.num_steps} steps) from training states "
         f"in {t_demos:.1f} s; training {run.train.steps} steps at batch {run.train.batch_size}")
-    task_ids = sorted(set(tasks)) if tasks is not None else None
-    info = {"in_memory": {"suite": suite, "split": "train", "episodes_per_task": episodes_per_task, "tasks": task_ids,
+    info = {"in_memory": {"suite": suite, "split": "train", "episodes_per_task": episodes_per_task, "tasks": tasks,
                           "episodes": src.num_episodes, "steps": src.num_steps, "privileged": True, "noise": noise}}
     summary = train(run, src, run_dir, resume=resume, progress=progress, data_info=info, log=log)
     loaded = ckpt_lib.load(run_dir)
     policy = CheckpointPolicy(loaded)
     env = make_env(suite, physics=physics, resolution=32)    # nothing is rendered
-    tid, iid = episode_grid(range(len(env.tasks)) if tasks is None else task_ids,
-                            init_ids_for(eval_episodes_per_task, 0, split="eval"))
+    task_ids = list(range(len(env.tasks))) if tasks is None else sorted(set(tasks))
+    tid, iid = episode_grid(task_ids, init_ids_for(eval_episodes_per_task, 0, split="eval"))
     t1 = time.perf_counter()
     ep = run_episodes(env, policy, tid, iid, replan=policy.chunk, batch_size=batch_size or auto_nenv(len(tid)),
                       videos=False, split="eval")
@@ -122,7 +121,7 @@ def state(suite: str, run_dir: str, episodes_per_task: int = 50, eval_episodes_p
            "step": loaded.step, "train": {k: summary[k] for k in ("steps", "first_loss", "final_loss", "wall_s", "compile_s")},
            "recipe": {"batch_size": run.train.batch_size, "lr": run.train.optim.lr, "steps": run.train.steps,
                       "hidden": run.model.hidden, "depth": run.model.depth, "chunk": run.model.action.chunk},
-           "task_ids": task_ids if task_ids is not None else list(range(len(env.tasks))),
+           "task_ids": task_ids,
            "demonstrations": {"split": "train", "episodes_per_task": episodes_per_task, "episodes": src.num_episodes,
                               "steps": src.num_steps, "noise": noise},
            "eval_episodes_per_task": eval_episodes_per_task,

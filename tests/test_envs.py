@@ -302,7 +302,6 @@ def test_gripper_for_finger_inverts_finger_command():
     assert controller.gripper_for_finger(1.0) == -1.0 and controller.gripper_for_finger(-1.0) == 1.0
 
 
-
 def test_eef_axis_angle_is_continuous_about_the_home_pose(goal_scene):
     """LIBERO's state holds the eef's axis-angle from the hand body's quaternion, which MuJoCo
     composes along the arm: at home the hand points down (a half turn, w = 0) and a small tilt
