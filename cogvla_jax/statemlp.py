@@ -5,7 +5,8 @@
     chunk = make_apply(cfg)(params, StateObservation(...))  # (B, K, 7) normalized actions
 
 It reads what no camera policy may: the proprio, the controller's lead and the arm's velocities,
-and the whole qpos (every object's pose, padded to one width: ``envs.env.Env.privileged``),
+the whole qpos (every object's pose, padded to one width) and every free body's position from the
+eef (``envs.env.Env.privileged``),
 BOUNDS_Q99-normalized with the dataset's statistics, plus the proprio as CogVLA gets it, and the instruction
 (embedded byte by byte, position by position, so that the tasks of a suite, whose instructions
 differ in a word, stay apart). Its output is CogVLA's: a (B, K, D) chunk of normalized actions,
@@ -43,7 +44,8 @@ CONTROLLER_SLICE = (8, 22)
 class StateMLPConfig:
     name: str = FAMILY
     family: str = FAMILY              # how a checkpoint's JSON says which model this is
-    state_dim: int = 190              # envs.env.PRIVILEGED_DIM: proprio 8, lead 7, arm qvel 7, qpos padded to 168
+    state_dim: int = 262              # envs.env.PRIVILEGED_DIM: proprio 8, lead 7, arm qvel 7, qpos padded to 168,
+                                      # free bodies' positions from the eef, padded to 24 x 3
     hidden: int = 512
     depth: int = 3                    # hidden layers
     token_dim: int = 8                # per prompt position

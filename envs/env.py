@@ -38,7 +38,11 @@ PHYSICS = ("auto", "jax", "warp", "mujoco")
 # The privileged state (``Env.privileged``) pads qpos to one width for every suite (long's nq, 161,
 # is the largest), so that one state policy can serve any suite or a mix of them.
 PRIVILEGED_QPOS = 168
-PRIVILEGED_DIM = 8 + 7 + 7 + PRIVILEGED_QPOS
+# ... and appends every free body's position relative to the eef (objects and anchored fixtures:
+# long has 21), padded to PRIVILEGED_FREE slots of 3: where an object is from the hand is what a
+# grasp needs, and an MLP fed only world positions has to learn that difference to millimetres.
+PRIVILEGED_FREE = 24
+PRIVILEGED_DIM = 8 + 7 + 7 + PRIVILEGED_QPOS + 3 * PRIVILEGED_FREE
 
 
 class EnvInputError(ValueError):
@@ -227,13 +231,14 @@ class Env:
         """(B, PRIVILEGED_DIM) float32, what a state policy reads: the proprio (8); the controller's
         lead, q_cmd - q (7: the joint command integrates the actions, so it is state that neither
         LIBERO's proprio nor a frame shows), and the arm's joint velocities (7); the whole qpos
-        (robot joints, every object's pose, drawers and doors), zero-padded to PRIVILEGED_QPOS."""
+        (robot joints, every object's pose, drawers and doors), zero-padded to PRIVILEGED_QPOS; and
+        every free body's position minus the eef's (3 each), zero-padded to PRIVILEGED_FREE bodies."""
         return self._privileged(state)
 
     def _privileged_impl(self, state: State):
         d, sc = state.data, self.scene
         return privileged_features(_proprio(sc, d), state.q_cmd - d.qpos[:, sc.arm_qpos_adr],
-                                   d.qvel[:, sc.arm_dof_adr], d.qpos)
+                                   d.qvel[:, sc.arm_dof_adr], d.qpos, sc.free_qpos_adr)
 
     def done(self, state: State) -> jax.Array:
         return state.solved | state.diverged | (state.t >= self.max_steps)
@@ -394,14 +399,21 @@ def _proprio(scene: Scene, d) -> jax.Array:
     return jnp.concatenate([pos, aa, d.qpos[:, scene.finger_qpos_adr]], -1).astype(jnp.float32)
 
 
-def privileged_features(proprio, lead, arm_qvel, qpos):
-    """(..., 8) proprio, (..., 7) lead, (..., 7) arm joint velocities, (..., nq) qpos ->
-    (..., PRIVILEGED_DIM) float32 (qpos zero-padded)."""
-    nq = qpos.shape[-1]
+def privileged_features(proprio, lead, arm_qvel, qpos, free_qpos_adr):
+    """(..., 8) proprio, (..., 7) lead, (..., 7) arm joint velocities, (..., nq) qpos, and the qpos
+    addresses of the free joints (nfree,) -> (..., PRIVILEGED_DIM) float32: the four, qpos
+    zero-padded, then each free body's position minus the eef's (proprio[:3]), zero-padded."""
+    nq, nfree = qpos.shape[-1], len(free_qpos_adr)
     if nq > PRIVILEGED_QPOS:
         raise EnvInputError(f"qpos has {nq} entries; the privileged state holds at most PRIVILEGED_QPOS={PRIVILEGED_QPOS}")
+    if nfree > PRIVILEGED_FREE:
+        raise EnvInputError(f"the scene has {nfree} free joints; the privileged state holds at most "
+                            f"PRIVILEGED_FREE={PRIVILEGED_FREE}")
     pad = jnp.zeros(qpos.shape[:-1] + (PRIVILEGED_QPOS - nq,), qpos.dtype)
-    return jnp.concatenate([proprio, lead, arm_qvel, qpos, pad], -1).astype(jnp.float32)
+    adr = np.asarray(free_qpos_adr, np.int32)[:, None] + np.arange(3)
+    rel = (qpos[..., adr] - proprio[..., None, :3].astype(qpos.dtype)).reshape(qpos.shape[:-1] + (3 * nfree,))
+    rel_pad = jnp.zeros(qpos.shape[:-1] + (3 * (PRIVILEGED_FREE - nfree),), qpos.dtype)
+    return jnp.concatenate([proprio, lead, arm_qvel, qpos, pad, rel, rel_pad], -1).astype(jnp.float32)
 
 
 def make_env(suite: str, **kw) -> Env:

@@ -175,6 +175,7 @@ class Scene:
     arm_dof_adr: np.ndarray      # (7,)
     arm_jnt_ids: np.ndarray      # (7,)
     finger_qpos_adr: np.ndarray  # (2,)
+    free_qpos_adr: np.ndarray    # (nfree,): where each free joint's position starts in qpos (objects and anchored fixtures, joint order)
     arm_act: np.ndarray          # (7,)
     finger_act: np.ndarray       # (2,)
     eef_site: int
@@ -317,6 +318,7 @@ def build_scene(suite: str, instance_names: list[str], sensor_pairs: list[tuple[
         arm_dof_adr=model.jnt_dofadr[arm_j].astype(np.int32),
         arm_jnt_ids=arm_j,
         finger_qpos_adr=model.jnt_qposadr[fin_j].astype(np.int32),
+        free_qpos_adr=model.jnt_qposadr[model.jnt_type == mujoco.mjtJoint.mjJNT_FREE].astype(np.int32),
         arm_act=ids(mujoco.mjtObj.mjOBJ_ACTUATOR, ROBOT_REQUIRED["actuator"][:7]),
         finger_act=ids(mujoco.mjtObj.mjOBJ_ACTUATOR, ROBOT_REQUIRED["actuator"][7:]),
         eef_site=int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "eef")),

@@ -335,3 +335,35 @@ def test_eef_axis_angle_is_continuous_about_the_home_pose(goal_scene):
         K = K - K.transpose(0, 2, 1)
         back = np.eye(3) + np.sin(ang)[:, None, None] * K + (1 - np.cos(ang))[:, None, None] * K @ K
         np.testing.assert_allclose(back, np.stack(xmat), atol=2e-3)
+
+
+def test_privileged_state_holds_every_free_body_relative_to_the_eef(goal_scene):
+    """The state policy's input ends in each free body's position minus the eef's, in the scene's
+    free-joint order and zero-padded; the entries before it are the proprio, lead, velocities and
+    padded qpos, unchanged."""
+    import jax.numpy as jnp
+
+    from envs.env import PRIVILEGED_DIM, PRIVILEGED_FREE, PRIVILEGED_QPOS, privileged_features
+
+    sc = goal_scene
+    m = sc.model
+    free = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+    assert list(sc.free_qpos_adr) == [int(m.jnt_qposadr[j]) for j in free] and len(free) >= 4
+    rng = np.random.default_rng(0)
+    qpos = rng.normal(size=(3, m.nq)).astype(np.float32)
+    proprio, lead, vel = (rng.normal(size=(3, n)).astype(np.float32) for n in (8, 7, 7))
+    out = np.asarray(privileged_features(jnp.asarray(proprio), jnp.asarray(lead), jnp.asarray(vel),
+                                         jnp.asarray(qpos), sc.free_qpos_adr))
+    assert out.shape == (3, PRIVILEGED_DIM)
+    base = 22 + PRIVILEGED_QPOS
+    np.testing.assert_array_equal(out[:, :8], proprio)
+    np.testing.assert_array_equal(out[:, 22:22 + m.nq], qpos)
+    assert not out[:, 22 + m.nq:base].any()
+    rel = out[:, base:].reshape(3, PRIVILEGED_FREE, 3)
+    for i, j in enumerate(free):
+        a = m.jnt_qposadr[j]
+        np.testing.assert_allclose(rel[:, i], qpos[:, a:a + 3] - proprio[:, :3], atol=1e-6)
+    assert not rel[:, len(free):].any()
+    with pytest.raises(EnvInputError, match="PRIVILEGED_FREE"):
+        privileged_features(jnp.asarray(proprio), jnp.asarray(lead), jnp.asarray(vel), jnp.asarray(qpos),
+                            np.arange(PRIVILEGED_FREE + 1))
