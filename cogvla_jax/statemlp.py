@@ -55,6 +55,9 @@ class StateMLPConfig:
     tokenizer: str = "byte"
     state_norm: str = "q99"
     state_inputs: str = "all"
+    # training only: the std of Gaussian noise the loader adds to the normalized privileged state and
+    # proprio (entries that vary in the data), so that the policy does not hang on a few thousandths
+    state_noise: float = 0.0
     dtype: str = "float32"
     param_dtype: str = "float32"
 
@@ -62,6 +65,8 @@ class StateMLPConfig:
         _require(self.family == FAMILY, "family", repr(FAMILY), self.family)
         _require(self.state_norm in STATE_NORMS, "state_norm", f"one of {STATE_NORMS}", self.state_norm)
         _require(self.state_inputs in STATE_INPUTS, "state_inputs", f"one of {STATE_INPUTS}", self.state_inputs)
+        _require(isinstance(self.state_noise, (int, float)) and not isinstance(self.state_noise, bool)
+                 and 0.0 <= self.state_noise <= 1.0, "state_noise", "a number in [0, 1]", self.state_noise)
         _positive_int(self, "", "state_dim", "hidden", "depth", "token_dim", "vocab_size", "max_prompt_tokens")
         _require(self.tokenizer == "byte", "tokenizer", "'byte' (the state policy embeds bytes)", self.tokenizer)
         _require(self.dtype in DTYPES, "dtype", f"one of {DTYPES}", self.dtype)

@@ -140,6 +140,38 @@ def test_state_policy_trains_and_serves_with_the_loaders_normalization(tmp_path)
         pol.observation(np.zeros((1, 2, 8, 8, 3), np.uint8), np.zeros((1, 8)), ["x"])
 
 
+def test_state_noise_perturbs_training_batches_only_where_the_state_varies():
+    """state_noise: the loader adds noise to the normalized state's varying entries and the
+    proprio, the same for the same (seed, step), other for another step; the padded entries and
+    the actions, tokens and the policy's preprocessing (no noise at serving) stay as they were."""
+    import dataclasses
+
+    import configs
+    from cogvla_jax.config import ConfigError
+    from cogvla_jax.tokenizer import load_tokenizer
+    from train.data.loader import Loader, LoaderConfig
+    from train.data.spec import DataError
+
+    src = _state_store()
+    cfg = configs.get_model("state-mlp")
+    idx, zeros = np.array([0, 5, 30, 61]), np.zeros(4, np.int64)
+    plain = Loader(src, LoaderConfig.for_model(cfg, 4, shuffle=False), load_tokenizer("byte")).make_batch(zeros, idx, 3)
+    noisy_ld = Loader(src, LoaderConfig.for_model(dataclasses.replace(cfg, state_noise=0.1), 4, shuffle=False),
+                      load_tokenizer("byte"))
+    a, b, c = (noisy_ld.make_batch(zeros, idx, st) for st in (3, 3, 4))
+    d = np.asarray(a.observation.state) - np.asarray(plain.observation.state)
+    assert 0.05 < d[:, :40].std() < 0.15 and not d[:, 40:].any()      # entries 40.. are constant in _state_store
+    assert np.abs(np.asarray(a.observation.proprio) - np.asarray(plain.observation.proprio)).max() > 0.01
+    np.testing.assert_array_equal(np.asarray(a.observation.state), np.asarray(b.observation.state))
+    assert not np.allclose(np.asarray(a.observation.state), np.asarray(c.observation.state))
+    np.testing.assert_array_equal(np.asarray(a.actions.values), np.asarray(plain.actions.values))
+    np.testing.assert_array_equal(np.asarray(a.observation.prompt_tokens), np.asarray(plain.observation.prompt_tokens))
+    with pytest.raises(ConfigError, match="state_noise"):
+        dataclasses.replace(cfg, state_noise=-0.1)
+    with pytest.raises(DataError, match="state_noise"):
+        LoaderConfig(batch_size=2, chunk=8, image_size=8, state_noise=0.1)
+
+
 def dataclasses_replace(obj, **kw):
     import dataclasses
     return dataclasses.replace(obj, **kw)

@@ -59,12 +59,17 @@ class LoaderConfig:
     balance_weights: bool = False  # multiply mixture weights by each dataset's transitions (OpenVLA's option)
     privileged: bool = False     # batches of StateObservation: the privileged state, no images (state policies)
     privileged_norm: str = "q99"  # how the privileged state is normalized (stats.normalize_state)
+    state_noise: float = 0.0     # privileged only: std of the noise added to the normalized state and proprio
 
     def __post_init__(self):
         for f in ("batch_size", "chunk", "image_size", "max_prompt_tokens"):
             v = getattr(self, f)
             if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
                 raise DataError(f"loader config field '{f}' must be a positive int; got {v!r}")
+        if not (isinstance(self.state_noise, (int, float)) and not isinstance(self.state_noise, bool)
+                and self.state_noise >= 0 and (self.privileged or self.state_noise == 0)):
+            raise DataError(f"loader config field 'state_noise' must be a number >= 0, and 0 unless privileged=True; "
+                            f"got {self.state_noise!r}")
         if self.num_images not in ((0,) if self.privileged else (1, 2)):
             raise DataError(f"loader config field 'num_images' must be {'0 with privileged=True' if self.privileged else '1 or 2'}"
                             f" (LIBERO data has cameras {list(CAMERAS)}); got {self.num_images!r}")
@@ -78,7 +83,8 @@ class LoaderConfig:
         if models.is_state_policy(cfg):
             kw = {**kw, "augment": False}         # nothing to augment: no images
             return cls(batch_size=batch_size, chunk=cfg.action.chunk, image_size=1, num_images=0,
-                       max_prompt_tokens=cfg.max_prompt_tokens, privileged=True, privileged_norm=cfg.state_norm, **kw)
+                       max_prompt_tokens=cfg.max_prompt_tokens, privileged=True, privileged_norm=cfg.state_norm,
+                       state_noise=float(cfg.state_noise), **kw)
         return cls(batch_size=batch_size, chunk=cfg.action.chunk, image_size=cfg.image_size,
                    num_images=cfg.num_images, max_prompt_tokens=cfg.llm.max_prompt_tokens, **kw)
 
@@ -247,7 +253,7 @@ class Loader:
         """The batch of the given (dataset, chunk start) samples; augmentation keyed by (seed, step)."""
         cfg = self.config
         if cfg.privileged:
-            return self._state_batch(src, idx)
+            return self._state_batch(src, idx, step)
         B = len(idx)
         cams = CAMERAS[: cfg.num_images]
         state, actions, tokens, mask, groups = self._gather(src, idx)
@@ -268,8 +274,9 @@ class Loader:
                           proprio=proprio)
         return Batch(observation=obs, actions=Actions(acts), dataset_id=jnp.asarray(src, jnp.int32))
 
-    def _state_batch(self, src: np.ndarray, idx: np.ndarray) -> Batch:
-        """A state policy's batch: the privileged state in place of images; no augmentation."""
+    def _state_batch(self, src: np.ndarray, idx: np.ndarray, step: int) -> Batch:
+        """A state policy's batch: the privileged state in place of images; with ``state_noise``,
+        Gaussian noise keyed by (seed, step) on the normalized state's varying entries and the proprio."""
         state, actions, tokens, mask, groups = self._gather(src, idx)
         priv = np.empty((len(idx), self.sources[0].privileged.shape[1]), np.float32)
         for s, sel, i in groups:
@@ -277,9 +284,23 @@ class Loader:
         st = {k: jnp.asarray(v[src]) for k, v in self._stats.items()}
         priv, proprio, acts = make_state_transform(self.config.privileged_norm)(jnp.asarray(priv), jnp.asarray(state),
                                                                                jnp.asarray(actions), st)
+        if self.config.state_noise > 0:
+            key = jax.random.fold_in(jax.random.PRNGKey(self.seed), step)
+            priv, proprio = _state_noise(key, priv, proprio, st["s_q99"] - st["s_q01"], st["p_q99"] - st["p_q01"],
+                                         jnp.float32(self.config.state_noise))
         obs = StateObservation(state=priv, prompt_tokens=jnp.asarray(tokens), prompt_mask=jnp.asarray(mask),
                                proprio=proprio)
         return Batch(observation=obs, actions=Actions(acts), dataset_id=jnp.asarray(src, jnp.int32))
+
+
+@jax.jit
+def _state_noise(key, priv, proprio, s_span, p_span, std):
+    """priv + std * N(0, 1) where the privileged entry varies in the data (constant and padded
+    entries stay as they are), and the same for the proprio."""
+    ks, kp = jax.random.split(key)
+    priv = priv + std * jax.random.normal(ks, priv.shape) * (s_span > 1e-6)
+    proprio = proprio + std * jax.random.normal(kp, proprio.shape) * (p_span > 1e-6)
+    return priv, proprio
 
 
 @functools.partial(jax.jit, static_argnums=1)
