@@ -32,6 +32,12 @@ STROKE_TIMEOUT = 120       # a joint primitive's stroke (phase 2) ends on its co
 FAST, SLOW, DOOR_PUSH = 0.025, 0.010, 0.015
 DOOR_CLOSED = THRESHOLDS[("door", "Close")]
 OPEN_G, CLOSE_G = -1.0, 1.0
+# The most the experts tilt the hand (about world x and y) per control step, in rad. The home pose
+# leans 0.08 rad off pointing down: a turn that also needs a large yaw spreads its correction over
+# many steps (the norm limit below), but one with little yaw did it in a step or two, actions far
+# outside what every other step of the suite does (pitch -0.136 against the suite's q01 of
+# -0.011), which BOUNDS_Q99 clips out of the training targets: no policy could then reproduce it.
+MAX_TILT_RATE = 0.005
 HAND_CLEARANCE = 0.028     # TCP to the bottom of the hand's collision box is 0.033 m
 
 
@@ -279,6 +285,8 @@ def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anc
     psi = _nearest_mod_pi(yaw, jnp.arctan2(R[1, 1], R[0, 1]))
     w = _rot_error(_down_frame(psi), R) - view["w_cmd"]
     w = w * jnp.minimum(1.0, 0.15 / jnp.maximum(jnp.linalg.norm(w), 1e-9))
+    tilt = jnp.linalg.norm(w[:2])
+    w = w.at[:2].multiply(jnp.minimum(1.0, MAX_TILT_RATE / jnp.maximum(tilt, 1e-9)))
     act = jnp.concatenate([dp / 0.05, w / 0.5, grip[None]])
     act = jnp.clip(act, -1.0, 1.0)
     aligned = (jnp.linalg.norm(_rot_error(_down_frame(psi), R)) < 0.12) | (ph != 0)

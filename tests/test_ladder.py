@@ -237,6 +237,23 @@ def test_eval_loop_gives_the_state_policy_the_privileged_state_its_demonstration
         collect_demos(env, [0], [0], progress=False, render=False, noise=-0.1)
 
 
+def test_experts_tilt_the_hand_no_faster_than_their_rate_limit():
+    """The home pose leans 0.08 rad; the drawer pick's expert (little yaw to turn) used to take that
+    out in a step or two with pitch actions of -0.14, outside the q01..q99 range of the suite's
+    actions and so out of reach of any policy trained under BOUNDS_Q99. Every expert step now tilts
+    the hand by at most MAX_TILT_RATE (the actions are rad / 0.5), and both experts still succeed."""
+    from envs.demos import collect_demos
+    from envs.env import make_env
+    from envs.experts import MAX_TILT_RATE
+
+    env = make_env("spatial", resolution=32)
+    demos = collect_demos(env, [0, 4], [0, 0], split="train", progress=False, render=False)
+    assert demos.num_episodes == 2
+    tilt = np.linalg.norm(demos.action[:, 3:5], axis=-1)
+    assert tilt.max() <= MAX_TILT_RATE / 0.5 + 1e-5, tilt.max()
+    assert np.abs(demos.action[:, 5]).max() > 0.05             # the yaw is not limited by it
+
+
 def test_one_model_for_several_suites_trains_and_evaluates_each_with_its_own_statistics(tmp_path, capsys):
     """cogvla train --in-memory spatial,object: an equal mixture with one set of statistics per
     suite; cogvla eval unnormalizes each suite with its own (state-mlp: no rendering, fast)."""
