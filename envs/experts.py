@@ -37,6 +37,7 @@ OPEN_G, CLOSE_G = -1.0, 1.0
 # many steps (the norm limit below), but one with little yaw did it in a step or two, actions far
 # outside what every other step of the suite does (pitch -0.136 against the suite's q01 of
 # -0.011), which BOUNDS_Q99 clips out of the training targets: no policy could then reproduce it.
+# Pick-and-place primitives only (expert_step says why).
 MAX_TILT_RATE = 0.005
 HAND_CLEARANCE = 0.028     # TCP to the bottom of the hand's collision box is 0.033 m
 
@@ -285,8 +286,11 @@ def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anc
     psi = _nearest_mod_pi(yaw, jnp.arctan2(R[1, 1], R[0, 1]))
     w = _rot_error(_down_frame(psi), R) - view["w_cmd"]
     w = w * jnp.minimum(1.0, 0.15 / jnp.maximum(jnp.linalg.norm(w), 1e-9))
+    # pick-and-place only: with the rate on every primitive the push of goal 5 failed on 23 of 50
+    # states (on 48 with the rate off during the stroke), and the joint primitives need no change
     tilt = jnp.linalg.norm(w[:2])
-    w = w.at[:2].multiply(jnp.minimum(1.0, MAX_TILT_RATE / jnp.maximum(tilt, 1e-9)))
+    limit = jnp.where(P["kind"] == PICK_PLACE, jnp.minimum(1.0, MAX_TILT_RATE / jnp.maximum(tilt, 1e-9)), 1.0)
+    w = w.at[:2].multiply(limit)
     act = jnp.concatenate([dp / 0.05, w / 0.5, grip[None]])
     act = jnp.clip(act, -1.0, 1.0)
     aligned = (jnp.linalg.norm(_rot_error(_down_frame(psi), R)) < 0.12) | (ph != 0)
