@@ -240,8 +240,9 @@ def test_eval_loop_gives_the_state_policy_the_privileged_state_its_demonstration
 def test_experts_tilt_the_hand_no_faster_than_their_rate_limit():
     """The home pose leans 0.08 rad; the drawer pick's expert (little yaw to turn) used to take that
     out in a step or two with pitch actions of -0.14, outside the q01..q99 range of the suite's
-    actions and so out of reach of any policy trained under BOUNDS_Q99. Every expert step now tilts
-    the hand by at most MAX_TILT_RATE (the actions are rad / 0.5), and both experts still succeed."""
+    actions and so out of reach of any policy trained under BOUNDS_Q99. Every pick-and-place step
+    (all of spatial's) now tilts the hand by at most MAX_TILT_RATE (the actions are rad / 0.5), and
+    both experts still succeed."""
     from envs.demos import collect_demos
     from envs.env import make_env
     from envs.experts import MAX_TILT_RATE

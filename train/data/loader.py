@@ -267,12 +267,15 @@ class Loader:
             frames = _resize(frames, cfg.image_size)
             pos = np.concatenate([sel, np.full(B - len(sel), -1)])
             images = _scatter(images if images is not None else jnp.zeros_like(frames), frames, jnp.asarray(pos))
-        key = jax.random.fold_in(jax.random.PRNGKey(self.seed), step)
         st = {k: jnp.asarray(v[src]) for k, v in self._stats.items()}
-        imgs, proprio, acts = self.transform(key, images, jnp.asarray(state), jnp.asarray(actions), st)
+        imgs, proprio, acts = self.transform(self._step_key(step), images, jnp.asarray(state), jnp.asarray(actions), st)
         obs = Observation(images=imgs, prompt_tokens=jnp.asarray(tokens), prompt_mask=jnp.asarray(mask),
                           proprio=proprio)
         return Batch(observation=obs, actions=Actions(acts), dataset_id=jnp.asarray(src, jnp.int32))
+
+    def _step_key(self, step: int):
+        """The random key of one step's batch (image augmentation, state noise): (seed, step)."""
+        return jax.random.fold_in(jax.random.PRNGKey(self.seed), step)
 
     def _state_batch(self, src: np.ndarray, idx: np.ndarray, step: int) -> Batch:
         """A state policy's batch: the privileged state in place of images; with ``state_noise``,
@@ -285,8 +288,7 @@ class Loader:
         priv, proprio, acts = make_state_transform(self.config.privileged_norm)(jnp.asarray(priv), jnp.asarray(state),
                                                                                jnp.asarray(actions), st)
         if self.config.state_noise > 0:
-            key = jax.random.fold_in(jax.random.PRNGKey(self.seed), step)
-            priv, proprio = _state_noise(key, priv, proprio, st["s_q99"] - st["s_q01"], st["p_q99"] - st["p_q01"],
+            priv, proprio = _state_noise(self._step_key(step), priv, proprio, st["s_q99"] - st["s_q01"], st["p_q99"] - st["p_q01"],
                                          jnp.float32(self.config.state_noise))
         obs = StateObservation(state=priv, prompt_tokens=jnp.asarray(tokens), prompt_mask=jnp.asarray(mask),
                                proprio=proprio)
