@@ -26,7 +26,9 @@ program (same Env, batch and video slots):
 * ``checkpoint``: tiny trained for two steps by ``train.trainer.train`` into a run directory and
   evaluated from that directory, short;
 * ``grid``: ``cogvla grid``'s driver over that run placed as a finished variant: it is evaluated
-  and tabled, and a second call skips it.
+  and tabled, and a second call skips it;
+* ``shipped``: ``cogvla demo``'s step 4, the committed ``checkpoints/small-spatial`` on its suite's
+  first two evaluation initial states per task (held out from its training states), full length.
 
 The test suite runs this in the background (tests/conftest.py) and checks the JSON
 (tests/test_sim_rollouts.py, tests/test_eval.py). All 40 tasks x 50 states run on the GPU (README).
@@ -35,6 +37,7 @@ The test suite runs this in the background (tests/conftest.py) and checks the JS
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -46,6 +49,7 @@ SAMPLE = {"spatial": (0, 3), "object": (0, 6), "goal": (0, 8), "long": (3, 5)}
 CKPT_RES = 28                  # the tiny checkpoint's frames; spatial's runs all render at it (one Env)
 RES = {"spatial": CKPT_RES, "object": 64, "goal": 64, "long": 64}
 EXPERT_STATES = 2             # initial states 0..N-1 of every task for the 40-task expert sample
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MODEL = {"image_size": str(CKPT_RES), "train.tensorboard": "false"}
 
 
@@ -130,6 +134,24 @@ def _tiny_run(root: str) -> str:
     return out
 
 
+def check_shipped(root: str) -> dict | None:
+    """``cogvla demo``'s step 4 (eval/demo.py ``_shipped``) on the committed checkpoint, as
+    ``make demo`` runs it; None where the repository has no shipped checkpoint."""
+    from eval.demo import DemoConfig, _shipped
+
+    cfg = DemoConfig(out=os.path.join(root, "shipped-demo"))
+    cfg = dataclasses.replace(cfg, shipped=os.path.join(REPO, cfg.shipped))
+    t0 = time.perf_counter()
+    res = _shipped(cfg, log=lambda m: print(f"eval selfcheck shipped: {m}", file=sys.stderr, flush=True),
+                   progress=False, command="eval.selfcheck shipped")
+    if res is not None:
+        res.pop("markdown", None)
+        res["check_wall_s"] = round(time.perf_counter() - t0, 1)
+        print(f"eval selfcheck shipped: {res['successes']}/{res['episodes']} in {res['check_wall_s']} s",
+              file=sys.stderr, flush=True)
+    return res
+
+
 def check_converted(root: str, timeout: float = 1200.0) -> dict | None:
     """A checkpoint converted from OFT's PyTorch layout (the parity check, run beside this one by
     tests/conftest.py, which names its JSON in COGVLA_PARITY_JSON) through the same evaluation."""
@@ -203,6 +225,7 @@ def main(argv=None) -> int:
     res["train_wall_s"] = round(time.perf_counter() - t1, 1)
     res["checkpoint"] = _eval(root, "checkpoint", policy="ckpt", ckpt=ckpt, max_steps=24)
     res["grid"] = check_grid(root, ckpt)
+    res["shipped"] = check_shipped(root)
     res["converted"] = check_converted(root)
     res["wall_s"] = round(time.perf_counter() - t0, 1)
     from cogvla_jax.atomic import write_json

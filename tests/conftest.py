@@ -43,7 +43,7 @@ BACKGROUND = {
     # the converter against torch/timm/transformers/peft (a Python 3.11 reference venv); started first,
     # since the eval check evaluates one of its converted checkpoints (COGVLA_PARITY_JSON)
     "parity": (("test_convert.py",), "cogvla_jax.convert.parity", []),
-    "eval": (("test_sim_rollouts.py", "test_eval.py"), "eval.selfcheck", []),
+    "eval": (("test_sim_rollouts.py", "test_eval.py", "test_shipped.py"), "eval.selfcheck", []),
     "data": (("test_data.py",), "train.data.selfcheck", []),
     "train": (("test_train.py",), "train.selfcheck", []),
 }
