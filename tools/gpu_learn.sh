@@ -7,7 +7,15 @@
 #   eval:   the newest checkpoint on all 50 *evaluation* initial states of every task of SUITE
 #           (cogvla eval, no videos), the report into $OUT, and the checkpoint exported in bf16 as
 #           parameters, tarred and split into $OUT/ckpt.tar.part-* (at most 8 files come back)
-# Usage (after the two-call install of tools/gpu_install.sh, with .gpu/a/wheels staged in call 1):
+# Since checkpoints/small-spatial is tracked, the install takes one call per folder of
+# tools/gpu_repack.sh .gpu/src.tar (three at 20 MB of tracked files), each staging its folder into
+# /tmp/gpu-stage, the last one also installing and running:
+#   cp -r .gpu/s3/* /tmp/gpu-stage/ && mkdir -p /tmp/src && tar xf /tmp/gpu-stage/src.tar -C /tmp/src \
+#     && cd /tmp/src && source tools/gpu_install.sh && tools/gpu_learn.sh train ...
+# Budget on a fresh machine (H200, 2026-12-21): Warp compiles its CUDA kernels for 268 s during the
+# first rollouts (the train stage returns the cache as warp-cache.tar.xz when it fits), XLA
+# compiles small's training step for 67-113 s, then 0.071 s a step at batch 64.
+# Usage (after the install of tools/gpu_install.sh):
 #   source tools/gpu_install.sh && tools/gpu_learn.sh train [SECONDS [CONFIG [SUITE [EPISODES [STEPS [BATCH]]]]]]
 #   source tools/gpu_install.sh && tools/gpu_learn.sh eval [SUITE]
 #   tools/gpu_learn.sh resume [SECONDS [CONFIG [SUITE [EPISODES [STEPS [BATCH]]]]]]  (a later call on the
@@ -39,6 +47,14 @@ train|resume)
   cp /tmp/learn/run/metrics.jsonl /tmp/learn/run/run.json "$OUT/" 2>/dev/null; ls /tmp/learn/run/checkpoints
   python3 -c "import json;s=json.load(open('$OUT/train-summary.json'));print({k:s.get(k) for k in ('wall_s','compile_s','first_loss','final_loss','device','steps')})" 2>/dev/null
   tail -1 "$OUT/metrics.jsonl" 2>/dev/null
+  # Warp compiles its CUDA kernels once per fresh machine (268 s on an H200 on 2026-12-21, more
+  # than the demonstrations): bring the kernel cache back, for tools/gpu_repack.sh to carry next
+  # time (gpu_install.sh unpacks a staged warp-cache.tar.xz into ~/.cache)
+  if [[ -d ~/.cache/warp ]]; then
+    tar cf - -C ~/.cache warp | xz -1 -T0 > /tmp/warp-cache.tar.xz
+    sz=$(stat -c %s /tmp/warp-cache.tar.xz); echo "warp kernel cache: $sz bytes (xz)"
+    (( sz < 15 * 1024 * 1024 )) && cp /tmp/warp-cache.tar.xz "$OUT/" || echo "warp kernel cache: over 15 MiB, not returned"
+  fi
   ;;
 eval)
   suite=${2:-spatial}
