@@ -27,10 +27,13 @@ if [[ ! -f /tmp/site/warp/bin/warp.so ]]; then
     cat /tmp/gpu-stage/warp.so.xz.aa "$_b"/warp.so.xz.a[b-z] | xz -d > /tmp/site/warp/bin/warp.so || return 1
   fi
 fi
-# a Warp kernel cache that tools/gpu_learn.sh brought back from an earlier machine, staged beside the wheels
-if [[ -f /tmp/gpu-stage/warp-cache.tar.xz && ! -d ~/.cache/warp ]]; then
-  mkdir -p ~/.cache && xz -dc /tmp/gpu-stage/warp-cache.tar.xz | tar xf - -C ~/.cache && echo "gpu_install.sh: Warp kernel cache restored"
-fi
+# the Warp kernel and XLA caches that tools/gpu_learn.sh brought back from an earlier machine, staged beside the wheels
+for _c in warp-cache xla-cache; do
+  if [[ -f /tmp/gpu-stage/$_c.tar.xz && ! -f /tmp/gpu-stage/.$_c.restored ]]; then
+    mkdir -p ~/.cache && xz -dc "/tmp/gpu-stage/$_c.tar.xz" | tar xf - -C ~/.cache && touch "/tmp/gpu-stage/.$_c.restored" \
+      && echo "gpu_install.sh: $_c restored into ~/.cache"
+  fi
+done
 export PYTHONPATH=$PWD:/tmp/site${PYTHONPATH:+:$PYTHONPATH} MJX_WARP_ENABLED=true PYTHONUNBUFFERED=1
 python3 -c "import mujoco, warp, mujoco.mjx as mjx; print('gpu stack:', mujoco.__version__, warp.__version__)" || return 1
 # the trainer logs to TensorBoard: tensorboardX, staged with the wheels of call 1

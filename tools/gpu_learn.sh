@@ -13,7 +13,7 @@
 #   cp -r .gpu/s3/* /tmp/gpu-stage/ && mkdir -p /tmp/src && tar xf /tmp/gpu-stage/src.tar -C /tmp/src \
 #     && cd /tmp/src && source tools/gpu_install.sh && tools/gpu_learn.sh train ...
 # Budget on a fresh machine (H200, 2026-12-21): Warp compiles its CUDA kernels for 268 s during the
-# first rollouts (the train stage returns the cache as warp-cache.tar.xz when it fits), XLA
+# first rollouts (the train stage returns it, and XLA's cache, as warp-cache.tar.xz and xla-cache.tar.xz when they fit), XLA
 # compiles small's training step for 67-113 s, then 0.071 s a step at batch 64.
 # Usage (after the install of tools/gpu_install.sh):
 #   source tools/gpu_install.sh && tools/gpu_learn.sh train [SECONDS [CONFIG [SUITE [EPISODES [STEPS [BATCH]]]]]]
@@ -48,13 +48,16 @@ train|resume)
   python3 -c "import json;s=json.load(open('$OUT/train-summary.json'));print({k:s.get(k) for k in ('wall_s','compile_s','first_loss','final_loss','device','steps')})" 2>/dev/null
   tail -1 "$OUT/metrics.jsonl" 2>/dev/null
   # Warp compiles its CUDA kernels once per fresh machine (268 s on an H200 on 2026-12-21, more
-  # than the demonstrations): bring the kernel cache back, for tools/gpu_repack.sh to carry next
-  # time (gpu_install.sh unpacks a staged warp-cache.tar.xz into ~/.cache)
-  if [[ -d ~/.cache/warp ]]; then
-    tar cf - -C ~/.cache warp | xz -1 -T0 > /tmp/warp-cache.tar.xz
-    sz=$(stat -c %s /tmp/warp-cache.tar.xz); echo "warp kernel cache: $sz bytes (xz)"
-    (( sz < 15 * 1024 * 1024 )) && cp /tmp/warp-cache.tar.xz "$OUT/" || echo "warp kernel cache: over 15 MiB, not returned"
-  fi
+  # than the demonstrations), and XLA the training step once per program (67-113 s): bring both
+  # caches back, for tools/gpu_repack.sh to carry next time (gpu_install.sh unpacks a staged
+  # warp-cache.tar.xz and xla-cache.tar.xz into ~/.cache; XLA's hits only for the same config, steps and batch)
+  for d in warp cogvla/xla; do
+    [[ -d ~/.cache/$d ]] || continue
+    f=${d##*/}-cache.tar.xz
+    tar cf - -C ~/.cache "$d" | xz -1 -T0 > "/tmp/$f"
+    sz=$(stat -c %s "/tmp/$f"); echo "$f: $sz bytes"
+    (( sz < 15 * 1024 * 1024 )) && cp "/tmp/$f" "$OUT/" || echo "$f: over 15 MiB, not returned"
+  done
   ;;
 eval)
   suite=${2:-spatial}
