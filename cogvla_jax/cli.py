@@ -16,7 +16,8 @@
   cogvla plot-train RUN_DIR [--out PNG]
   cogvla grid --base tiny --variants 1x8,8x1,2x4,no-stage1,no-tg,no-catten (--data ... | --in-memory S) --steps N --out DIR
   cogvla demo [--preset cpu|gpu-reference]   the README's main job: demos -> train tiny -> eval -> report
-  cogvla eval (--ckpt DIR | --policy expert|random) [--suites spatial,object,goal,long] [--tasks 0,3] [--devices N]
+  cogvla serve --ckpt DIR [--host 127.0.0.1] [--port 8000] [--max-batch 8]   a websocket policy server (openpi's protocol)
+  cogvla eval (--ckpt DIR | --server HOST:PORT | --policy expert|random) [--suites spatial,object,goal,long] [--tasks 0,3] [--devices N]
               [--episodes-per-task 50] [--nenv auto] [--seed S] [--replan K] --out DIR
 """
 
@@ -456,12 +457,14 @@ def cmd_eval(args) -> int:
     from train.checkpoint import CheckpointError
 
     try:
-        policy = "ckpt" if args.ckpt else (args.policy or "ckpt")
-        if args.ckpt and args.policy not in (None, "ckpt"):
-            raise UsageError(f"give either --ckpt DIR or --policy {args.policy}, not both")
+        if args.ckpt and args.server:
+            raise UsageError("give either --ckpt DIR or --server HOST:PORT, not both")
+        policy = "ckpt" if args.ckpt else ("server" if args.server else (args.policy or "ckpt"))
+        if (args.ckpt or args.server) and args.policy not in (None, policy):
+            raise UsageError(f"give either --{policy} ... or --policy {args.policy}, not both")
         nenv = None if args.nenv in (None, "auto") else _int_arg("--nenv", args.nenv)
         tasks = _parse_tasks(args.tasks)
-        cfg = EvalConfig(policy=policy, ckpt=args.ckpt, step=args.step, dataset=args.dataset,
+        cfg = EvalConfig(policy=policy, ckpt=args.ckpt, server=args.server, step=args.step, dataset=args.dataset,
                          suites=tuple(x for x in args.suites.split(",") if x), tasks=None if tasks is None else tuple(tasks),
                          episodes_per_task=args.episodes_per_task, seed=args.seed, nenv=nenv, replan=args.replan,
                          max_steps=args.max_steps, resolution=args.resolution, physics=args.physics,
@@ -490,6 +493,32 @@ def cmd_eval(args) -> int:
 
         print(markdown(res))
         print(f"report: {', '.join(res['files'].values())}; videos: {len(res['videos'])} under {os.path.join(cfg.out, 'videos')}")
+    return 0
+
+
+def cmd_serve(args) -> int:
+    from eval.policy import PolicyError
+    from eval.serve import checkpoint_server
+    from train.checkpoint import CheckpointError
+
+    if args.host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"cogvla serve: binding to {args.host}: the server takes no credentials; anyone who reaches "
+              f"the port can query the policy", file=sys.stderr)
+    try:
+        use_compile_cache()
+        srv = checkpoint_server(args.ckpt, dataset=args.dataset, host=args.host, port=args.port,
+                                max_batch=args.max_batch, max_message_bytes=args.max_message_bytes)
+        log = lambda m: print(m, file=sys.stderr, flush=True)   # noqa: E731
+        if not args.no_warmup:
+            srv.warmup(srv.image_size, log=log)
+    except (ValueError, CheckpointError, PolicyError) as e:
+        print(f"cogvla serve: {e}", file=sys.stderr)
+        return 2
+    srv.on_ready = lambda port: log(
+        f"cogvla serve: {srv.metadata['policy']['name']} on ws://{args.host}:{port} (chunk {srv.chunk}, "
+        f"batches {srv.buckets}, frames preferred at {srv.image_size}x{srv.image_size}); Ctrl-C stops it")
+    srv.serve_forever()
+    log(f"cogvla serve: stopped; {json.dumps(srv.stats())}")
     return 0
 
 
@@ -721,7 +750,9 @@ def main(argv=None) -> int:
     pev = sub.add_parser("eval", help="closed-loop success rates of a checkpoint (or the expert / random policy) "
                          "on the MJX suites, with a report")
     pev.add_argument("--ckpt", default=None, help="a training run directory or a parameter checkpoint")
-    pev.add_argument("--policy", default=None, choices=["ckpt", "expert", "random"],
+    pev.add_argument("--server", default=None, metavar="HOST:PORT",
+                     help="score the policy behind a policy server (cogvla serve, or one of its protocol)")
+    pev.add_argument("--policy", default=None, choices=["ckpt", "expert", "random", "server"],
                      help="a built-in policy instead of --ckpt: the scripted expert or uniform random actions")
     pev.add_argument("--step", type=int, default=None, help="a training run's checkpoint step (default: the newest)")
     pev.add_argument("--dataset", default=None, help="whose statistics unnormalize actions (a multi-dataset checkpoint)")
@@ -742,6 +773,16 @@ def main(argv=None) -> int:
     pev.add_argument("--quiet", action="store_true", help="no progress bar")
     pev.add_argument("--json", action="store_true", help="print the results JSON instead of the table")
     pev.set_defaults(fn=cmd_eval)
+
+    psv = sub.add_parser("serve", help="serve a checkpoint over websockets + msgpack (openpi's protocol; eval/serve.py)")
+    psv.add_argument("--ckpt", required=True, help="a training run directory or a parameter checkpoint")
+    psv.add_argument("--dataset", default=None, help="whose statistics unnormalize actions (a multi-dataset checkpoint)")
+    psv.add_argument("--host", default="127.0.0.1", help="the address to bind (default loopback only)")
+    psv.add_argument("--port", type=int, default=8000)
+    psv.add_argument("--max-batch", type=int, default=8, help="the most observations run as one batch")
+    psv.add_argument("--max-message-bytes", type=int, default=8 * 1024 * 1024)
+    psv.add_argument("--no-warmup", action="store_true", help="compile on the first requests instead of at start")
+    psv.set_defaults(fn=cmd_serve)
 
     pdm = sub.add_parser("demo", help="the whole loop: expert demos in memory -> train tiny -> batched eval -> report")
     pdm.add_argument("--preset", default="cpu", choices=["cpu", "gpu-reference"],

@@ -22,7 +22,7 @@ import numpy as np
 from envs import tasks as tasks_lib
 from envs.env import PHYSICS
 
-POLICIES = ("ckpt", "expert", "random")
+POLICIES = ("ckpt", "expert", "random", "server")
 ACTION_DIM, STATE_DIM, NUM_CAMERAS = 7, 8, 2
 
 
@@ -34,6 +34,7 @@ class EvalError(ValueError):
 class EvalConfig:
     policy: str = "ckpt"                    # ckpt | expert | random
     ckpt: str | None = None                 # a training run or a parameter checkpoint (policy=ckpt)
+    server: str | None = None               # a policy server's address, host:port or ws://... (policy=server)
     step: int | None = None                 # a training run's checkpoint step (default: the newest)
     dataset: str | None = None              # which of the checkpoint's statistics unnormalize actions
     suites: tuple[str, ...] = ("spatial", "object", "goal", "long")
@@ -79,6 +80,17 @@ def preflight(cfg: EvalConfig):
                         f"to replace it, or choose another --out")
     model = None
     chunk = {"expert": 1, "random": cfg.random_chunk}.get(cfg.policy)
+    if cfg.policy == "server":
+        from eval.policy import PolicyError
+        from eval.serve import RemotePolicy
+
+        _check(bool(cfg.server), "--server", "a policy server's host:port (cogvla serve)", cfg.server)
+        try:
+            probe = RemotePolicy(cfg.server, timeout=30)
+        except PolicyError as e:
+            raise EvalError(str(e)) from None
+        chunk = probe.chunk
+        probe.close()
     if cfg.policy == "ckpt":
         from train.checkpoint import CheckpointError, load_config
 
@@ -181,7 +193,14 @@ def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = N
 
         loaded = load(cfg.ckpt, step=cfg.step)
         ckpt_policies = checkpoint_policies(loaded, cfg)
-    res_px = resolution_for(cfg, loaded)
+    remote = None
+    if policy is None and cfg.policy == "server":
+        from eval.serve import RemotePolicy
+
+        remote = RemotePolicy(cfg.server)
+        res_px = cfg.resolution or remote.metadata.get("observation", {}).get("preferred_image_size") or 128
+    else:
+        res_px = resolution_for(cfg, loaded)
     init_ids = init_ids_for(cfg.episodes_per_task, cfg.seed)
     setup = time.perf_counter() - t_all
     total = sum(len(tasks_for(cfg, s)) for s in cfg.suites) * len(init_ids)
@@ -198,6 +217,8 @@ def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = N
                 pol = policy(env) if not isinstance(policy, policy_lib.Policy) else policy
             elif cfg.policy == "ckpt":
                 pol = ckpt_policies[suite]
+            elif cfg.policy == "server":
+                pol = remote
             elif cfg.policy == "expert":
                 pol = policy_lib.ExpertPolicy(env)
             else:
@@ -232,6 +253,8 @@ def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = N
                 wall["videos"] += time.perf_counter() - t0
     finally:
         bar.close()
+        if remote is not None:
+            remote.close()
     wall.update(setup=setup, total=time.perf_counter() - t_all)
     res = {
         "command": command or "eval.evaluate.evaluate(...)",

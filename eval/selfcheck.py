@@ -27,6 +27,7 @@ program (same Env, batch and video slots):
   evaluated from that directory, short;
 * ``grid``: ``cogvla grid``'s driver over that run placed as a finished variant: it is evaluated
   and tabled, and a second call skips it;
+* ``served``: that checkpoint behind ``cogvla serve``'s server, scored by ``cogvla eval --server``;
 * ``shipped``: ``cogvla demo``'s step 4, the committed ``checkpoints/small-spatial`` on its suite's
   first two evaluation initial states per task (held out from its training states), full length.
 
@@ -134,6 +135,19 @@ def _tiny_run(root: str) -> str:
     return out
 
 
+def check_served(root: str, ckpt: str) -> dict:
+    """The same checkpoint behind ``cogvla serve``'s server (in a thread here), scored by
+    ``cogvla eval --server``: it must give the in-process evaluation's episodes."""
+    from eval.serve import checkpoint_server
+
+    srv = checkpoint_server(ckpt, port=0, max_batch=2)
+    port = srv.start()
+    try:
+        return _eval(root, "served", policy="server", server=f"127.0.0.1:{port}", max_steps=24)
+    finally:
+        srv.stop()
+
+
 def check_shipped(root: str) -> dict | None:
     """``cogvla demo``'s step 4 (eval/demo.py ``_shipped``) on the committed checkpoint, as
     ``make demo`` runs it; None where the repository has no shipped checkpoint."""
@@ -224,6 +238,7 @@ def main(argv=None) -> int:
     ckpt = _tiny_run(root)
     res["train_wall_s"] = round(time.perf_counter() - t1, 1)
     res["checkpoint"] = _eval(root, "checkpoint", policy="ckpt", ckpt=ckpt, max_steps=24)
+    res["served"] = check_served(root, ckpt)
     res["grid"] = check_grid(root, ckpt)
     res["shipped"] = check_shipped(root)
     res["converted"] = check_converted(root)

@@ -175,6 +175,20 @@ def test_trained_tiny_checkpoint_evaluates(eval_report):
 
 
 @pytestmark_bg
+def test_a_served_checkpoint_evaluates_like_the_checkpoint_itself(eval_report):
+    """cogvla eval --server against the tiny checkpoint behind eval/serve.py's server: the same
+    episodes as the in-process evaluation, and the remote policy named in the report."""
+    a, b = eval_report["checkpoint"], eval_report["served"]
+    assert b["policy"]["server"].startswith("ws://127.0.0.1:") and b["policy"]["chunk"] == a["policy"]["chunk"]
+    assert b["policy"]["server_metadata"]["policy"]["config"] == "tiny"
+    assert b["resolution"] == a["resolution"] and b["episodes"] == a["episodes"]
+    assert [e["length"] for e in b["per_episode"]] == [e["length"] for e in a["per_episode"]]
+    fa = np.asarray([e["final_state"] for e in a["per_episode"]])
+    fb = np.asarray([e["final_state"] for e in b["per_episode"]])
+    np.testing.assert_allclose(fb, fa, atol=1e-3)   # 6e-5 measured: the server batches and pads
+
+
+@pytestmark_bg
 def test_converted_oft_checkpoint_evaluates(eval_report):
     """A checkpoint that cogvla convert made from OFT's PyTorch layout (the parity check's) runs
     through cogvla eval like any other."""
