@@ -7,7 +7,8 @@ as eval/selfcheck.py makes it) is queried one observation at a time, the way ope
 ``WebsocketClientPolicy`` queries: in process through ``CheckpointPolicy``, then through a
 ``cogvla serve`` in its own process on 127.0.0.1 with ``RemotePolicy``, after both have compiled. The overhead is
 the difference of the median round trips; the server's own inference time (``server_timing``)
-is reported beside it. The issue's target: at most 2 ms.
+is reported beside it, and the round trip of the protocol alone (a policy that returns a constant
+chunk). The issue's target: at most 2 ms.
 """
 
 from __future__ import annotations
@@ -79,6 +80,23 @@ def run(queries: int = 200, size: int = 28) -> dict:
     finally:
         proc.terminate()
         proc.wait(30)
+    # the protocol alone: a policy that returns a constant chunk, served from a thread of this process
+    from eval.serve import PolicyServer
+
+    zero = np.zeros((1, policy.chunk, 7), np.float32)
+    srv = PolicyServer(lambda f, s, i: zero, policy.chunk, port=0, max_batch=1)
+    srv.start()
+    try:
+        bare = RemotePolicy(f"127.0.0.1:{srv.port}")
+        bare.act(inp)
+        t_bare = []
+        for _ in range(queries):
+            t0 = time.perf_counter()
+            bare.act(inp)
+            t_bare.append(time.perf_counter() - t0)
+        bare.close()
+    finally:
+        srv.stop()
     from bench import commit, device_name
 
     over = _median_ms(t_remote) - _median_ms(t_local)
@@ -87,7 +105,7 @@ def run(queries: int = 200, size: int = 28) -> dict:
             "in_process_ms_median": _median_ms(t_local), "remote_ms_median": _median_ms(t_remote),
             "remote_ms_p90": 1e3 * sorted(t_remote)[int(0.9 * queries)],
             "server_infer_ms_median": statistics.median(infer), "server": "cogvla serve in a subprocess, loopback",
-            "overhead_ms_median": over, "target_ms": TARGET_MS, "met": bool(over <= TARGET_MS)}
+            "protocol_only_ms_median": _median_ms(t_bare), "overhead_ms_median": over, "target_ms": TARGET_MS, "met": bool(over <= TARGET_MS)}
 
 
 def main(argv=None) -> int:
@@ -115,6 +133,7 @@ def main(argv=None) -> int:
         print(f"| in process (CheckpointPolicy) | {res['in_process_ms_median']:.2f} |")
         print(f"| through cogvla serve on loopback | {res['remote_ms_median']:.2f} (p90 {res['remote_ms_p90']:.2f}) |")
         print(f"| of which the server's inference | {res['server_infer_ms_median']:.2f} |")
+        print(f"| the protocol alone (a constant policy, served from a thread) | {res['protocol_only_ms_median']:.2f} |")
         print(f"overhead {res['overhead_ms_median']:.2f} ms; target <= {TARGET_MS} ms: {'met' if res['met'] else 'missed'}")
     print(f"wrote {out}", file=sys.stderr)
     return 0
