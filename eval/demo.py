@@ -74,7 +74,8 @@ def run_demo(cfg: DemoConfig, overrides: dict | None = None, log=print, progress
     device = str(jax.devices()[0].device_kind)
     times = {}
 
-    log(f"[1/3] demonstrations: the {cfg.suite} experts on tasks {cfg.tasks or 'all'}, "
+    n = 4 if cfg.shipped else 3     # step 4: the shipped checkpoint
+    log(f"[1/{n}] demonstrations: the {cfg.suite} experts on tasks {cfg.tasks or 'all'}, "
         f"{cfg.demo_episodes_per_task} episodes per task from training initial states, "
         f"{cfg.resolution}x{cfg.resolution} frames, on {device}")
     t0 = time.perf_counter()
@@ -84,7 +85,7 @@ def run_demo(cfg: DemoConfig, overrides: dict | None = None, log=print, progress
     n_eps, n_steps = int(len(src.lengths)), int(src.num_steps)
     log(f"      {n_eps} successful episodes, {n_steps} steps in {times['demonstrations_s']} s")
 
-    log(f"[2/3] training {cfg.config} ({run.train.mode}) for {cfg.steps} steps at batch {cfg.batch_size}")
+    log(f"[2/{n}] training {cfg.config} ({run.train.mode}) for {cfg.steps} steps at batch {cfg.batch_size}")
     t0 = time.perf_counter()
     summary = train(run, src, run_dir, progress=progress, log=log,
                     data_info={"in_memory": {"suite": cfg.suite, "split": "train",
@@ -96,7 +97,7 @@ def run_demo(cfg: DemoConfig, overrides: dict | None = None, log=print, progress
     sps = float(np.median([r["samples_per_s"] for r in rows[1:]])) if len(rows) > 1 else float("nan")
     loss_png = plot_run(run_dir, os.path.join(cfg.out, "loss.png"))
 
-    log(f"[3/3] evaluating: {cfg.eval_episodes_per_task} episodes per task, batched")
+    log(f"[3/{n}] evaluating: {cfg.eval_episodes_per_task} episodes per task, batched")
     t0 = time.perf_counter()
     res = evaluate(ecfg, progress=progress, command=command)
     times["evaluation_s"] = round(time.perf_counter() - t0, 1)
