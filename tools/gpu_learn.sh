@@ -8,7 +8,9 @@
 #           (cogvla eval, no videos), the report into $OUT, and the checkpoint exported in bf16 as
 #           parameters, tarred and split into $OUT/ckpt.tar.part-* (at most 8 files come back)
 # Since checkpoints/small-spatial is tracked, the install takes one call per folder of
-# tools/gpu_repack.sh .gpu/src.tar (three at 20 MB of tracked files), each staging its folder into
+# tools/gpu_repack.sh .gpu/src.tar (three at 20 MB of tracked files; make the tarball without the
+# checkpoint, which travels in the tree anyway: git archive HEAD -o .gpu/src.tar -- . ':(exclude)checkpoints'),
+# each staging its folder into
 # /tmp/gpu-stage, the last one also installing and running:
 #   cp -r .gpu/s3/* /tmp/gpu-stage/ && mkdir -p /tmp/src && tar xf /tmp/gpu-stage/src.tar -C /tmp/src \
 #     && cd /tmp/src && source tools/gpu_install.sh && tools/gpu_learn.sh train ...
