@@ -32,7 +32,7 @@ class EvalError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class EvalConfig:
-    policy: str = "ckpt"                    # ckpt | expert | random
+    policy: str = "ckpt"                    # ckpt | expert | random | server
     ckpt: str | None = None                 # a training run or a parameter checkpoint (policy=ckpt)
     server: str | None = None               # a policy server's address, host:port or ws://... (policy=server)
     step: int | None = None                 # a training run's checkpoint step (default: the newest)
@@ -128,13 +128,14 @@ def tasks_for(cfg: EvalConfig, suite: str) -> list[int]:
     return [int(t) for t in cfg.tasks]
 
 
-def resolution_for(cfg: EvalConfig, loaded) -> int:
+def resolution_for(cfg: EvalConfig, loaded, preferred: int | None = None) -> int:
     """Render size: --resolution; else the in-memory training data's; else 256 for 224-pixel models
-    (LIBERO renders 256 and OpenVLA resizes to 224), the model's size below that; 128 without a model."""
+    (LIBERO renders 256 and OpenVLA resizes to 224), the model's size below that; without a model,
+    ``preferred`` (a policy server's) or 128."""
     if cfg.resolution:
         return cfg.resolution
     if loaded is None:
-        return 128
+        return preferred or 128
     data = loaded.data or {}
     if isinstance(data.get("in_memory"), dict) and data["in_memory"].get("resolution"):
         return int(data["in_memory"]["resolution"])
@@ -198,9 +199,7 @@ def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = N
         from eval.serve import RemotePolicy
 
         remote = RemotePolicy(cfg.server)
-        res_px = cfg.resolution or remote.metadata.get("observation", {}).get("preferred_image_size") or 128
-    else:
-        res_px = resolution_for(cfg, loaded)
+    res_px = resolution_for(cfg, loaded, remote and remote.metadata.get("observation", {}).get("preferred_image_size"))
     init_ids = init_ids_for(cfg.episodes_per_task, cfg.seed)
     setup = time.perf_counter() - t_all
     total = sum(len(tasks_for(cfg, s)) for s in cfg.suites) * len(init_ids)

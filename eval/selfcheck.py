@@ -38,7 +38,6 @@ The test suite runs this in the background (tests/conftest.py) and checks the JS
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import sys
@@ -153,8 +152,7 @@ def check_shipped(root: str) -> dict | None:
     ``make demo`` runs it; None where the repository has no shipped checkpoint."""
     from eval.demo import DemoConfig, _shipped
 
-    cfg = DemoConfig(out=os.path.join(root, "shipped-demo"))
-    cfg = dataclasses.replace(cfg, shipped=os.path.join(REPO, cfg.shipped))
+    cfg = DemoConfig(out=os.path.join(root, "shipped-demo"), shipped=os.path.join(REPO, DemoConfig.shipped))
     t0 = time.perf_counter()
     res = _shipped(cfg, log=lambda m: print(f"eval selfcheck shipped: {m}", file=sys.stderr, flush=True),
                    progress=False, command="eval.selfcheck shipped")

@@ -91,7 +91,7 @@ class PolicyServer:
             "max_message_bytes": max_message_bytes, "max_batch": max_batch, **(metadata or {})}
         self._timings: list[tuple[float, float, int]] = []
         self.errors = 0
-        self._loop = self._thread = self._server = None
+        self._loop = self._thread = None
         self.on_ready = None          # called with the bound port once serving (serve_forever's callers)
         self._started = threading.Event()
 
@@ -188,7 +188,6 @@ class PolicyServer:
         # (a 7B model on a CPU) must not time a healthy client out
         async with serve(self._handler, self.host, self.port, compression=None, ping_interval=None,
                          max_size=4 * self.max_message_bytes) as server:
-            self._server = server
             self.port = server.sockets[0].getsockname()[1]
             self._stop = asyncio.Event()
             self._started.set()
@@ -220,7 +219,6 @@ class PolicyServer:
             self._thread.join(30)
 
     def serve_forever(self) -> None:
-        self._error = None
         try:
             asyncio.run(self._main())
         except KeyboardInterrupt:

@@ -99,8 +99,8 @@ def validate(obs, spec: ObservationSpec) -> tuple[np.ndarray, np.ndarray, str]:
     """-> (frames (2, H, W, 3) uint8, state (8,) float32, prompt) or WireError naming the key."""
     if not isinstance(obs, dict):
         raise WireError(f"an observation must be a map with keys {list(KEYS)}; got {type(obs).__name__}")
-    keys = {k.decode() if isinstance(k, bytes) else k for k in obs}
     obs = {k.decode() if isinstance(k, bytes) else k: v for k, v in obs.items()}
+    keys = set(obs)
     missing, extra = [k for k in KEYS if k not in keys], sorted(str(k) for k in keys - set(KEYS))
     if missing or extra:
         raise WireError(f"observation keys: expected exactly {list(KEYS)}; missing {missing}, unknown {extra}")
