@@ -403,7 +403,7 @@ def cmd_train(args) -> int:
         print(json.dumps(summary, indent=2))
     else:
         print(f"checkpoints in {summary['out']}: steps {summary['checkpoints']}; `cogvla plot-train {out}` draws the loss")
-    return 0
+    return 130 if summary.get("interrupted_at") is not None else 0
 
 
 def cmd_export(args) -> int:

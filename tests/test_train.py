@@ -250,6 +250,17 @@ def test_resume_after_sigkill_matches_uninterrupted():
     for s in overlap:
         assert after[str(s)] == pytest.approx(before[str(s)], rel=1e-6, abs=1e-7), s
     assert sorted(map(int, after)) == list(range(1, 11)) and r["resumed_checkpoints"][-1] == 10
+    # SIGINT (as `timeout -s INT` sends): the step it reached is checkpointed although it is no
+    # multiple of ckpt_every (1000 here), rc 130, and resuming gives the uninterrupted run's losses
+    assert r["stopped_alive_at_signal"], "the run finished before it could be stopped"
+    assert r["stopped_rc"] == 130
+    (stopped,) = r["stopped_checkpoints"]
+    assert 3 <= stopped < 100 and stopped >= r["stopped_last_logged"]
+    assert r["stopped_resume_rc"] == 0, r["stopped_resume_stderr"]
+    got = r["stopped_resumed_losses"]
+    assert sorted(map(int, got)) == list(range(1, 11))
+    for s in range(1, 11):
+        assert got[str(s)] == pytest.approx(after[str(s)], rel=1e-6, abs=1e-7), s
 
 
 def test_checkpoint_policy_preprocesses_like_the_loader(lora_run, tiny):

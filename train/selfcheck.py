@@ -203,6 +203,28 @@ def resume(workdir: str, ckpt_every: int = 4, total: int = 10) -> dict:
     if r.returncode == 0:
         out["resumed_losses"] = {str(k): v for k, v in sorted(_losses(metrics).items())}
         out["resumed_checkpoints"] = steps_in(run_dir)
+    # a run stopped by SIGINT (as `timeout -s INT` does) checkpoints the step it reached, not only
+    # multiples of ckpt_every, exits 130, and resumes onto the same losses
+    stopped_dir = os.path.join(workdir, "stopped")
+    stopped_metrics = os.path.join(stopped_dir, "metrics.jsonl")
+    victim = subprocess.Popen(common + ["--steps", "100", "--out", stopped_dir, "--set", "train.ckpt_every=1000"],
+                              cwd=root, env=env, stdout=subprocess.DEVNULL,
+                              stderr=open(os.path.join(workdir, "stopped.log"), "w"))
+    deadline = time.time() + 900
+    while time.time() < deadline and victim.poll() is None:
+        if os.path.exists(stopped_metrics) and max(_losses(stopped_metrics), default=0) >= 3:
+            break
+        time.sleep(0.05)
+    out["stopped_alive_at_signal"] = victim.poll() is None
+    victim.send_signal(signal.SIGINT)
+    out["stopped_rc"] = victim.wait(timeout=300)
+    out["stopped_checkpoints"] = steps_in(stopped_dir)
+    out["stopped_last_logged"] = max(_losses(stopped_metrics), default=0)
+    r = subprocess.run(common + ["--steps", str(total), "--out", stopped_dir, "--resume", "--set", "train.ckpt_every=1000"],
+                       cwd=root, env=env, capture_output=True, text=True)
+    out["stopped_resume_rc"], out["stopped_resume_stderr"] = r.returncode, r.stderr[-3000:]
+    if r.returncode == 0:
+        out["stopped_resumed_losses"] = {str(k): v for k, v in sorted(_losses(stopped_metrics).items())}
     out["wall_s"] = round(time.perf_counter() - t0, 1)
     return out
 

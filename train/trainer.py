@@ -5,7 +5,8 @@
 
 Per step: the loader builds the batch (host + one jitted transform), ``mesh.put_batch`` splits it
 over (data, fsdp), the AOT-compiled step runs with the state donated, and the previous step's
-metrics are fetched while this one runs (no host sync inside a step). Checkpoints are asynchronous.
+metrics are fetched while this one runs (no host sync inside a step). Checkpoints are asynchronous. SIGINT or SIGTERM stops
+the run between two steps and checkpoints the step it reached (``--resume`` continues it).
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import dataclasses
 import json
 import math
 import os
+import signal
+import threading
 import time
 
 import jax
@@ -35,6 +38,36 @@ from train.step import TrainState, apply_precision, jit_train_step, make_train_s
 
 class RunDirError(ValueError):
     """The output directory holds another run, or a run that does not match; the message says how."""
+
+
+class _StopRequest:
+    """While active (``with``, main thread only): SIGINT and SIGTERM set ``signal`` (its name)
+    instead of raising, so the loop stops between two steps and checkpoints the step it reached; a
+    second signal raises as usual. Elsewhere (another thread) the signals keep their handlers."""
+
+    def __init__(self):
+        self.signal = None
+        self._old = {}
+
+    def _handle(self, signum, frame):
+        if self.signal is not None:             # asked twice: stop now, as without this handler
+            for sig, h in self._old.items():
+                signal.signal(sig, h)
+            signal.raise_signal(signum)
+            return
+        self.signal = signal.Signals(signum).name
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        for sig, h in self._old.items():
+            signal.signal(sig, h)
+        self._old = {}
+        return False
 
 
 def _diff(a: dict, b: dict, prefix: str = "") -> list[str]:
@@ -287,18 +320,27 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
             raise FloatingPointError(f"step {step_no}: the loss is {s['loss']} (diverged); the last checkpoint is "
                                      f"step {(ckpt_lib.steps_in(out) or ['none'])[-1]}")
 
+    stop = _StopRequest()
+    interrupted = None      # the step a SIGINT/SIGTERM stopped the run at (checkpointed)
     try:
-        for s in range(start, tcfg.steps):
-            if batch is None:
-                batch = mesh_lib.put_batch(next(loader), mesh)
-            state, m = compiled(state, frozen, batch)
-            batch = None
-            if pending is not None:
-                flush(pending)
-            pending = (s + 1, m)
-            bar.update(1)
-            if (s + 1) % tcfg.ckpt_every == 0 or s + 1 == tcfg.steps:
-                ckpt_lib.save_step(mngr, s + 1, state, loader.get_state(), run_dict)
+        with stop:
+            for s in range(start, tcfg.steps):
+                if batch is None:
+                    batch = mesh_lib.put_batch(next(loader), mesh)
+                state, m = compiled(state, frozen, batch)
+                batch = None
+                if pending is not None:
+                    flush(pending)
+                pending = (s + 1, m)
+                bar.update(1)
+                if (s + 1) % tcfg.ckpt_every == 0 or s + 1 == tcfg.steps:
+                    ckpt_lib.save_step(mngr, s + 1, state, loader.get_state(), run_dict)
+                elif stop.signal:
+                    # between steps, so the state, the loader's position and the step agree
+                    ckpt_lib.save_step(mngr, s + 1, state, loader.get_state(), run_dict)
+                if stop.signal:
+                    interrupted = s + 1
+                    break
         if pending is not None:
             flush(pending, final=True)
     finally:
@@ -307,7 +349,10 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
         writer.close()
         bar.close()
     wall = time.perf_counter() - t_start
-    summary = {"out": out, "steps": tcfg.steps, "start": start, "final_loss": losses.get("last"),
+    if interrupted is not None:
+        log(f"stopped by {stop.signal} after step {interrupted}: checkpoint {interrupted} is saved; "
+            f"--resume continues the run from it")
+    summary = {"out": out, "steps": tcfg.steps, "start": start, "interrupted_at": interrupted, "final_loss": losses.get("last"),
                "first_loss": losses.get("first"), "compile_s": compile_s, "wall_s": wall,
                "xla_flops_per_step": xla_flops, "model_flops_per_sample": flops_sample, "device": kind,
                "devices": n_dev, "checkpoints": ckpt_lib.steps_in(out)}
