@@ -28,6 +28,7 @@ KINDS = {"pick_place": PICK_PLACE, "open": OPEN, "close": CLOSE, "turn_on": TURN
          "close_door": CLOSE_DOOR}
 NUM_PHASES = 10
 PHASE_TIMEOUT = 40         # steps; a phase that has not reached its target by then moves on
+LAG_SLACK = 0.015          # m: how far the measured hand may trail a command that reached its target
 STROKE_TIMEOUT = 120       # a joint primitive's stroke (phase 2) ends on its condition, or after this
 FAST, SLOW, DOOR_PUSH = 0.025, 0.010, 0.015
 DOOR_CLOSED = THRESHOLDS[("door", "Close")]
@@ -294,7 +295,12 @@ def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anc
     act = jnp.concatenate([dp / 0.05, w / 0.5, grip[None]])
     act = jnp.clip(act, -1.0, 1.0)
     aligned = (jnp.linalg.norm(_rot_error(_down_frame(psi), R)) < 0.12) | (ph != 0)
-    reached = (dn < tol) & (es_timer >= waits[ph]) & aligned
+    # the servos can trail the command by a centimetre and more at the workspace's edge (the stove,
+    # the cabinet top): once the command is at the target, a trailing hand counts as arrived. A
+    # wait for the measured pose there was 20-30 still steps whose end depends on nothing a policy
+    # sees (the lag is not in its observation), and every learned policy stalled on them
+    trailing = (jnp.linalg.norm(tgt - view["tcp_cmd"]) < 0.5 * tol) & (dn < tol + LAG_SLACK)
+    reached = ((dn < tol) | trailing) & (es_timer >= waits[ph]) & aligned
     stroke = (P["kind"] != PICK_PLACE) & (ph == 2)
     advance = reached | ends[ph] | (es_timer >= jnp.where(stroke, STROKE_TIMEOUT, PHASE_TIMEOUT))
     # a pick that lost its object starts over

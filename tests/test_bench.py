@@ -175,7 +175,12 @@ def test_learn_assembles_a_suite_and_keeps_the_others(tmp_path):
     out = tmp_path / "learn.json"
     out.write_text('{"bench": "learn", "card": "NVIDIA H100 80GB HBM3", "suites": {"object": {"suite": "object"}}}')
     doc = learn.merge(str(out), res)
-    assert sorted(doc["suites"]) == ["object", "spatial"]
+    assert sorted(doc["suites"]) == ["object", "spatial"] and "history" not in doc
+    # a later run of the suite replaces it; the earlier one stays on record
+    out.write_text(json.dumps(doc))
+    later = {**res, "success_rate": 0.9, "commit": "def5678"}
+    doc2 = learn.merge(str(out), later)
+    assert doc2["suites"]["spatial"]["commit"] == "def5678" and [h["commit"] for h in doc2["history"]] == ["abc1234"]
     rc = learn.main(["--suite", "spatial", "--train", tr, "--eval", ev, "--commit", "abc1234", "--out", str(tmp_path / "l2.json")])
     assert rc == 0 and "85.0% [80.0, 90.0] (85/100)" in learn.table(json.load(open(tmp_path / "l2.json")))
 

@@ -356,7 +356,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
                "first_loss": losses.get("first"), "compile_s": compile_s, "wall_s": wall,
                "xla_flops_per_step": xla_flops, "model_flops_per_sample": flops_sample, "device": kind,
                "devices": n_dev, "checkpoints": ckpt_lib.steps_in(out)}
-    log(f"done: {tcfg.steps - start} steps in {wall:.1f} s (compile {compile_s:.1f} s); loss "
+    log(f"done: {(interrupted or tcfg.steps) - start} steps in {wall:.1f} s (compile {compile_s:.1f} s); loss "
         f"{summary['first_loss'] if summary['first_loss'] is not None else float('nan'):.4f} -> "
         f"{summary['final_loss'] if summary['final_loss'] is not None else float('nan'):.4f}; checkpoints {summary['checkpoints']}")
     return summary
