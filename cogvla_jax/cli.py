@@ -144,7 +144,7 @@ def cmd_experts(args) -> int:
                   f"({r['physics']} on {r['device']}, {r['wall_s']} s, {r['diverged']} diverged)")
             for t in r["tasks"]:
                 fails = " ".join(f"{f['init']}@{f['prim']}.{f['phase']}" for f in t["failed"])
-                print(f"  {t['index']}  {t['success']:.2f}  {t['instruction']}"
+                print(f"  {t['index']}  {t['success']:.2f}  still {t['longest_still']:>2}  {t['instruction']}"
                       + (f"\n       failed (init@primitive.phase): {fails}" if fails else ""))
     if args.out:
         from bench import device_name

@@ -100,7 +100,8 @@ def check_experts(states: int = EXPERT_STATES) -> dict:
     for suite in SUITES:
         r = expert_success(suite, states)
         out[suite] = {"physics": r["physics"], "success": r["success"], "wall_s": r["wall_s"],
-                      "failed": {t["index"]: [f["init"] for f in t["failed"]] for t in r["tasks"] if t["failed"]}}
+                      "failed": {t["index"]: [f["init"] for f in t["failed"]] for t in r["tasks"] if t["failed"]},
+                      "longest_still": [t["longest_still"] for t in r["tasks"]]}
         print(f"eval selfcheck experts {suite}: {out[suite]}", file=sys.stderr, flush=True)
     return out
 

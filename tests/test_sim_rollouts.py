@@ -46,6 +46,10 @@ def test_expert_solves_every_task_sample(eval_report):
     for suite, s in r.items():
         assert s["physics"] == "mujoco"
         assert s["success"] == 1.0, f"{suite}: the expert failed (task: initial states) {s['failed']}"
+        # no expert sits still longer than a gripper wait (8 steps): a longer wait ends on the
+        # servos' lag, which no policy observes, and learned policies stalled there (spatial 7:
+        # 30 still steps at the hover before the fix, and 0/50 for every camera policy)
+        assert max(s["longest_still"]) <= 9, f"{suite}: longest still run per task {s['longest_still']}"
 
 
 # The same expert actions replayed open loop for 50 control steps (reach, descend, grasp, lift)
