@@ -23,8 +23,13 @@
 #   tools/gpu_learn.sh resume [SECONDS [CONFIG [SUITE [EPISODES [STEPS [BATCH]]]]]]  (a later call on the
 #           same warm machine: the demonstrations are rolled out again from the same training states,
 #           and training continues from the newest checkpoint in /tmp/learn/run)
-# The train stage stops itself after SECONDS (default 500); a checkpoint is written every 500
-# steps, so the newest one is evaluated even when the steps do not fit one call.
+# The train stage stops itself after SECONDS (default 500): the trainer checkpoints the step it
+# reached on that SIGINT (and every 500 steps), so the newest one is evaluated even when the steps
+# do not fit one call. Before the first step nothing is saved: on 2026-12-22 Warp's kernel compile
+# took 230 s on one fresh H200 (104 s on another), and SECONDS=450 ran out during XLA's compile of
+# the step. On a fresh machine without a staged warp-cache.tar.xz, give train SECONDS=520 and plan
+# a resume call after it (the demonstrations then take about 35 s, the step's compile comes from
+# XLA's persistent cache only if the first call finished compiling).
 set -u
 case ${1:-train} in
 train|resume)
@@ -58,7 +63,8 @@ train|resume)
     f=${d##*/}-cache.tar.xz
     tar cf - -C ~/.cache "$d" | xz -1 -T0 > "/tmp/$f"
     sz=$(stat -c %s "/tmp/$f"); echo "$f: $sz bytes"
-    (( sz < 15 * 1024 * 1024 )) && cp "/tmp/$f" "$OUT/" || echo "$f: over 15 MiB, not returned"
+    # a returned file may have 16 MiB (16,777,216 bytes); Warp's cache was 15,898,528 bytes on an H200
+    (( sz < 16000000 )) && cp "/tmp/$f" "$OUT/" || echo "$f: $sz bytes, over the 16 MB a returned file may have: not returned"
   done
   ;;
 eval)
