@@ -36,8 +36,9 @@ PLANNED: dict[str, str] = {}
 def _parse_sets(items: list[str]) -> dict[str, str]:
     out = {}
     for item in items or []:
-        if "=" not in item:
-            raise SystemExit(f"cogvla: --set expects key.path=value (e.g. lfp.eta=0.3); got {item!r}")
+        if "=" not in item:       # a usage error like the others: one line, exit code 2
+            print(f"cogvla: --set expects key.path=value (e.g. lfp.eta=0.3); got {item!r}", file=sys.stderr)
+            raise SystemExit(2)
         k, v = item.split("=", 1)
         out[k.strip()] = v
     return out
@@ -101,6 +102,9 @@ def _stdout_to_stderr(enabled: bool = True):
 def cmd_tasks(args) -> int:
     from envs import tasks
 
+    if args.suite is not None and args.suite not in tasks.SUITES:
+        print(f"cogvla tasks: --suite expects one of {list(tasks.SUITES)}; got {args.suite!r}", file=sys.stderr)
+        return 2
     rows = [r for r in tasks.task_table() if args.suite in (None, r["suite"])]
     if args.json:
         print(json.dumps(rows, indent=2))
@@ -587,11 +591,15 @@ def cmd_render(args) -> int:
     import jax
     import numpy as np
 
-    from envs.env import make_env
+    from envs.env import EnvInputError, make_env
     from envs.pictures import save_png
 
-    env = make_env(args.suite, resolution=args.resolution)
-    state = env.reset(jax.random.PRNGKey(0), np.array([args.task]), np.array([args.init]))
+    try:
+        env = make_env(args.suite, resolution=args.resolution)
+        state = env.reset(jax.random.PRNGKey(0), np.array([args.task]), np.array([args.init]))
+    except EnvInputError as e:
+        print(f"cogvla render: {e}", file=sys.stderr)
+        return 2
     frames = np.asarray(env.render(state))[0]
     save_png(args.out, np.concatenate(list(frames), axis=1))
     print(f"wrote {args.out}: agentview | wrist, {env.render_backend} renderer")

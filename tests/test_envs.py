@@ -69,6 +69,17 @@ def test_tasks_json_cli(capsys):
         "(Open wooden_cabinet_1_top_region) (In akita_black_bowl_1 wooden_cabinet_1_top_region)"
 
 
+def test_tasks_and_render_cli_reject_a_bad_suite_or_task(capsys, tmp_path):
+    from cogvla_jax.cli import main
+    assert main(["tasks", "--suite", "nope"]) == 2
+    assert "--suite expects one of" in capsys.readouterr().err
+    png = tmp_path / "f.png"
+    assert main(["render", "--suite", "kitchen", "--out", str(png)]) == 2
+    assert main(["render", "--suite", "spatial", "--task", "10", "--out", str(png)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith("cogvla render: ") for line in err) and not png.exists()
+
+
 def test_experts_cli_rejects_bad_tasks(capsys):
     from cogvla_jax.cli import main
     assert main(["experts", "--suite", "spatial", "--tasks", "0,x"]) == 2

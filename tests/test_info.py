@@ -82,3 +82,6 @@ def test_cli_rejects_unknown_config_and_bad_override(capsys):
     assert "unknown config name 'nope'" in capsys.readouterr().err
     assert cli.main(["info", "--config", "tiny", "--set", "lfp.etaa=1"]) == 2
     assert "lfp.etaa" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:       # a --set without "=" is a usage error too: rc 2
+        cli.main(["info", "--config", "tiny", "--set", "lfp.eta"])
+    assert e.value.code == 2 and "--set expects key.path=value" in capsys.readouterr().err

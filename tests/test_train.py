@@ -184,6 +184,10 @@ def test_run_dir_guard_and_resume_mismatch(lora_run, capsys):
     assert cli.main(args + ["--resume", "--set", "train.optim.lr=0.5"]) == 2
     err = capsys.readouterr().err
     assert "differs from the run" in err and "optim.lr" in err
+    # resuming a directory that holds no run is an error, not a fresh run from step 0
+    missing = os.path.join(os.path.dirname(out), "no-such-run")
+    assert cli.main(["train", "--config", "tiny", "--in-memory", "spatial", "--out", missing, "--resume"]) == 2
+    assert "holds no training run" in capsys.readouterr().err and not os.path.exists(missing)
 
 
 def test_plot_train(lora_run, tmp_path):

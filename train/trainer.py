@@ -87,6 +87,9 @@ def _check_run_dir(out: str, run_dict: dict, resume: bool) -> int:
     steps = ckpt_lib.steps_in(out)
     has_run = os.path.exists(run_file) or steps
     if not has_run:
+        if resume:      # resuming nothing would silently train from step 0
+            raise RunDirError(f"--resume: {out} holds no training run (no {ckpt_lib.RUN_FILE}, no checkpoints); "
+                              f"drop --resume to start one there")
         return 0
     if not resume:
         raise RunDirError(f"--out {out} already holds a training run (checkpoints at steps {steps or 'none yet'}); "
