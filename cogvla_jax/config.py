@@ -9,6 +9,7 @@ top-level ``configs`` package; this module only defines the types, their validat
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -212,6 +213,13 @@ class CogVLAConfig:
                      f"a multiple of {tower.name}.patch_size={tower.patch_size}", self.image_size)
         _require(self.dino.patch_size == self.siglip.patch_size, "siglip.patch_size",
                  f"equal to dino.patch_size={self.dino.patch_size} (patch features are fused per patch)", self.siglip.patch_size)
+        if self.lfp.use_lfp:
+            # r_l = 0.5 cos(pi l / (L-1)) + eta is smallest at the last layer, eta - 0.5; above
+            # prune_threshold + 0.5 no layer prunes, and the routers would be built for nothing
+            # (solve_eta searches a wider range on LFPConfig alone, so the check lives here)
+            _require(self.lfp.eta <= self.lfp.prune_threshold + 0.5, "lfp.eta",
+                     f"<= lfp.prune_threshold + 0.5 = {self.lfp.prune_threshold + 0.5:g} with lfp.use_lfp=true "
+                     "(larger makes no layer prune; set lfp.use_lfp=false for no pruning)", self.lfp.eta)
         if self.dense_baseline:
             clashes = [n for n, bad in (("efa.use_agg_tokens", self.efa.use_agg_tokens), ("efa.encoder_film", self.efa.encoder_film),
                                         ("efa.use_gate", self.efa.use_gate), ("lfp.use_lfp", self.lfp.use_lfp),
@@ -255,14 +263,20 @@ def _coerce(value: Any, current: Any, path: str) -> Any:
             raise ConfigError(f"override '{path}' must be an int; got {value!r}") from None
     if isinstance(current, float):
         try:
-            return float(s)
+            v = float(s)
         except ValueError:
             raise ConfigError(f"override '{path}' must be a float; got {value!r}") from None
+        if not math.isfinite(v):
+            raise ConfigError(f"override '{path}' must be a finite float; got {value!r}")
+        return v
     if isinstance(current, tuple):
         try:
-            return tuple(float(x) for x in s.strip("()").split(","))
+            t = tuple(float(x) for x in s.strip("()").split(","))
         except ValueError:
             raise ConfigError(f"override '{path}' must be a comma-separated tuple of numbers; got {value!r}") from None
+        if not all(math.isfinite(x) for x in t):
+            raise ConfigError(f"override '{path}' must hold finite numbers; got {value!r}")
+        return t
     if current is None and s.lower() == "none":
         return None
     return s

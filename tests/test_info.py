@@ -82,6 +82,14 @@ def test_cli_rejects_unknown_config_and_bad_override(capsys):
     assert "unknown config name 'nope'" in capsys.readouterr().err
     assert cli.main(["info", "--config", "tiny", "--set", "lfp.etaa=1"]) == 2
     assert "lfp.etaa" in capsys.readouterr().err
+    # NaN and inf crashed info; an eta that makes no layer prune kept use_lfp=true with no routers
+    for bad, words in (("lfp.eta=nan", "finite float"), ("lfp.eta=inf", "finite float"), ("lfp.eta=2", "no layer prune"),
+                       ("dino.mean=0.5,nan,0.5", "finite numbers")):
+        assert cli.main(["info", "--config", "tiny", "--set", bad]) == 2, bad
+        err = capsys.readouterr().err
+        assert words in err and "Traceback" not in err and len(err.strip().splitlines()) == 1, (bad, err)
+    assert cli.main(["info", "--config", "tiny", "--set", "lfp.eta=1.35"]) == 0    # the last layer still prunes
+    capsys.readouterr()
     with pytest.raises(SystemExit) as e:       # a --set without "=" is a usage error too: rc 2
         cli.main(["info", "--config", "tiny", "--set", "lfp.eta"])
     assert e.value.code == 2 and "--set expects key.path=value" in capsys.readouterr().err
