@@ -15,8 +15,10 @@ from bench import model as bench_model
 
 def test_model_benchmark_rows(tmp_path, capsys):
     out = tmp_path / "model.json"
+    # no time budget: on a loaded machine the default 540 s once skipped the only row (issue 26);
+    # the budget's own logic is test_budget_skips_what_would_start_late's, with deadlines already past
     assert bench_model.main(["--variants", "tiny", "--batches", "2", "--iters", "2", "--train-batch", "2",
-                             "--train-iters", "1", "--out", str(out)]) == 0
+                             "--train-iters", "1", "--budget-s", "1e9", "--out", str(out)]) == 0
     res = json.loads(out.read_text())
     rows = res["rows"]
     assert [(r["variant"], r["batch"]) for r in rows] == [("tiny", 2)]
