@@ -336,7 +336,9 @@ def _train_sources(args, cfg):
         mix = open_mixture(items, args.data_dir)
         return mix, {"data": [{"path": os.path.abspath(p) if os.path.exists(p) else p, "weight": w, "name": e.name,
                                "episodes": int(len(e.lengths)), "steps": int(e.num_steps)}
-                              for (p, w), (e, _) in zip(items, mix)]}
+                              for (p, w), (e, _) in zip(items, mix)],
+                     # where names resolved, so that the run can be reproduced from its directory alone
+                     "data_dir": os.path.abspath(args.data_dir) if args.data_dir else None}
     from envs.tasks import SUITES
     from train.data import memory
 

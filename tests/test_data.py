@@ -150,6 +150,19 @@ def test_data_inspect_reads_the_openvla_dataset(openvla_dir, capsys):
     assert "dataset 'nope' not found" in capsys.readouterr().err
 
 
+def test_train_records_where_dataset_names_resolved(openvla_dir):
+    """run.json's data description holds --data-dir, so a run named by dataset can be reproduced
+    from its directory alone (issue 26)."""
+    import argparse
+
+    import configs
+    from cogvla_jax import cli
+    args = argparse.Namespace(data="libero_10_no_noops", data_dir=openvla_dir, in_memory=None)
+    _, info = cli._train_sources(args, configs.get("tiny"))
+    assert info["data_dir"] == os.path.abspath(openvla_dir)
+    assert [d["name"] for d in info["data"]] == ["libero_10_no_noops"] and info["data"][0]["episodes"] == 3
+
+
 def _loader(sources, K=8, B=4, **kw):
     cfg = LoaderConfig(batch_size=B, chunk=K, image_size=RES, max_prompt_tokens=128,
                        **{"augment": False, "shuffle": False, **kw})
