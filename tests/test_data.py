@@ -150,6 +150,24 @@ def test_data_inspect_reads_the_openvla_dataset(openvla_dir, capsys):
     assert "dataset 'nope' not found" in capsys.readouterr().err
 
 
+def test_data_inspect_names_a_damaged_dataset_info(openvla_dir, tmp_path, capsys):
+    """A malformed dataset_info.json was a protobuf ParseError traceback (issue 26); the file the
+    user had is left as it was."""
+    import shutil
+
+    from cogvla_jax import cli
+    copy = tmp_path / "libero_10_no_noops"
+    shutil.copytree(os.path.join(openvla_dir, "libero_10_no_noops"), copy)
+    info = copy / "1.0.0" / "dataset_info.json"
+    for damaged in ('{"name": "liber_o10", "splits": [', "", '{"name": 3}'):
+        info.write_text(damaged)
+        assert cli.main(["data", "inspect", str(copy)]) == 2, damaged
+        err = capsys.readouterr().err
+        assert err.startswith("cogvla data inspect: dataset ") and "dataset_info.json" in err, err
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+        assert info.read_text() == damaged
+
+
 def test_train_records_where_dataset_names_resolved(openvla_dir):
     """run.json's data description holds --data-dir, so a run named by dataset can be reproduced
     from its directory alone (issue 26)."""

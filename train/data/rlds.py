@@ -215,15 +215,19 @@ def check_spec(features, where: str) -> tuple[int, int, int]:
     return img_shape
 
 
+def _builder(tfds, vdir: str, name: str):
+    try:
+        return tfds.builder_from_directory(vdir)
+    except Exception as e:  # noqa: BLE001 - tfds raises many types for a broken dataset_info.json
+        msg = " ".join(f"{type(e).__name__}: {e}".split())[:300]     # one line, as every CLI error
+        raise DataError(f"dataset {name!r}: cannot read {vdir}/dataset_info.json: {msg}") from None
+
+
 def open_dataset(path: str, data_dir: str | None = None, split: str = "train") -> Episodes:
     """Read every episode of one RLDS dataset into an ``Episodes`` store (images stay JPEG)."""
     tf, tfds = _tf()
     vdir, name = resolve(path, data_dir)
-    try:
-        builder = tfds.builder_from_directory(vdir)
-    except Exception as e:  # noqa: BLE001 - tfds raises many types for a broken dataset_info.json
-        raise DataError(f"dataset {name!r}: cannot read {vdir}/dataset_info.json: {type(e).__name__}: {e}") from None
-    info = builder.info
+    info = _builder(tfds, vdir, name).info
     img_shape = check_spec(info.features, f"dataset {name!r} ({vdir}/features.json)")
     if split not in info.splits:
         raise DataError(f"dataset {name!r} ({vdir}): no split {split!r}; it has {list(info.splits)}")
@@ -301,7 +305,7 @@ def inspect(path: str, data_dir: str | None = None) -> dict:
     """Spec, counts and statistics of an RLDS dataset (for ``cogvla data inspect``)."""
     tf, tfds = _tf()
     vdir, name = resolve(path, data_dir)
-    builder = tfds.builder_from_directory(vdir)
+    builder = _builder(tfds, vdir, name)        # a damaged dataset_info.json: one DataError line, rc 2
     flat = _flat_features(builder.info.features)
     spec = {k: {"shape": list(f.shape), "dtype": "text" if isinstance(f, tfds.features.Text) else np.dtype(f.np_dtype).name,
                 "feature": type(f).__name__} for k, f in flat.items()}
