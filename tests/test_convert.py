@@ -190,6 +190,25 @@ def test_errors(dense, tmp_path):
         convert("openvla", src, str(tmp_path / "o8"), config="tiny-dense", overrides=SMALL)
 
 
+def test_damaged_safetensors_are_one_line_errors(dense, tmp_path, capsys):
+    """A corrupt model.safetensors crashed `cogvla convert` with SafetensorError (issue 26): a
+    damaged header, an emptied file and a body cut short are each one line and rc 2."""
+    from cogvla_jax import cli
+    cfg, flat = dense
+    sets = sum((["--set", f"{k}={v}"] for k, v in SMALL.items()), [])
+    for name, damage in (("header", lambda b: b"\xff" * 64), ("empty", lambda b: b""), ("cut", lambda b: b[: len(b) // 2])):
+        src = _write_openvla(str(tmp_path / name), flat)
+        shard = os.path.join(src, "model-00002-of-00002.safetensors")
+        data = open(shard, "rb").read()
+        open(shard, "wb").write(damage(data))
+        out = tmp_path / f"out-{name}"
+        assert cli.main(["convert", "--from", "openvla", "--src", src, "--out", str(out), "--config", "tiny-dense",
+                         *sets]) == 2, name
+        err = capsys.readouterr().err
+        assert "model-00002-of-00002.safetensors" in err and "Traceback" not in err, (name, err)
+        assert len(err.strip().splitlines()) == 1 and not out.exists(), (name, err)
+
+
 def test_normalized_names():
     assert normalize("module.model.fc1.weight") == "model.fc1.weight"
     assert normalize("base_model.model.vision_backbone.vision_backbone.featurizer.blocks.3.block.attn.qkv.weight") == \

@@ -88,7 +88,7 @@ def safetensors_files(d: str) -> list[str]:
 
 
 def read_safetensors(path: str, root: str) -> dict[str, Tensor]:
-    from safetensors import safe_open
+    from safetensors import SafetensorError, safe_open
 
     out = {}
     try:
@@ -97,16 +97,20 @@ def read_safetensors(path: str, root: str) -> dict[str, Tensor]:
                 sl = f.get_slice(k)
                 out[k] = Tensor(k, f"{_rel(path, root)}:{k}", tuple(sl.get_shape()), sl.get_dtype(),
                                 (lambda p=path, k=k: _get(p, k)))
-    except (OSError, ValueError) as e:  # safetensors raises SafetensorError (an OSError subclass) or ValueError
+    # SafetensorError derives from Exception only (a damaged header: "header too large"), not OSError
+    except (SafetensorError, OSError, ValueError) as e:
         raise SourceError(f"{path}: not a readable safetensors file ({e})") from None
     return out
 
 
 def _get(path: str, key: str) -> np.ndarray:
-    from safetensors import safe_open
+    from safetensors import SafetensorError, safe_open
 
-    with safe_open(path, framework="np") as f:
-        return f.get_tensor(key)
+    try:
+        with safe_open(path, framework="np") as f:
+            return f.get_tensor(key)
+    except (SafetensorError, OSError, ValueError) as e:   # a header that reads, a body cut short
+        raise SourceError(f"{path}: tensor {key!r} is not readable ({e})") from None
 
 
 def _array_tensor(key: str, origin: str, a: np.ndarray) -> Tensor:
