@@ -190,6 +190,48 @@ def test_run_dir_guard_and_resume_mismatch(lora_run, capsys):
     assert "holds no training run" in capsys.readouterr().err and not os.path.exists(missing)
 
 
+def test_damaged_checkpoints_are_one_line_errors(lora_run, tmp_path, capsys):
+    """A damaged orbax checkpoint reached `cogvla eval` as ~150 lines of OUT_OF_RANGE / ZSTD /
+    DATA_LOSS traceback (issue 26). Each damage below is one CheckpointError line, rc 2, through
+    the loader every command uses, and the damaged files are left as they were."""
+    import shutil
+
+    _, out, _ = lora_run
+    good = str(tmp_path / "good")
+    assert cli.main(["export", "--ckpt", out, "--merge-lora", "--out", good]) == 0
+    capsys.readouterr()
+    arrays = sorted(os.path.join(d, f) for d, _, fs in os.walk(os.path.join(good, "params")) for f in fs
+                    if os.sep + "d" + os.sep in os.path.join(d, f) + os.sep and os.path.getsize(os.path.join(d, f)) > 64)
+    assert arrays, "no array files found in the exported checkpoint"
+
+    def truncate(p):
+        open(p, "r+b").truncate(os.path.getsize(p) // 2)
+
+    def scramble(p):
+        n = os.path.getsize(p)
+        open(p, "wb").write(np.random.default_rng(0).integers(0, 256, n, dtype=np.uint8).tobytes())
+
+    damages = {
+        "truncated array file": lambda d: [truncate(a.replace(good, d)) for a in arrays],
+        "deleted array file": lambda d: [os.remove(a.replace(good, d)) for a in arrays],
+        "random bytes": lambda d: [scramble(a.replace(good, d)) for a in arrays],
+        "truncated manifest": lambda d: truncate(os.path.join(d, "params", "manifest.ocdbt")),
+        "missing params/": lambda d: shutil.rmtree(os.path.join(d, "params")),
+    }
+    for name, damage in damages.items():
+        d = str(tmp_path / name.replace(" ", "-").replace("/", ""))
+        shutil.copytree(good, d)
+        damage(d)
+        before = sorted((f, os.path.getsize(os.path.join(r, f))) for r, _, fs in os.walk(d) for f in fs)
+        rc = cli.main(["export", "--ckpt", d, "--out", str(tmp_path / "x")])
+        err = capsys.readouterr().err
+        assert rc == 2, (name, err)
+        assert err.startswith("cogvla export: ") and len(err.strip().splitlines()) == 1 and "Traceback" not in err, (name, err)
+        assert os.path.basename(d) in err, (name, err)
+        assert not (tmp_path / "x").exists(), name
+        assert sorted((f, os.path.getsize(os.path.join(r, f))) for r, _, fs in os.walk(d) for f in fs) == before, name
+
+
 def test_plot_train(lora_run, tmp_path):
     _, out, _ = lora_run
     png = str(tmp_path / "loss.png")

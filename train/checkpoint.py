@@ -77,13 +77,24 @@ def save_step(mngr: ocp.CheckpointManager, step: int, state, loader_state: dict,
         config=ocp.args.JsonSave(run_dict)))
 
 
+def _damaged(path: str, what: str, e: Exception) -> CheckpointError:
+    """One line for what orbax, tensorstore or zstd raise on a damaged checkpoint (OUT_OF_RANGE,
+    DATA_LOSS, a ZSTD error, a missing file: often 150 lines of traceback)."""
+    msg = " ".join(f"{type(e).__name__}: {e}".split())
+    return CheckpointError(f"{path}: {what} cannot be restored; its files are damaged or incomplete "
+                           f"({msg[:240]}{' ...' if len(msg) > 240 else ''})")
+
+
 def restore_step(mngr: ocp.CheckpointManager, step: int, abstract_state, state_cls):
     """-> (TrainState with the abstract state's shardings, loader state dict)."""
-    r = mngr.restore(step, args=ocp.args.Composite(
-        params=ocp.args.StandardRestore(abstract_state.trainable),
-        opt=ocp.args.StandardRestore({"opt_state": abstract_state.opt_state, "step": abstract_state.step,
-                                      "rng": abstract_state.rng}),
-        loader=ocp.args.JsonRestore()))
+    try:
+        r = mngr.restore(step, args=ocp.args.Composite(
+            params=ocp.args.StandardRestore(abstract_state.trainable),
+            opt=ocp.args.StandardRestore({"opt_state": abstract_state.opt_state, "step": abstract_state.step,
+                                          "rng": abstract_state.rng}),
+            loader=ocp.args.JsonRestore()))
+    except Exception as e:  # noqa: BLE001 - every damaged-file error of orbax's stack, named in one line
+        raise _damaged(os.path.join(str(mngr.directory), str(step)), f"the checkpoint of step {step}", e) from None
     o = r["opt"]
     state = state_cls(step=o["step"], trainable=r["params"], opt_state=o["opt_state"], rng=o["rng"])
     loader = {k: np.asarray(v, np.int64) for k, v in r["loader"].items()}
@@ -98,8 +109,16 @@ def save_tree(path: str, tree) -> None:
 
 
 def restore_tree(path: str, abstract=None):
+    """One PyTree saved by ``save_tree``; a missing or damaged one is a one-line CheckpointError,
+    for every loader (eval, export, serve, train's --resume and init)."""
+    path = os.path.abspath(path)
+    if not os.path.isdir(path):
+        raise CheckpointError(f"{path} is missing: the checkpoint is incomplete (expected an orbax directory there)")
     ckptr = ocp.StandardCheckpointer()
-    return ckptr.restore(os.path.abspath(path), abstract) if abstract is not None else ckptr.restore(os.path.abspath(path))
+    try:
+        return ckptr.restore(path, abstract) if abstract is not None else ckptr.restore(path)
+    except Exception as e:  # noqa: BLE001 - every damaged-file error of orbax's stack, named in one line
+        raise _damaged(path, "the arrays", e) from None
 
 
 def read_json(path: str, what: str) -> dict:
