@@ -138,15 +138,11 @@ def assemble(suite: str, train_dirs: list[str], eval_dir: str, command: str, com
 def merge(out: str, res: dict) -> dict:
     """The card's file with this suite's entry replaced (other suites kept; the entry it replaces
     moves to ``history``)."""
-    doc = {"bench": "learn", "card": res["card"], "suites": {}}
-    if os.path.isfile(out):
-        old = _read_json(out, "--out")
-        if old.get("card") not in (None, res["card"]):
-            raise LearnInputError(f"--out: {out} holds results of card {old.get('card')!r}, not {res['card']!r}")
-        doc["suites"].update(old.get("suites", {}))
-        history = list(old.get("history", []))
-    else:
-        history = []
+    old = _read_json(out, "--out") if os.path.isfile(out) else {}
+    if old.get("card") not in (None, res["card"]):
+        raise LearnInputError(f"--out: {out} holds results of card {old.get('card')!r}, not {res['card']!r}")
+    doc = {"bench": "learn", "card": res["card"], "suites": dict(old.get("suites", {}))}
+    history = list(old.get("history", []))
     prev = doc["suites"].get(res["suite"])
     if prev is not None and prev != res:
         history.append(prev)            # an earlier run of this suite stays on record, newest last

@@ -427,8 +427,22 @@ def _make_env(cfg: EnvConfig) -> Env:
     return Env(cfg)
 
 
+# An expert step is "still" when every arm action is below this (action units, 1 = 5 cm or
+# 0.5 rad a step) and the gripper command is unchanged. A still run longer than a gripper wait
+# (8 steps) means the expert waits on something that is not in a policy's observation (the
+# servos' lag behind the command); learned policies stall there (docs/eval.md, the vision rung).
+STILL_ACTION = 0.05
+
+
 def rollout_expert(env: Env, task_ids, init_ids, num_steps: int | None = None, wait_steps: int = tasks_lib.NUM_WAIT_STEPS):
     """Run the expert closed-loop for a batch; returns the final State (``solved`` per episode)."""
+    return rollout_expert_stats(env, task_ids, init_ids, num_steps, wait_steps)[0]
+
+
+def rollout_expert_stats(env: Env, task_ids, init_ids, num_steps: int | None = None,
+                         wait_steps: int = tasks_lib.NUM_WAIT_STEPS):
+    """``rollout_expert``'s rollout -> (final State, the longest run of still expert steps per
+    episode before it succeeded (B,) int32; see STILL_ACTION)."""
     state = env.reset(jax.random.PRNGKey(0), task_ids, init_ids)
     T = env.max_steps if num_steps is None else num_steps
     return _rollout_fn(env, T, wait_steps)(state)
@@ -461,17 +475,23 @@ def padded_batches(task_ids, init_ids, batch_size: int):
 
 @functools.lru_cache(maxsize=None)
 def _rollout_fn(env: Env, T: int, wait_steps: int):
+    """jit(state) -> (final state, longest still run per episode before it succeeded (B,))."""
     def run(state):
         state = settle(env, state, wait_steps)
+        zeros = jnp.zeros(state.t.shape[0], jnp.int32)
 
-        def body(s, _):
+        def body(c, _):
+            s, prev_grip, cur, best = c
             a, s = env._expert_impl(s)
-            return env._step_impl(s, a), None
+            still = (jnp.abs(a[:, :6]).max(-1) < STILL_ACTION) & (a[:, 6] == prev_grip) & ~s.solved
+            cur = jnp.where(still, cur + 1, 0)
+            return (env._step_impl(s, a), a[:, 6], cur, jnp.maximum(best, cur)), None
 
-        state, _ = jax.lax.scan(body, state, None, length=T)
-        return state
+        (state, _, _, best), _ = jax.lax.scan(body, (state, jnp.full(zeros.shape, jnp.nan), zeros, zeros), None, length=T)
+        return state, best
 
     return jax.jit(run)
 
 
-__all__ = ["CAMERAS", "CONTROL_HZ", "Env", "EnvConfig", "EnvInputError", "State", "make_env", "rollout_expert"]
+__all__ = ["CAMERAS", "CONTROL_HZ", "Env", "EnvConfig", "EnvInputError", "State", "make_env", "rollout_expert",
+           "rollout_expert_stats"]

@@ -2,42 +2,13 @@
 
 from __future__ import annotations
 
-import functools
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from envs import tasks as tasks_lib
-from envs.env import Env, episode_grid, make_env, padded_batches, settle
-
-# An expert step is "still" when every arm action is below this (action units, 1 = 5 cm or
-# 0.5 rad a step) and the gripper command is unchanged. A still run longer than a gripper wait
-# (8 steps) means the expert waits on something that is not in a policy's observation (the
-# servos' lag behind the command); learned policies stall there (docs/eval.md, the vision rung).
-STILL_ACTION = 0.05
-
-
-@functools.lru_cache(maxsize=None)
-def _rollout_fn(env: Env, T: int, wait_steps: int):
-    """jit(state) -> (final state, longest still run per episode before it succeeded (B,))."""
-    def run(state):
-        state = settle(env, state, wait_steps)
-        B = state.t.shape[0]
-
-        def body(c, _):
-            s, prev_grip, cur, best = c
-            a, s = env._expert_impl(s)
-            still = (jnp.abs(a[:, :6]).max(-1) < STILL_ACTION) & (a[:, 6] == prev_grip) & ~s.solved
-            cur = jnp.where(still, cur + 1, 0)
-            return (env._step_impl(s, a), a[:, 6], cur, jnp.maximum(best, cur)), None
-
-        zeros = jnp.zeros(B, jnp.int32)
-        (state, _, _, best), _ = jax.lax.scan(body, (state, jnp.full(B, jnp.nan), zeros, zeros), None, length=T)
-        return state, best
-
-    return jax.jit(run)
+from envs.env import episode_grid, make_env, padded_batches, rollout_expert_stats
 
 
 def expert_success(suite: str, episodes_per_task: int = tasks_lib.NUM_INIT_STATES, *, physics: str = "auto",
@@ -55,10 +26,9 @@ def expert_success(suite: str, episodes_per_task: int = tasks_lib.NUM_INIT_STATE
     goals = np.zeros((n, env.goals.kind.shape[1]), bool)   # each goal slot at the last step
     t0 = time.perf_counter()
     still = np.zeros(n, np.int32)   # the longest run of still expert steps per episode
-    run = _rollout_fn(env, env.max_steps, tasks_lib.NUM_WAIT_STEPS)
     for lo, k, t_ids, i_ids in padded_batches(tid, iid, bs):
         sl = slice(lo, lo + k)
-        st, best = run(env.reset(jax.random.PRNGKey(0), t_ids, i_ids))
+        st, best = rollout_expert_stats(env, t_ids, i_ids)
         still[sl] = np.asarray(best)[:k]
         solved[sl] = np.asarray(st.solved)[:k]
         diverged[sl] = np.asarray(st.diverged)[:k]

@@ -180,25 +180,33 @@ def resume(workdir: str, ckpt_every: int = 4, total: int = 10) -> dict:
               "--set", "train.optim.warmup_steps=2", "--set", "train.mode=lora", "--set", "train.lora.rank=4",
               *sum((["--set", f"{k}={v}"] for k, v in SMALL.items()), [])]
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+    def signal_when(run_dir: str, extra: list, ready, sig) -> tuple[bool, int]:
+        """Start a run told to go for 100 steps; send ``sig`` once ``ready()`` holds (or it ended,
+        or 900 s passed) -> (alive when signalled, exit code)."""
+        victim = subprocess.Popen(common + ["--steps", "100", "--out", run_dir, *extra], cwd=root, env=env,
+                                  stdout=subprocess.DEVNULL, stderr=open(run_dir + ".log", "w"))
+        deadline = time.time() + 900
+        while time.time() < deadline and victim.poll() is None and not ready():
+            time.sleep(0.05)
+        alive = victim.poll() is None
+        victim.send_signal(sig)
+        return alive, victim.wait(timeout=300)
+
+    def resume_to(run_dir: str, extra: list):
+        return subprocess.run(common + ["--steps", str(total), "--out", run_dir, "--resume", *extra], cwd=root, env=env,
+                              capture_output=True, text=True)
+
     run_dir = os.path.join(workdir, "killed")
     metrics = os.path.join(run_dir, "metrics.jsonl")
     out: dict = {}
     t0 = time.perf_counter()
-    # the run to kill is told to go for 100 steps
-    victim = subprocess.Popen(common + ["--steps", "100", "--out", run_dir], cwd=root, env=env,
-                              stdout=subprocess.DEVNULL, stderr=open(os.path.join(workdir, "killed.log"), "w"))
-    deadline = time.time() + 900
-    while time.time() < deadline and victim.poll() is None:
-        if ckpt_every in steps_in(run_dir) and os.path.exists(metrics) and max(_losses(metrics), default=0) >= ckpt_every + 2:
-            break
-        time.sleep(0.05)
-    out["victim_alive_at_kill"] = victim.poll() is None
-    victim.send_signal(signal.SIGKILL)
-    victim.wait()
+    out["victim_alive_at_kill"], _ = signal_when(
+        run_dir, [], lambda: ckpt_every in steps_in(run_dir) and os.path.exists(metrics)
+        and max(_losses(metrics), default=0) >= ckpt_every + 2, signal.SIGKILL)
     out["killed_checkpoints"] = steps_in(run_dir)
     out["killed_losses"] = {str(k): v for k, v in sorted(_losses(metrics).items())}
-    r = subprocess.run(common + ["--steps", str(total), "--out", run_dir, "--resume"], cwd=root, env=env,
-                       capture_output=True, text=True)
+    r = resume_to(run_dir, [])
     out["resume_rc"], out["resume_stderr"] = r.returncode, r.stderr[-3000:]
     if r.returncode == 0:
         out["resumed_losses"] = {str(k): v for k, v in sorted(_losses(metrics).items())}
@@ -207,21 +215,13 @@ def resume(workdir: str, ckpt_every: int = 4, total: int = 10) -> dict:
     # multiples of ckpt_every, exits 130, and resumes onto the same losses
     stopped_dir = os.path.join(workdir, "stopped")
     stopped_metrics = os.path.join(stopped_dir, "metrics.jsonl")
-    victim = subprocess.Popen(common + ["--steps", "100", "--out", stopped_dir, "--set", "train.ckpt_every=1000"],
-                              cwd=root, env=env, stdout=subprocess.DEVNULL,
-                              stderr=open(os.path.join(workdir, "stopped.log"), "w"))
-    deadline = time.time() + 900
-    while time.time() < deadline and victim.poll() is None:
-        if os.path.exists(stopped_metrics) and max(_losses(stopped_metrics), default=0) >= 3:
-            break
-        time.sleep(0.05)
-    out["stopped_alive_at_signal"] = victim.poll() is None
-    victim.send_signal(signal.SIGINT)
-    out["stopped_rc"] = victim.wait(timeout=300)
+    no_ckpt = ["--set", "train.ckpt_every=1000"]
+    out["stopped_alive_at_signal"], out["stopped_rc"] = signal_when(
+        stopped_dir, no_ckpt, lambda: os.path.exists(stopped_metrics) and max(_losses(stopped_metrics), default=0) >= 3,
+        signal.SIGINT)
     out["stopped_checkpoints"] = steps_in(stopped_dir)
     out["stopped_last_logged"] = max(_losses(stopped_metrics), default=0)
-    r = subprocess.run(common + ["--steps", str(total), "--out", stopped_dir, "--resume", "--set", "train.ckpt_every=1000"],
-                       cwd=root, env=env, capture_output=True, text=True)
+    r = resume_to(stopped_dir, no_ckpt)
     out["stopped_resume_rc"], out["stopped_resume_stderr"] = r.returncode, r.stderr[-3000:]
     if r.returncode == 0:
         out["stopped_resumed_losses"] = {str(k): v for k, v in sorted(_losses(stopped_metrics).items())}

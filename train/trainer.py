@@ -336,10 +336,9 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
                     flush(pending)
                 pending = (s + 1, m)
                 bar.update(1)
-                if (s + 1) % tcfg.ckpt_every == 0 or s + 1 == tcfg.steps:
-                    ckpt_lib.save_step(mngr, s + 1, state, loader.get_state(), run_dict)
-                elif stop.signal:
-                    # between steps, so the state, the loader's position and the step agree
+                # a stop request is served here, between steps, where the state, the loader's
+                # position and the step agree
+                if (s + 1) % tcfg.ckpt_every == 0 or s + 1 == tcfg.steps or stop.signal:
                     ckpt_lib.save_step(mngr, s + 1, state, loader.get_state(), run_dict)
                 if stop.signal:
                     interrupted = s + 1
