@@ -20,6 +20,9 @@
 # Usage (after the install of tools/gpu_install.sh):
 #   source tools/gpu_install.sh && tools/gpu_learn.sh train [SECONDS [CONFIG [SUITE [EPISODES [STEPS [BATCH]]]]]]
 #   source tools/gpu_install.sh && tools/gpu_learn.sh eval [SUITE]
+#   tools/gpu_learn.sh score SUITE CKPT NAME   (any checkpoint in the tree, e.g. the shipped
+#           checkpoints/small-spatial, on the same card as a new run: a same-card baseline into
+#           $OUT/NAME-eval.json)
 #   tools/gpu_learn.sh resume [SECONDS [CONFIG [SUITE [EPISODES [STEPS [BATCH]]]]]]  (a later call on the
 #           same warm machine: the demonstrations are rolled out again from the same training states,
 #           and training continues from the newest checkpoint in /tmp/learn/run)
@@ -79,4 +82,13 @@ eval)
   rm -rf /tmp/learn/export && python3 -m cogvla_jax.cli export --ckpt /tmp/learn/run --dtype bfloat16 --out /tmp/learn/export > /dev/null \
     && tar cf - -C /tmp/learn export | split -b 15M - "$OUT/ckpt.tar.part-" && ls -la "$OUT"
   ;;
+score)
+  suite=${2:?gpu_learn.sh score SUITE CKPT NAME} ckpt=${3:?gpu_learn.sh score SUITE CKPT NAME} name=${4:?gpu_learn.sh score SUITE CKPT NAME}
+  t0=$(date +%s)
+  python3 -m cogvla_jax.cli eval --ckpt "$ckpt" --suites "$suite" --episodes-per-task 50 --out "/tmp/learn/score-$name" \
+    --no-videos --quiet --json > "$OUT/$name-eval.json" 2> "/tmp/learn/score-$name.log"
+  echo "score $name rc=$? $(( $(date +%s) - t0 )) s"; grep -v "^Module" "/tmp/learn/score-$name.log" | tail -3
+  python3 -c "import json;r=json.load(open('$OUT/$name-eval.json'));print(r['success_rate'],r['ci95'],r['wall_s'],[round(t['success_rate'],2) for t in r['suites']['$suite']['tasks']])"
+  ;;
+*) echo "gpu_learn.sh: unknown stage '$1' (train, resume, eval or score)" >&2; exit 2 ;;
 esac
