@@ -87,12 +87,15 @@ def settle(run, state: State, K: int, wait_steps: int, carry, video) -> State:
 
 def run_batch(env: Env, policy: Policy, task_ids: np.ndarray, init_ids: np.ndarray, *, replan: int,
               max_steps: int, wait_steps: int = tasks_lib.NUM_WAIT_STEPS, seed: int = 0, video=(),
-              video_slots: int = 0, real: int | None = None, on_done=None, split: str = "eval") -> dict:
+              video_slots: int = 0, real: int | None = None, on_done=None, split: str = "eval",
+              on_query=None) -> dict:
     """One lockstep batch. ``video``: batch indices whose poses are kept every step (for videos),
     padded to ``video_slots`` (a fixed count keeps one compilation across batches).
     ``on_done(k)`` is called with the number of episodes that finished since the last call, of the
     first ``real`` (the rest pad the batch). ``split``: which initial states ``init_ids`` index
-    ("eval", LIBERO's protocol; "train" only for diagnostics such as replaying demonstrations)."""
+    ("eval", LIBERO's protocol; "train" only for diagnostics such as replaying demonstrations).
+    ``on_query(q, state, chunk)``, if given, sees the State before query q and the chunk the
+    policy returned (``eval.trace`` logs episodes with it)."""
     B = len(task_ids)
     tm = dict(sim=0.0, render=0.0, policy=0.0, queries=0, latency=[])
     video = [int(v) for v in video]
@@ -123,6 +126,8 @@ def run_batch(env: Env, policy: Policy, task_ids: np.ndarray, init_ids: np.ndarr
                                        privileged=env.privileged(state) if policy.needs_privileged else None))
         chunk = jax.block_until_ready(chunk)
         dt = time.perf_counter() - t0
+        if on_query is not None:
+            on_query(q, state, chunk)
         tm["policy"] += dt
         tm["latency"].append(dt)
         tm["queries"] += 1
