@@ -476,7 +476,7 @@ def table(res: dict) -> str:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="cogvla bench model", description=__doc__.splitlines()[0])
     p.add_argument("--variants", default=DEFAULT_VARIANTS)
     p.add_argument("--batches", default="1,8,32")
     p.add_argument("--iters", type=int, default=50)
@@ -509,7 +509,12 @@ def main(argv=None) -> int:
         from cogvla_jax.atomic import write_json
         from train.checkpoint import read_json
 
-        res = read_json(a.fill_flops, "--fill-flops")
+        from train.checkpoint import CheckpointError
+
+        try:
+            res = read_json(a.fill_flops, "--fill-flops")
+        except CheckpointError as e:
+            p.error(str(e))
         if not isinstance(res.get("rows"), list):
             p.error(f"--fill-flops: {a.fill_flops} holds no \"rows\" list (a bench.model result is expected)")
         write_json(a.fill_flops, fill_flops(res))
@@ -523,13 +528,26 @@ def main(argv=None) -> int:
             p.error("--merge needs --out PATH")
         try:
             res = merge([(f, read_json(f, "--merge")) for f in a.merge])
-        except ValueError as e:
+        except ValueError as e:        # CheckpointError (a missing or damaged file) included
             p.error(str(e))
         return emit("model", res, a.out, a.json, table, indent=1)
     for s in a.set + a.xla:
         if "=" not in s:
             p.error(f"--set and --xla expect KEY=VALUE; got {s!r}")
     overrides = dict(s.split("=", 1) for s in a.set)
+    if not a.budget_s >= 0:     # NaN fails this too
+        p.error(f"--budget-s expects seconds >= 0 (0 skips every variant; inf: no limit); got {a.budget_s}")
+    import configs
+    from cogvla_jax.config import ConfigError
+    from train import config as train_config
+
+    for name in (v for v in a.variants.split(",") if v):     # every variant and override, before any compile
+        try:
+            configs.get(name, _model_overrides(overrides))
+            if any(k.startswith("train.") for k in overrides):
+                train_config.get(name, {"train.mode": "lora", **overrides})
+        except ConfigError as e:
+            p.error(f"--variants {name}: {e}")
     if a.count_only:
         import configs
 

@@ -165,6 +165,14 @@ def main(argv=None, quiet_stdout=None) -> int:
         print(f"cogvla bench sim: --nenv expects positive ints like 1,64,1024; got {a.nenv!r}", file=sys.stderr)
         return 2
     from envs.env import PHYSICS
+    from envs.tasks import SUITES
+    bad = [f"{flag} expects a positive int; got {v}"
+           for flag, v in (("--steps", a.steps), ("--render-every", a.render_every), ("--resolution", a.resolution)) if v < 1]
+    if a.suite not in SUITES:
+        bad.insert(0, f"--suite expects one of {list(SUITES)}; got {a.suite!r}")
+    if bad:          # before any environment is built or anything compiles
+        print(f"cogvla bench sim: {bad[0]}", file=sys.stderr)
+        return 2
     physics = [x for x in a.physics.split(",") if x]
     if not physics or any(x not in PHYSICS for x in physics):
         print(f"cogvla bench sim: --physics expects a comma-separated list of {', '.join(PHYSICS)}; "

@@ -16,6 +16,7 @@
   cogvla plot-train RUN_DIR [--out PNG]
   cogvla grid --base tiny --variants 1x8,8x1,2x4,no-stage1,no-tg,no-catten (--data ... | --in-memory S) --steps N --out DIR
   cogvla demo [--preset cpu|gpu-reference]   the README's main job: demos -> train tiny -> eval -> report
+  cogvla trace --ckpt DIR --suite S --task I [--init N] [--rows] [--out JSON]   (eval/trace.py)
   cogvla serve --ckpt DIR [--host 127.0.0.1] [--port 8000] [--max-batch 8]   a websocket policy server (openpi's protocol)
   cogvla eval (--ckpt DIR | --server HOST:PORT | --policy expert|random) [--suites spatial,object,goal,long] [--tasks 0,3] [--devices N]
               [--episodes-per-task 50] [--nenv auto] [--seed S] [--replan K] --out DIR
@@ -42,6 +43,32 @@ def _parse_sets(items: list[str]) -> dict[str, str]:
         k, v = item.split("=", 1)
         out[k.strip()] = v
     return out
+
+
+def _check_out_file(flag: str, path: str | None) -> None:
+    """A file output (a JSON result, a PNG) is refused before any work when it cannot be written:
+    an existing directory there, or a file where a directory above it should be."""
+    if path is None:
+        return
+    if os.path.isdir(path):
+        raise UsageError(f"{flag} {path} is a directory; expected a file path")
+    parent = os.path.dirname(os.path.abspath(path))
+    while not os.path.exists(parent):
+        parent = os.path.dirname(parent)
+    if not os.path.isdir(parent):
+        raise UsageError(f"{flag} {path}: {parent} is a file, not a directory")
+
+
+def _as_flags(e: Exception) -> str:
+    """An error's message with the library's argument names as the command line spells them."""
+    return str(e).replace("episodes_per_task:", "--episodes-per-task:")
+
+
+def _check_positive(flag: str, value, none_ok: bool = True) -> None:
+    if value is None and none_ok:
+        return
+    if not (isinstance(value, int) and value >= 1):
+        raise UsageError(f"{flag} expects a positive int; got {value!r}")
 
 
 def cmd_info(args) -> int:
@@ -124,6 +151,8 @@ def cmd_experts(args) -> int:
         return 2
     try:
         tasks = _parse_tasks(args.tasks)
+        _check_positive("--batch-size", args.batch_size)
+        _check_out_file("--out", args.out)
     except ValueError as e:
         print(f"cogvla experts: {e}", file=sys.stderr)
         return 2
@@ -140,7 +169,7 @@ def cmd_experts(args) -> int:
                 r = expert_success(s, args.episodes_per_task, physics=args.physics, batch_size=args.batch_size,
                                    tasks=tasks)
         except ValueError as e:
-            print(f"cogvla experts: {e}", file=sys.stderr)
+            print(f"cogvla experts: {_as_flags(e)}", file=sys.stderr)
             return 2
         results.append(r)
         if not args.json:
@@ -191,10 +220,13 @@ def cmd_demos(args) -> int:
         return 2
     try:
         tasks = _parse_tasks(args.tasks)
+        _check_positive("--batch-size", args.batch_size)
+        if args.name is not None and not rlds.NAME_RE.match(args.name):
+            raise ValueError(f"--name {args.name!r}: expected lowercase letters, digits and '_' (a TFDS builder name)")
         iids = init_ids_for(args.episodes_per_task, args.seed, split=args.split)
         env = make_env(args.suite, physics=args.physics, resolution=args.resolution)
     except (ValueError, EnvInputError) as e:
-        print(f"cogvla demos: {e}", file=sys.stderr)
+        print(f"cogvla demos: {_as_flags(e)}", file=sys.stderr)
         return 2
     tid, iid = episode_grid(range(len(env.tasks)) if tasks is None else tasks, iids)
     with _stdout_to_stderr():
@@ -233,9 +265,15 @@ def cmd_ladder(args) -> int:
     if any(s not in SUITES for s in suites):
         print(f"cogvla ladder: --suite expects one of {list(SUITES)} or 'all'; got {args.suite!r}", file=sys.stderr)
         return 2
-    provenance = {"command": command_line(args.argv), "commit": commit()}
     try:
         tasks = _parse_tasks(args.tasks)
+        _check_out_file("--out", args.out)
+    except ValueError as e:
+        print(f"cogvla ladder: {e}", file=sys.stderr)
+        return 2
+    provenance = {"command": command_line(args.argv), "commit": commit()}
+    episodes = args.episodes_per_task            # None: the rung's default (0 is refused, not a default)
+    try:
         if tasks is not None and len(suites) != 1:
             raise ValueError("--tasks needs one --suite, not 'all'")
         if args.rung == "state" and args.seed:
@@ -245,7 +283,7 @@ def cmd_ladder(args) -> int:
         for s in suites:
             with _stdout_to_stderr():
                 if args.rung == "replay":
-                    results.append(ladder.replay(s, args.episodes_per_task or 10, tasks=tasks, physics=args.physics,
+                    results.append(ladder.replay(s, 10 if episodes is None else episodes, tasks=tasks, physics=args.physics,
                                                  seed=args.seed, log=log))
                     continue
                 sets = _parse_sets(args.set)
@@ -254,11 +292,11 @@ def cmd_ladder(args) -> int:
                 run_dir = args.run_dir or os.path.join("runs", "ladder", f"state-{s}")
                 if len(suites) > 1 and args.run_dir:
                     run_dir = os.path.join(args.run_dir, s)
-                results.append(ladder.state(s, run_dir, args.episodes_per_task or 50, args.eval_episodes_per_task,
+                results.append(ladder.state(s, run_dir, 50 if episodes is None else episodes, args.eval_episodes_per_task,
                                             sets=sets, physics=args.physics, resume=args.resume,
                                             noise=args.demo_noise, log=log, tasks=tasks))
     except (ValueError, ConfigError, DataError, RunDirError, CheckpointError) as e:
-        print(f"cogvla ladder: {e}", file=sys.stderr)
+        print(f"cogvla ladder: {_as_flags(e)}", file=sys.stderr)
         return 2
     res = {**provenance, **results[0]} if len(results) == 1 else {**provenance, "suites": results}
     if args.out:
@@ -347,10 +385,20 @@ def _train_sources(args, cfg):
     if bad or len(set(names)) != len(names):
         raise UsageError(f"--in-memory expects a suite, a comma-separated list of distinct suites or 'all' "
                          f"(suites: {list(SUITES)}); got {args.in_memory!r}")
+    import math
+
+    from envs.demos import init_ids_for
+
     try:
         tasks = _parse_tasks(args.tasks)
+        init_ids_for(args.episodes_per_task, 0, split="train")      # 1..the training states per task
     except ValueError as e:
-        raise UsageError(str(e)) from None
+        raise UsageError(_as_flags(e)) from None
+    if args.resolution is not None and args.resolution < 8:
+        raise UsageError(f"--resolution expects a frame size >= 8; got {args.resolution}")
+    noise = getattr(args, "demo_noise", 0.0)       # cogvla grid has no --demo-noise
+    if not (math.isfinite(noise) and noise >= 0):
+        raise UsageError(f"--demo-noise expects a finite std >= 0 (action units); got {noise!r}")
     from cogvla_jax.models import is_state_policy
 
     state_only = is_state_policy(cfg)      # a state policy reads the privileged state: nothing to render
@@ -362,9 +410,9 @@ def _train_sources(args, cfg):
               f"for the in-memory dataset ...", file=sys.stderr)
         with _stdout_to_stderr():
             stores.append(memory.from_rollouts(suite, args.episodes_per_task, resolution=res or 32, tasks=tasks,
-                                               physics=args.physics, render=not state_only, noise=args.demo_noise))
+                                               physics=args.physics, render=not state_only, noise=noise))
     info = {"split": "train", "episodes_per_task": args.episodes_per_task, "tasks": tasks, "resolution": res,
-            "privileged": state_only, "noise": args.demo_noise}
+            "privileged": state_only, "noise": noise}
     if len(stores) == 1:
         src = stores[0]
         return src, {"in_memory": {"suite": names[0], **info, "episodes": int(len(src.lengths)), "steps": int(src.num_steps)}}
@@ -502,6 +550,12 @@ def cmd_eval(args) -> int:
     return 0
 
 
+def cmd_trace(args) -> int:
+    from eval import trace
+
+    return trace.run(args)
+
+
 def cmd_serve(args) -> int:
     from eval.policy import PolicyError
     from eval.serve import checkpoint_server
@@ -593,13 +647,22 @@ def cmd_render(args) -> int:
     import jax
     import numpy as np
 
+    from envs import tasks as tasks_lib
     from envs.env import EnvInputError, make_env
     from envs.pictures import save_png
 
     try:
+        if args.suite in tasks_lib.SUITES:      # an unknown suite: make_env names it
+            n = len(tasks_lib.suite_tasks(args.suite))
+            if not 0 <= args.task < n:
+                raise EnvInputError(f"--task expects a task index in 0..{n - 1}; got {args.task}")
+            if not 0 <= args.init < tasks_lib.NUM_INIT_STATES:
+                raise EnvInputError(f"--init expects an initial-state index in 0..{tasks_lib.NUM_INIT_STATES - 1}; "
+                                    f"got {args.init}")
+        _check_out_file("--out", args.out)
         env = make_env(args.suite, resolution=args.resolution)
         state = env.reset(jax.random.PRNGKey(0), np.array([args.task]), np.array([args.init]))
-    except EnvInputError as e:
+    except (EnvInputError, UsageError) as e:
         print(f"cogvla render: {e}", file=sys.stderr)
         return 2
     frames = np.asarray(env.render(state))[0]
@@ -783,6 +846,13 @@ def main(argv=None) -> int:
     pev.add_argument("--quiet", action="store_true", help="no progress bar")
     pev.add_argument("--json", action="store_true", help="print the results JSON instead of the table")
     pev.set_defaults(fn=cmd_eval)
+
+    ptc = sub.add_parser("trace", help="one episode of a checkpoint and of the expert from the same evaluation state, "
+                                       "per query, reduced to a pick-and-place's stages (eval/trace.py)")
+    from eval.trace import add_arguments as trace_arguments     # argparse and numpy only: cheap
+
+    trace_arguments(ptc)
+    ptc.set_defaults(fn=cmd_trace)
 
     psv = sub.add_parser("serve", help="serve a checkpoint over websockets + msgpack (openpi's protocol; eval/serve.py)")
     psv.add_argument("--ckpt", required=True, help="a training run directory or a parameter checkpoint")

@@ -34,6 +34,21 @@ def _require(cond: bool, field_name: str, expected: str, got: Any) -> None:
         raise ConfigError(f"config field '{field_name}' must be {expected}; got {got!r}")
 
 
+def _finite(obj: Any, prefix: str) -> None:
+    """No NaN or inf in any float field, a tuple's included: a config read back from JSON (run.json,
+    checkpoint.json) comes through ``from_dict``, not through ``_coerce``'s check of ``--set``."""
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if any(isinstance(x, float) and not math.isfinite(x) for x in (v if isinstance(v, tuple) else (v,))):
+            raise ConfigError(f"config field '{prefix}{f.name}' must be finite (no NaN or inf); got {v!r}")
+
+
+def _positive_float(obj: Any, prefix: str, *names: str) -> None:
+    for n in names:
+        v = getattr(obj, n)
+        _require(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0, f"{prefix}{n}", "a positive number", v)
+
+
 def _positive_int(obj: Any, prefix: str, *names: str) -> None:
     for n in names:
         v = getattr(obj, n)
@@ -62,11 +77,14 @@ class VisionTowerConfig:
 
     def __post_init__(self):
         p = f"{self.name}."
+        _finite(self, p)
         _positive_int(self, p, "width", "depth", "num_heads", "mlp_dim", "patch_size")
+        _positive_float(self, p, "ln_eps")
         _require(self.width % self.num_heads == 0, p + "num_heads", f"a divisor of width={self.width}", self.num_heads)
         _require(isinstance(self.num_reg_tokens, int) and self.num_reg_tokens >= 0, p + "num_reg_tokens", "an int >= 0", self.num_reg_tokens)
         _require(-self.depth <= self.feature_block < 0, p + "feature_block", f"a negative block index in [-{self.depth}, -1]", self.feature_block)
         _require(len(self.mean) == 3 and len(self.std) == 3, p + "mean/std", "3-tuples", (self.mean, self.std))
+        _require(all(s > 0 for s in self.std), p + "std", "positive numbers", self.std)
 
     @property
     def num_prefix_tokens(self) -> int:
@@ -95,7 +113,9 @@ class LLMConfig:
     max_prompt_tokens: int = 64
 
     def __post_init__(self):
+        _finite(self, "llm.")
         _positive_int(self, "llm.", "width", "depth", "num_heads", "mlp_dim", "vocab_size", "max_prompt_tokens")
+        _positive_float(self, "llm.", "rope_theta", "rms_eps")
         for n in ("bos_id", "eos_id"):
             v = getattr(self, n)
             _require(isinstance(v, int) and 0 <= v < self.vocab_size, f"llm.{n}", f"a token id in [0, {self.vocab_size})", v)
@@ -123,6 +143,7 @@ class EFAConfig:
     t_tokens: str = "prompt"
 
     def __post_init__(self):
+        _finite(self, "efa.")
         _positive_int(self, "efa.", "num_agg_tokens", "gate_hidden")
         _require(self.t_tokens in T_TOKENS, "efa.t_tokens", f"one of {T_TOKENS}", self.t_tokens)
         _require(self.projector_hidden is None or (isinstance(self.projector_hidden, int) and self.projector_hidden > 0),
@@ -148,6 +169,7 @@ class LFPConfig:
     film_into_layer: bool = True
 
     def __post_init__(self):
+        _finite(self, "lfp.")
         _positive_int(self, "lfp.", "film_hidden")
         _require(self.film_pool in FILM_POOLS, "lfp.film_pool", f"one of {FILM_POOLS}", self.film_pool)
         _require(0.0 < self.floor <= self.prune_threshold <= 1.0, "lfp.floor/lfp.prune_threshold",
@@ -169,6 +191,7 @@ class ActionConfig:
     proprio_dim: int = 8
 
     def __post_init__(self):
+        _finite(self, "action.")
         _positive_int(self, "action.", "chunk", "dim", "head_blocks", "proprio_dim")
         _require(self.readout_offset in (0, -1), "action.readout_offset", "0 or -1", self.readout_offset)
         _require(self.head_hidden is None or (isinstance(self.head_hidden, int) and self.head_hidden > 0),
@@ -202,6 +225,7 @@ class CogVLAConfig:
     attention_impl: str = "auto"
 
     def __post_init__(self):
+        _finite(self, "")
         _positive_int(self, "", "num_images", "image_size")
         _require(self.attention in ATTENTION_MODES, "attention", f"one of {ATTENTION_MODES}", self.attention)
         _require(self.dtype in DTYPES, "dtype", f"one of {DTYPES}", self.dtype)
@@ -282,30 +306,58 @@ def _coerce(value: Any, current: Any, path: str) -> Any:
     return s
 
 
-def override(cfg: Any, updates: Mapping[str, Any]) -> Any:
+def override(cfg: Any, updates: Mapping[str, Any], prefix: str = "") -> Any:
     """Return a copy of ``cfg`` with ``{"lfp.eta": 0.3, "num_images": "3"}``-style edits applied.
 
     String values are coerced to the type of the field they replace; unknown paths raise
-    ``ConfigError`` naming the path and the fields that exist.
+    ``ConfigError`` naming the path and the fields that exist. The edits are applied together:
+    every section is rebuilt once with all of its edits, so its checks see the final values
+    (``dino.width=64`` with ``dino.num_heads=4`` passes whatever the order). ``prefix`` is put
+    before every path in messages (``train.`` for a run's training section).
     """
+    tree: dict = {}
     for path, value in updates.items():
-        cfg = _override_one(cfg, path.split("."), value, path)
-    return cfg
+        parts = path.split(".")
+        node = tree
+        for i, part in enumerate(parts[:-1]):
+            node = node.setdefault(part, {})
+            if isinstance(node, _Edit):
+                raise ConfigError(f"overrides '{node.path}' and '{prefix}{path}' both set it")
+        if parts[-1] in node:
+            raise ConfigError(f"overrides '{prefix}{path}' and '{_first_path(node[parts[-1]]) if isinstance(node[parts[-1]], dict) else node[parts[-1]].path}' both set it")
+        node[parts[-1]] = _Edit(prefix + path, value)
+    return _apply(cfg, tree, 0) if tree else cfg
 
 
-def _override_one(obj: Any, parts: list[str], value: Any, path: str) -> Any:
+@dataclasses.dataclass(frozen=True)
+class _Edit:
+    path: str
+    value: Any
+
+
+def _apply(obj: Any, tree: dict, depth: int) -> Any:
     names = [f.name for f in dataclasses.fields(obj)]
-    head = parts[0]
-    if head not in names:
-        raise ConfigError(f"unknown config field '{path}': '{head}' is not one of {names}")
-    current = getattr(obj, head)
-    if len(parts) == 1:
-        if dataclasses.is_dataclass(current):
-            raise ConfigError(f"config field '{path}' is a section; set one of its fields, e.g. '{path}.{dataclasses.fields(current)[0].name}=...'")
-        return dataclasses.replace(obj, **{head: _coerce(value, current, path)})
-    if not dataclasses.is_dataclass(current):
-        raise ConfigError(f"config field '{'.'.join(path.split('.')[:len(path.split('.')) - len(parts) + 1])}' has no sub-fields")
-    return dataclasses.replace(obj, **{head: _override_one(current, parts[1:], value, path)})
+    kw = {}
+    for head, sub in tree.items():
+        path = sub.path if isinstance(sub, _Edit) else _first_path(sub)
+        if head not in names:
+            raise ConfigError(f"unknown config field '{path}': '{head}' is not one of {names}")
+        current = getattr(obj, head)
+        if isinstance(sub, _Edit):
+            if dataclasses.is_dataclass(current):
+                raise ConfigError(f"config field '{path}' is a section; set one of its fields, e.g. "
+                                  f"'{path}.{dataclasses.fields(current)[0].name}=...'")
+            kw[head] = _coerce(sub.value, current, path)
+        elif not dataclasses.is_dataclass(current):
+            raise ConfigError(f"config field '{'.'.join(path.split('.')[:depth + 1])}' has no sub-fields")
+        else:
+            kw[head] = _apply(current, sub, depth + 1)
+    return dataclasses.replace(obj, **kw)
+
+
+def _first_path(tree: dict) -> str:
+    v = next(iter(tree.values()))
+    return v.path if isinstance(v, _Edit) else _first_path(v)
 
 
 def to_dict(cfg: Any) -> dict:

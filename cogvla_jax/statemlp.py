@@ -26,7 +26,7 @@ import numpy as np
 from flax import struct
 
 from .common import dtype_of
-from .config import DTYPES, ActionConfig, _positive_int, _require
+from .config import DTYPES, ActionConfig, _finite, _positive_int, _require
 from .tokenizer import ByteTokenizer
 from .types import InputError
 
@@ -62,6 +62,7 @@ class StateMLPConfig:
     param_dtype: str = "float32"
 
     def __post_init__(self):
+        _finite(self, "")
         _require(self.family == FAMILY, "family", repr(FAMILY), self.family)
         _require(self.state_norm in STATE_NORMS, "state_norm", f"one of {STATE_NORMS}", self.state_norm)
         _require(self.state_inputs in STATE_INPUTS, "state_inputs", f"one of {STATE_INPUTS}", self.state_inputs)

@@ -51,7 +51,7 @@ def run_demo(cfg: DemoConfig, overrides: dict | None = None, log=print, progress
     import jax
 
     from envs.tasks import SUITES
-    from eval.evaluate import EvalConfig, evaluate, preflight
+    from eval.evaluate import EvalConfig, evaluate, preflight_as
     from eval.report import markdown
     from train import config as train_config
     from train.data import memory
@@ -61,6 +61,21 @@ def run_demo(cfg: DemoConfig, overrides: dict | None = None, log=print, progress
 
     if cfg.suite not in SUITES:
         raise ValueError(f"--suite: expected one of {list(SUITES)}, got {cfg.suite!r}")
+    # every argument is checked here, before minutes of demonstrations and training
+    from envs.demos import init_ids_for
+    from envs.tasks import NUM_INIT_STATES
+    from train import checkpoint as ckpt_lib
+
+    try:
+        init_ids_for(cfg.demo_episodes_per_task, cfg.seed, split="train")
+    except ValueError as e:
+        raise ValueError(str(e).replace("episodes_per_task:", "--demo-episodes-per-task:")) from None
+    if not (isinstance(cfg.resolution, int) and cfg.resolution >= 8):
+        raise ValueError(f"--resolution: expected a frame size >= 8, got {cfg.resolution!r}")
+    if cfg.shipped and os.path.isdir(cfg.shipped):
+        ckpt_lib.load_config(cfg.shipped)          # its JSON (run.json or checkpoint.json) reads
+        if not 1 <= cfg.shipped_episodes_per_task <= NUM_INIT_STATES:
+            raise ValueError(f"--shipped-episodes-per-task: expected 1..{NUM_INIT_STATES}, got {cfg.shipped_episodes_per_task}")
     run_dir, eval_dir = os.path.join(cfg.out, "run"), os.path.join(cfg.out, "eval")
     if os.path.exists(os.path.join(cfg.out, "demo.json")):
         raise ValueError(f"--out {cfg.out}: holds a finished demo (demo.json); remove it or choose another --out")
@@ -70,7 +85,7 @@ def run_demo(cfg: DemoConfig, overrides: dict | None = None, log=print, progress
     ecfg = EvalConfig(policy="ckpt", ckpt=run_dir, suites=(cfg.suite,), tasks=cfg.tasks,
                       episodes_per_task=cfg.eval_episodes_per_task, seed=cfg.seed, out=eval_dir, overwrite=True)
     train_preflight(run, run_dir, resume=False)
-    preflight(dataclasses.replace(ecfg, policy="random", ckpt=None))   # the evaluation's arguments, now
+    preflight_as(dataclasses.replace(ecfg, policy="random", ckpt=None))   # the evaluation's arguments, now
     device = str(jax.devices()[0].device_kind)
     times = {}
 
@@ -171,6 +186,9 @@ def main_args(args) -> int:
             kw["tasks"] = None if kw["tasks"] == "all" else tuple(_parse_tasks(kw["tasks"]))
         if kw.get("shipped") == "none":
             kw["shipped"] = None
+        elif "shipped" in kw and not os.path.isdir(kw["shipped"]):     # named, so not skipped quietly
+            raise ValueError(f"--shipped {kw['shipped']}: no such directory (a checkpoint to score after the "
+                             f"tiny loop; --shipped none skips that step)")
         cfg = dataclasses.replace(base, **kw)
         with _stdout_to_stderr():    # MuJoCo Warp's native prints stay off the report
             out = run_demo(cfg, log=lambda m: print(m, file=sys.stderr, flush=True), progress=not args.quiet,

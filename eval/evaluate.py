@@ -118,6 +118,23 @@ def preflight(cfg: EvalConfig):
     return model
 
 
+# The evaluation's flags as commands that also train name them (cogvla demo, cogvla grid)
+EVAL_FLAGS = {"--suites": "--eval-suites", "--tasks": "--eval-tasks", "--episodes-per-task": "--eval-episodes-per-task",
+              "--max-steps": "--eval-max-steps"}
+
+
+def preflight_as(cfg: EvalConfig, flags: dict[str, str] = EVAL_FLAGS):
+    """``preflight``, for a command that takes the evaluation's arguments under other flags: its
+    errors name those flags (``--eval-episodes-per-task: expected 1..50 ...``)."""
+    try:
+        return preflight(cfg)
+    except EvalError as e:
+        msg = str(e)
+        for ours, theirs in flags.items():
+            msg = msg.replace(f"{ours}:", f"{theirs}:")
+        raise EvalError(msg) from None
+
+
 def tasks_for(cfg: EvalConfig, suite: str) -> list[int]:
     if cfg.tasks is None:
         return list(range(10))

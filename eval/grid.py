@@ -71,6 +71,7 @@ def run_grid(cfg: GridConfig, sources_fn, data_info: dict, *, log=print, progres
     from cogvla_jax.atomic import write_json
     from cogvla_jax.info import report
     from eval.evaluate import EvalConfig, evaluate
+    from eval.evaluate import preflight_as as eval_preflight
     from train import config as train_config
     from train.trainer import preflight as train_preflight
     from train.trainer import train
@@ -94,6 +95,8 @@ def run_grid(cfg: GridConfig, sources_fn, data_info: dict, *, log=print, progres
         ecfg = EvalConfig(policy="ckpt", ckpt=run_dir, suites=tuple(suites), tasks=cfg.eval_tasks,
                           episodes_per_task=cfg.eval_episodes_per_task, max_steps=cfg.eval_max_steps, seed=cfg.seed,
                           out=eval_dir, overwrite=True)
+        if not done:       # the evaluation's arguments too, before any training (the checkpoint comes later)
+            eval_preflight(dataclasses.replace(ecfg, policy="expert", ckpt=None))    # chunk 1: no chunk check
         plan.append((v, name, run, run_dir, ecfg, done, resume))
     sources = None
     rows = []

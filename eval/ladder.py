@@ -46,9 +46,9 @@ def replay(suite: str, episodes_per_task: int = 10, tasks=None, physics: str = "
 
     log = log or (lambda m: None)
     t0 = time.perf_counter()
+    init_ids = init_ids_for(episodes_per_task, seed, split="train")      # checked before the build
     env = make_env(suite, physics=physics, resolution=32)     # nothing is rendered
-    tid, iid = episode_grid(range(len(env.tasks)) if tasks is None else list(tasks),
-                            init_ids_for(episodes_per_task, seed, split="train"))
+    tid, iid = episode_grid(range(len(env.tasks)) if tasks is None else list(tasks), init_ids)
     demos = collect_demos(env, tid, iid, split="train", batch_size=batch_size, progress=False, render=False)
     t_demos = time.perf_counter() - t0
     log(f"ladder replay: {suite}: {demos.num_episodes} of {len(tid)} expert episodes kept, "
@@ -98,6 +98,11 @@ def state(suite: str, run_dir: str, episodes_per_task: int = 50, eval_episodes_p
     log = log or (lambda m: None)
     run = train_config.get("state-mlp", dict(sets or {}))
     preflight(run, run_dir, resume)                       # a clash with run_dir fails before any rollout
+    init_ids_for(episodes_per_task, 0, split="train")     # both counts are checked before any rollout
+    try:
+        eval_ids = init_ids_for(eval_episodes_per_task, 0, split="eval")
+    except ValueError as e:
+        raise ValueError(str(e).replace("episodes_per_task:", "--eval-episodes-per-task:")) from None
     t0 = time.perf_counter()
     src = memory.from_rollouts(suite, episodes_per_task, physics=physics, render=False, split="train",
                                batch_size=batch_size, progress=progress, noise=noise, tasks=tasks)
@@ -111,7 +116,7 @@ def state(suite: str, run_dir: str, episodes_per_task: int = 50, eval_episodes_p
     policy = CheckpointPolicy(loaded)
     env = make_env(suite, physics=physics, resolution=32)    # nothing is rendered
     task_ids = list(range(len(env.tasks))) if tasks is None else sorted(set(tasks))
-    tid, iid = episode_grid(task_ids, init_ids_for(eval_episodes_per_task, 0, split="eval"))
+    tid, iid = episode_grid(task_ids, eval_ids)
     t1 = time.perf_counter()
     ep = run_episodes(env, policy, tid, iid, replan=policy.chunk, batch_size=batch_size or auto_nenv(len(tid)),
                       videos=False, split="eval")

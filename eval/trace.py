@@ -1,6 +1,6 @@
 """One episode of a checkpoint and of the expert from the same initial state, logged per query.
 
-    python -m eval.trace --ckpt checkpoints/small-spatial --suite spatial --task 4 --init 0
+    cogvla trace --ckpt checkpoints/small-spatial --suite spatial --task 4 --init 0   (or python -m eval.trace)
 
 A failing task says only "0/50". This runs the policy and the scripted expert through the
 evaluation loop (``eval.rollout.run_batch``: the same wait steps, chunks and max steps) from one
@@ -144,8 +144,8 @@ def format_table(r: dict, rows: bool = False) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """The arguments of ``cogvla trace`` (and of ``python -m eval.trace``)."""
     ap.add_argument("--ckpt", required=True, help="a training run directory or a parameter checkpoint")
     ap.add_argument("--suite", required=True)
     ap.add_argument("--task", type=int, required=True)
@@ -156,16 +156,20 @@ def main(argv=None) -> int:
     ap.add_argument("--replan", type=int, default=None)
     ap.add_argument("--rows", action="store_true", help="print every query's row too")
     ap.add_argument("--out", default=None, help="write the JSON here (atomically)")
-    args = ap.parse_args(argv)
+
+
+def run(args) -> int:
     from envs.env import EnvInputError
     from envs.scene import SceneError
     from train.checkpoint import CheckpointError
 
     try:
+        if args.out and os.path.isdir(args.out):
+            raise TraceError(f"--out {args.out} is a directory; expected a JSON file path")
         r = trace(args.ckpt, args.suite, args.task, args.init, physics=args.physics,
                   bodies=args.bodies.split(",") if args.bodies else None, resolution=args.resolution, replan=args.replan)
     except (TraceError, EnvInputError, SceneError, CheckpointError) as e:
-        print(f"eval.trace: {e}", file=sys.stderr)
+        print(f"cogvla trace: {e}", file=sys.stderr)
         return 2
     print(format_table(r, args.rows))
     if args.out:
@@ -173,6 +177,12 @@ def main(argv=None) -> int:
 
         write_text(args.out, json.dumps(r, indent=1))
     return 0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="cogvla trace", description=__doc__.splitlines()[0])
+    add_arguments(ap)
+    return run(ap.parse_args(argv))
 
 
 if __name__ == "__main__":

@@ -133,6 +133,11 @@ def pytest_collection_modifyitems(config, items):
 
 
 def pytest_terminal_summary(terminalreporter):
+    import sys
+
+    fuzz = sys.modules.get("test_cli_errors")        # collected: say how many bad inputs it tried (issue 26)
+    if fuzz is not None:
+        terminalreporter.write_sep("-", f"tests/test_cli_errors.py: {len(fuzz.CASES)} bad-input cases of the cogvla CLI")
     gpu_skips = [r for r in terminalreporter.stats.get("skipped", []) if "GPU-only" in str(r.longrepr)]
     if gpu_skips:
         terminalreporter.write_sep("!", f"{len(gpu_skips)} GPU-only tests SKIPPED: no GPU here; run `make test` on a GPU machine",

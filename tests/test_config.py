@@ -40,3 +40,22 @@ def test_dense_variant_and_aliases():
     assert configs.get("cogvla-7b").llm == configs.get("openvla-7b").llm
     a = configs.get("openvla-7b-aloha")
     assert (a.action.chunk, a.action.dim, a.num_images) == (25, 14, 3)
+
+
+def test_overrides_are_applied_together_then_checked():
+    """Issue 26: `--set dino.width=64 --set dino.num_heads=4` was refused because each override
+    was checked on its own (width 64 against the old head count); now a section is checked once
+    with all its edits, in either order, and a bad combination is still refused."""
+    base = configs.get("tiny")
+    assert base.dino.width % 5 and 50 % base.dino.num_heads      # one at a time, both orders failed
+    for updates in ({"dino.width": "50", "dino.num_heads": "5"}, {"dino.num_heads": "5", "dino.width": "50"}):
+        cfg = configs.get("tiny", updates)
+        assert (cfg.dino.width, cfg.dino.num_heads) == (50, 5)
+    with pytest.raises(ConfigError, match="dino.num_heads' must be a divisor of width=50"):
+        configs.get("tiny", {"dino.width": "50", "dino.num_heads": "7"})
+    with pytest.raises(ConfigError, match="both set it"):
+        override(base, {"dino": "x", "dino.width": "50"})
+    from train import config as train_config
+    with pytest.raises(ConfigError, match="unknown config field 'train.nope'"):
+        train_config.get("tiny", {"train.nope": "1"})
+    assert train_config.get("tiny", {"train.optim.lr": "1e-3", "train.steps": "7"}).train.steps == 7

@@ -86,11 +86,15 @@ def _inverse(a, how):
     return a
 
 
-def _write_openvla(d, flat, extra=None, drop=(), stats=True):
-    """Our parameters written back in OpenVLA's layout (through keymap's names), as two shards."""
+def _write_openvla(d, flat, extra=None, drop=(), stats=True, heads=None):
+    """Our parameters written back in OpenVLA's layout (through keymap's names), as two shards, with
+    a config.json whose text_config gives the decoder's head count (``heads``: tiny-dense's; 0: none)."""
     from safetensors.numpy import save_file
 
     os.makedirs(d, exist_ok=True)
+    heads = configs.get("tiny-dense", SMALL).llm.num_heads if heads is None else heads
+    if heads:
+        json.dump({"text_config": {"num_attention_heads": heads}}, open(os.path.join(d, "config.json"), "w"))
     tensors = {}
     for path, v in flat.items():
         if path[0] in ("action_head", "proprio_projector"):
@@ -98,8 +102,8 @@ def _write_openvla(d, flat, extra=None, drop=(), stats=True):
         names, how = keymap.source_name(path)
         tensors[names[0]] = _inverse(np.asarray(v, np.float32), how)
     tensors.update(extra or {})
-    for k in drop:
-        tensors.pop(k)
+    gone = drop if callable(drop) else set(drop).__contains__
+    tensors = {k: v for k, v in tensors.items() if not gone(k)}
     vision = {k: v for k, v in tensors.items() if k.startswith("vision_backbone.")}
     save_file(vision, os.path.join(d, "model-00001-of-00002.safetensors"))
     save_file({k: v for k, v in tensors.items() if k not in vision}, os.path.join(d, "model-00002-of-00002.safetensors"))
@@ -156,8 +160,11 @@ def test_errors(dense, tmp_path):
         convert("openvla", src, str(tmp_path / "o1"), config="tiny-dense", overrides=SMALL)
     # the wrong config: shapes named with both sides
     src = _write_openvla(str(tmp_path / "ok"), flat)
-    with pytest.raises(ConvertError, match="(?s)shape mismatch.*llm/layers_0/mlp/up_proj/kernel"):
+    with pytest.raises(ConvertError, match=r"disagrees with the source's sizes: llm\.mlp_dim=96 \(the source: 128"):
         convert("openvla", src, str(tmp_path / "o2"), config="tiny-dense", overrides={**SMALL, "llm.mlp_dim": "96"})
+    # what the sizes read from the source do not cover (the image size: the position embeddings)
+    with pytest.raises(ConvertError, match=r"(?s)shape mismatch.*dino/pos_embed"):
+        convert("openvla", src, str(tmp_path / "o2"), config="tiny-dense", overrides={"image_size": "42"})
     # an OFT run lacking its action head: fine-tuned parameters must not be silently re-initialized
     oft = _write_openvla(str(tmp_path / "oft"), flat)
     os.makedirs(os.path.join(oft, "lora_adapter"))
@@ -184,10 +191,71 @@ def test_errors(dense, tmp_path):
     os.makedirs(tmp_path / "exists")
     with pytest.raises(ConvertError, match="--overwrite"):
         convert("openvla", src, str(tmp_path / "exists"), config="tiny-dense", overrides=SMALL)
-    # a config.json that disagrees with the target config
-    json.dump({"text_config": {"num_attention_heads": 4, "hidden_size": cfg.llm.width}}, open(os.path.join(src, "config.json"), "w"))
-    with pytest.raises(ConvertError, match="num_attention_heads 4"):
+    # a config.json that disagrees with the target config's other fields
+    json.dump({"text_config": {"num_attention_heads": cfg.llm.num_heads, "rope_theta": 5.0}}, open(os.path.join(src, "config.json"), "w"))
+    with pytest.raises(ConvertError, match="rope_theta 5.0"):
         convert("openvla", src, str(tmp_path / "o8"), config="tiny-dense", overrides=SMALL)
+
+
+def test_sizes_come_from_the_source_and_a_mismatch_is_refused(dense, tmp_path):
+    """Issue 26: the converter read no sizes and accepted a tower one block short, a wrong head count
+    without config.json and a source without towers. Now the sizes come from the source, --set may
+    only agree with them, and the rest is refused."""
+    cfg, flat = dense
+    ok = _write_openvla(str(tmp_path / "ok"), flat)
+    # sizes from the source: a config of other sizes converts to the source's, each reported
+    rep = convert("openvla", ok, str(tmp_path / "o1"), config="tiny-dense", overrides=SMALL)
+    assert rep.derived == []          # tiny-dense is the source's shape: nothing to derive
+    import jax
+    wide_cfg = configs.get("tiny-dense", {**SMALL, "llm.mlp_dim": "96", "dino.mlp_dim": "80", "llm.depth": "3"})
+    wide = _write_openvla(str(tmp_path / "wide"), traverse_util.flatten_dict(init_params(wide_cfg, jax.random.PRNGKey(1))))
+    rep = convert("openvla", wide, str(tmp_path / "o1w"), config="tiny-dense", overrides=SMALL)
+    assert {(f, v) for f, v, _ in rep.derived} == {("llm.mlp_dim", 96), ("dino.mlp_dim", 80), ("llm.depth", 3)}
+    heads = 2 if cfg.llm.num_heads != 2 else 4
+    other = _write_openvla(str(tmp_path / "other"), flat, heads=heads)
+    rep = convert("openvla", other, str(tmp_path / "o2"), config="tiny-dense", overrides=SMALL)
+    assert ("llm.num_heads", heads) in [(f, v) for f, v, _ in rep.derived]
+    from train import checkpoint as ckpt_lib
+    assert ckpt_lib.load(rep.out).config.llm.num_heads == heads
+    # an explicit --set must agree with the source
+    with pytest.raises(ConvertError, match=rf"llm\.num_heads={cfg.llm.num_heads} \(the source: {heads}"):
+        convert("openvla", other, str(tmp_path / "o3"), config="tiny-dense",
+                overrides={**SMALL, "llm.num_heads": str(cfg.llm.num_heads)})
+    # no config.json: the head count is not in any tensor's shape, so it must be given
+    bare = _write_openvla(str(tmp_path / "bare"), flat, heads=0)
+    with pytest.raises(ConvertError, match=r"head count cannot be read from tensor shapes.*--set llm\.num_heads=N"):
+        convert("openvla", bare, str(tmp_path / "o4"), config="tiny-dense", overrides=SMALL)
+    rep = convert("openvla", bare, str(tmp_path / "o5"), config="tiny-dense",
+                  overrides={**SMALL, "llm.num_heads": str(cfg.llm.num_heads)})
+    assert any("head count is --set's" in n for n in rep.notes)
+    # a whole timm tower (every block and the final norm): its depth is read, one block short is refused
+    w = cfg.dino.width
+    last = {k.replace(f"blocks.{cfg.dino.blocks_used - 1}.", f"blocks.{cfg.dino.depth - 1}."): v
+            for k, v in _source_tensors(flat).items() if k.startswith(f"vision_backbone.featurizer.blocks.{cfg.dino.blocks_used - 1}.")}
+    full = _write_openvla(str(tmp_path / "full"), flat, extra={**last, "vision_backbone.featurizer.norm.weight": np.ones(w, np.float32),
+                                                              "vision_backbone.featurizer.norm.bias": np.zeros(w, np.float32)})
+    rep = convert("openvla", full, str(tmp_path / "o6"), config="tiny-dense", overrides=SMALL)
+    assert not rep.derived and any("after the feature block" in why for _, why in rep.unused)
+    with pytest.raises(ConvertError, match=rf"dino\.depth={cfg.dino.depth - 1} \(the source: {cfg.dino.depth}"):
+        convert("openvla", full, str(tmp_path / "o7"), config="tiny-dense",
+                overrides={**SMALL, "dino.depth": str(cfg.dino.depth - 1)})
+    # only the language model: the towers and the projector are not the target's additions
+    lm_only = _write_openvla(str(tmp_path / "lm"), flat, drop=lambda k: k.startswith("vision_backbone.") or k.startswith("projector."))
+    with pytest.raises(ConvertError, match=r"(?s)have no source tensor, though an openvla checkpoint holds them.*dino/"):
+        convert("openvla", lm_only, str(tmp_path / "o9"), config="tiny-dense", overrides=SMALL)
+    rep = convert("openvla", lm_only, str(tmp_path / "o10"), config="tiny-dense", overrides=SMALL, allow_new=True)
+    assert any(t.startswith("dino/") for t, _ in rep.new)
+    assert not os.path.exists(tmp_path / "o9") and not os.path.exists(tmp_path / "o7")
+
+
+def _source_tensors(flat):
+    out = {}
+    for path, v in flat.items():
+        if path[0] in ("action_head", "proprio_projector"):
+            continue
+        names, how = keymap.source_name(path)
+        out[names[0]] = _inverse(np.asarray(v, np.float32), how)
+    return out
 
 
 def test_damaged_safetensors_are_one_line_errors(dense, tmp_path, capsys):

@@ -31,15 +31,18 @@ import dataclasses
 import json
 import os
 import shutil
+import sys
 import tempfile
 
 import numpy as np
 import orbax.checkpoint as ocp
 
 from cogvla_jax.config import CogVLAConfig, ConfigError, to_dict
+from cogvla_jax.errors import one_line
 from cogvla_jax.models import config_from_dict
 from train import lora as lora_lib
 from train.data import stats as stats_lib
+from train.data.spec import DataError
 from train.data.stats import write_json_atomic
 
 RUN_FILE = "run.json"
@@ -80,13 +83,38 @@ def save_step(mngr: ocp.CheckpointManager, step: int, state, loader_state: dict,
 def _damaged(path: str, what: str, e: Exception) -> CheckpointError:
     """One line for what orbax, tensorstore or zstd raise on a damaged checkpoint (OUT_OF_RANGE,
     DATA_LOSS, a ZSTD error, a missing file: often 150 lines of traceback)."""
-    msg = " ".join(f"{type(e).__name__}: {e}".split())
     return CheckpointError(f"{path}: {what} cannot be restored; its files are damaged or incomplete "
-                           f"({msg[:240]}{' ...' if len(msg) > 240 else ''})")
+                           f"({one_line(e)})")
+
+
+def _drop_closed_loop_callbacks() -> None:
+    """orbax restores through an asyncio event loop. When an array of a damaged checkpoint fails to
+    read, the loop is closed while tensorstore still completes the other reads, and every completion
+    callback then reports ``RuntimeError: Event loop is closed`` as an unraisable exception: dozens
+    of tracebacks on stderr, before and after the one-line CheckpointError that names the damage.
+    This hook drops exactly those (raised in asyncio's ``_check_closed``) and passes on everything
+    else. It is (re)installed before each restore, over whatever hook is current."""
+    if getattr(sys.unraisablehook, "_drops_closed_loop_callbacks", False):
+        return
+    previous = sys.unraisablehook
+
+    def hook(u):
+        tb = u.exc_traceback
+        while tb is not None and tb.tb_next is not None:
+            tb = tb.tb_next
+        if (isinstance(u.exc_value, RuntimeError) and str(u.exc_value) == "Event loop is closed" and tb is not None
+                and tb.tb_frame.f_code.co_name == "_check_closed"
+                and os.path.basename(tb.tb_frame.f_code.co_filename) == "base_events.py"):
+            return
+        previous(u)
+
+    hook._drops_closed_loop_callbacks = True
+    sys.unraisablehook = hook
 
 
 def restore_step(mngr: ocp.CheckpointManager, step: int, abstract_state, state_cls):
     """-> (TrainState with the abstract state's shardings, loader state dict)."""
+    _drop_closed_loop_callbacks()
     try:
         r = mngr.restore(step, args=ocp.args.Composite(
             params=ocp.args.StandardRestore(abstract_state.trainable),
@@ -115,6 +143,7 @@ def restore_tree(path: str, abstract=None):
     if not os.path.isdir(path):
         raise CheckpointError(f"{path} is missing: the checkpoint is incomplete (expected an orbax directory there)")
     ckptr = ocp.StandardCheckpointer()
+    _drop_closed_loop_callbacks()
     try:
         return ckptr.restore(path, abstract) if abstract is not None else ckptr.restore(path)
     except Exception as e:  # noqa: BLE001 - every damaged-file error of orbax's stack, named in one line
@@ -128,8 +157,10 @@ def read_json(path: str, what: str) -> dict:
             obj = json.load(f)
     except FileNotFoundError:
         raise CheckpointError(f"{what}: {path} does not exist") from None
-    except json.JSONDecodeError as e:
-        raise CheckpointError(f"{what}: {path} is not valid JSON ({e})") from None
+    except IsADirectoryError:
+        raise CheckpointError(f"{what}: {path} is a directory; expected a JSON file") from None
+    except ValueError as e:      # JSONDecodeError, and UnicodeDecodeError for bytes that are not text
+        raise CheckpointError(f"{what}: {path} is not valid JSON ({one_line(e)})") from None
     if not isinstance(obj, dict):
         raise CheckpointError(f"{what}: {path} holds a JSON {type(obj).__name__}; expected an object")
     return obj
@@ -161,29 +192,31 @@ class Loaded:
         return lora_lib.variables(self.params, self.lora, self.lora_scale)
 
 
-def load_config(path: str) -> CogVLAConfig:
+def load_config(path: str, flag: str = "--ckpt") -> CogVLAConfig:
     """The model config of a checkpoint directory, read from its JSON alone (no arrays restored):
-    for checks that must fail before anything is loaded or compiled."""
-    path = _checkpoint_dir(path)
+    for checks that must fail before anything is loaded or compiled. ``flag``: how the command
+    line names the directory, for the errors."""
+    path = _checkpoint_dir(path, flag)
     if os.path.exists(os.path.join(path, RUN_FILE)):
         return _run_meta(path)[1].model
     return _params_meta(path)[1]
 
 
-def _checkpoint_dir(path: str) -> str:
+def _checkpoint_dir(path: str, flag: str = "--ckpt") -> str:
     path = os.path.abspath(path)
     if not os.path.isdir(path):
-        raise CheckpointError(f"--ckpt {path}: no such directory (expected a training run directory with "
+        raise CheckpointError(f"{flag} {path}: {'a file, not a directory' if os.path.exists(path) else 'no such directory'} (expected a training run directory with "
                               f"{RUN_FILE} or a parameter checkpoint with {PARAMS_FILE})")
     if not (os.path.exists(os.path.join(path, RUN_FILE)) or os.path.exists(os.path.join(path, PARAMS_FILE))):
-        raise CheckpointError(f"--ckpt {path}: holds neither {RUN_FILE} (a training run) nor {PARAMS_FILE} "
+        raise CheckpointError(f"{flag} {path}: holds neither {RUN_FILE} (a training run) nor {PARAMS_FILE} "
                               f"(a parameter checkpoint); found {sorted(os.listdir(path))[:10]}")
     return path
 
 
-def load(path: str, step: int | None = None, merge_lora: bool = True) -> Loaded:
-    """Load a training run directory (its newest checkpoint, or ``step``) or a parameter checkpoint."""
-    path = _checkpoint_dir(path)
+def load(path: str, step: int | None = None, merge_lora: bool = True, flag: str = "--ckpt") -> Loaded:
+    """Load a training run directory (its newest checkpoint, or ``step``) or a parameter checkpoint
+    (``flag``: how the command line names it, for the errors)."""
+    path = _checkpoint_dir(path, flag)
     if os.path.exists(os.path.join(path, RUN_FILE)):
         return _load_run(path, step, merge_lora)
     return _load_params(path, merge_lora)
@@ -193,7 +226,10 @@ def _stats(path: str) -> dict:
     p = os.path.join(path, STATS_FILE)
     if not os.path.exists(p):
         raise CheckpointError(f"checkpoint {path}: {STATS_FILE} is missing (actions cannot be unnormalized)")
-    return stats_lib.load(p)
+    try:
+        return stats_lib.load(p)
+    except DataError as e:     # a damaged statistics file is a damaged checkpoint
+        raise CheckpointError(f"checkpoint {path}: {e}") from None
 
 
 def _tokenizer(path: str, cfg: CogVLAConfig) -> str | None:
@@ -237,6 +273,9 @@ def _load_run(path: str, step: int | None, merge_lora: bool) -> Loaded:
     cfg = run.model
     trainable = restore_tree(os.path.join(path, "checkpoints", str(step), "params"))
     frozen_dir = os.path.join(path, "frozen")
+    if not os.path.isdir(frozen_dir) and (meta.get("parameters") or {}).get("frozen"):
+        raise CheckpointError(f"training run {path}: frozen/ is missing, but {RUN_FILE} records "
+                              f"{meta['parameters']['frozen']:,} frozen parameters (an incomplete run directory)")
     frozen = restore_tree(frozen_dir) if os.path.isdir(frozen_dir) else {}
     params = lora_lib.combine(frozen, trainable["params"])
     lora = trainable.get("lora")
@@ -346,6 +385,8 @@ def export(ckpt: str, out: str, merge_lora: bool, step: int | None = None, overw
     them back to the config's param_dtype."""
     if dtype is not None and dtype not in STORE_DTYPES:
         raise CheckpointError(f"--dtype must be one of {STORE_DTYPES}; got {dtype!r}")
+    if os.path.exists(out) and not overwrite:     # before loading anything
+        raise CheckpointError(f"--out {os.path.abspath(out)} exists; pass --overwrite to replace it")
     ld = load(ckpt, step=step, merge_lora=merge_lora)
     params, lora = ld.params, ld.lora
     if dtype is not None:

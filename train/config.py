@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from cogvla_jax.config import CogVLAConfig, ConfigError, _override_one, _require, from_dict, to_dict
+from cogvla_jax.config import CogVLAConfig, ConfigError, _finite, _require, from_dict, override, to_dict
 
 MODES = ("lora", "full")
 PRECISIONS = ("auto", "bf16", "fp32")
@@ -50,6 +50,7 @@ class OptimConfig:
 
     def __post_init__(self):
         p = "train.optim."
+        _finite(self, p)
         _require(isinstance(self.lr, (int, float)) and self.lr > 0, p + "lr", "a positive number", self.lr)
         _nonneg(self, p, "end_lr", "weight_decay", "max_grad_norm", "eps")
         _require(isinstance(self.warmup_steps, int) and self.warmup_steps >= 0, p + "warmup_steps", "an int >= 0", self.warmup_steps)
@@ -67,6 +68,7 @@ class LoRAConfig:
     alpha: float = 16.0
 
     def __post_init__(self):
+        _finite(self, "train.lora.")
         _pos(self, "train.lora.", "rank")
         _require(isinstance(self.alpha, (int, float)) and self.alpha > 0, "train.lora.alpha", "a positive number", self.alpha)
 
@@ -190,6 +192,5 @@ def get(model_name: str, overrides: dict[str, str] | None = None) -> RunConfig:
     model_over = {k: v for k, v in overrides.items() if not k.startswith("train.")}
     model = configs.get_model(model_name, model_over)
     train = default_train(model_name)
-    for k, v in train_over.items():
-        train = _override_one(train, k.split("."), v, "train." + k)
+    train = override(train, train_over, prefix="train.")
     return RunConfig(model=model, train=train)

@@ -83,6 +83,8 @@ def _diff(a: dict, b: dict, prefix: str = "") -> list[str]:
 
 def _check_run_dir(out: str, run_dict: dict, resume: bool) -> int:
     """-> the step to resume from (0: a fresh run). Raises RunDirError for a clash."""
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise RunDirError(f"--out {out} is a file; expected a run directory (a new one, or a run's with --resume)")
     run_file = os.path.join(out, ckpt_lib.RUN_FILE)
     steps = ckpt_lib.steps_in(out)
     has_run = os.path.exists(run_file) or steps
@@ -94,7 +96,9 @@ def _check_run_dir(out: str, run_dict: dict, resume: bool) -> int:
     if not resume:
         raise RunDirError(f"--out {out} already holds a training run (checkpoints at steps {steps or 'none yet'}); "
                           f"pass --resume to continue it, or choose another --out")
-    old = ckpt_lib.read_json(run_file, "training run")["config"]
+    old = ckpt_lib.read_json(run_file, "training run").get("config")
+    if not (isinstance(old, dict) and isinstance(old.get("train"), dict)):
+        raise RunDirError(f"--resume: {run_file} holds no 'config' object with a 'train' section (a damaged run.json)")
     # a resumed run may change how long it runs and how it logs, not what it trains
     free = ("steps", "log_every", "ckpt_every", "keep", "tensorboard", "async_checkpoints")
     a = {**run_dict, "train": {k: v for k, v in run_dict["train"].items() if k not in free}}
@@ -126,7 +130,7 @@ _INIT_FREE_FIELDS = ("name", "dtype", "param_dtype", "remat", "attention_impl")
 def _initial_params(cfg, tcfg, log=print):
     if tcfg.init is None:
         return models.init_params(cfg, jax.random.PRNGKey(tcfg.seed))
-    ld = ckpt_lib.load(tcfg.init)
+    ld = ckpt_lib.load(tcfg.init, flag="train.init")
     from cogvla_jax.config import to_dict
 
     theirs, ours = to_dict(ld.config), to_dict(cfg)
@@ -213,7 +217,10 @@ def preflight(run: RunConfig, out: str, resume: bool, devices=None):
     run_dict = json.loads(json.dumps(run.to_dict()))  # as it reads back from run.json
     mesh = mesh_lib.make_mesh(tcfg.mesh.data, tcfg.mesh.fsdp, devices)
     mesh_lib.check_batch(tcfg.batch_size, mesh, tcfg.optim.accum_steps)
-    return run, run_dict, mesh, _check_run_dir(os.path.abspath(out), run_dict, resume)
+    start = _check_run_dir(os.path.abspath(out), run_dict, resume)
+    if tcfg.init is not None and not start:
+        ckpt_lib.load_config(tcfg.init, flag="train.init")     # its JSON reads, before any data or rollout
+    return run, run_dict, mesh, start
 
 
 def train(run: RunConfig, sources, out: str, resume: bool = False, progress: bool = True,

@@ -202,7 +202,7 @@ def _read(kind: str, src: str, base: str | None, step: int | None) -> _Source:
 
 # ----------------------------------------------------------------------------- the target config
 
-def _derive(kind: str, cfg, s: _Source, explicit: set, report: Report):
+def _derive(kind: str, cfg, s: _Source, explicit: dict, report: Report):
     """Config fields that the source decides (vocabulary rows, token counts, the released code's
     semantics), unless given with --set."""
     changes: dict[str, tuple] = {}
@@ -224,6 +224,13 @@ def _derive(kind: str, cfg, s: _Source, explicit: set, report: Report):
         gate = t.get("aggregation_router.router.0.weight")
         if gate is not None:
             changes["efa.gate_hidden"] = (gate.shape[0], "aggregation_router.router.0's width")
+    sizes = _sizes(cfg, s)
+    clash = [f"{f}={explicit[f]} (the source: {v}, {why})" for f, (v, why) in sizes.items()
+             if f in explicit and str(explicit[f]).strip() != str(v)]
+    if clash:
+        raise ConvertError("--set disagrees with the source's sizes: " + "; ".join(clash)
+                           + " (drop these --set: the converter reads them from the source)")
+    changes.update(sizes)
     from cogvla_jax.config import override
     apply = {}
     for f, (v, why) in changes.items():
@@ -240,10 +247,53 @@ def _derive(kind: str, cfg, s: _Source, explicit: set, report: Report):
     return override(cfg, {k: str(v).lower() if isinstance(v, bool) else str(v) for k, v in apply.items()})
 
 
-def _check_llm(cfg, config_json: dict | None, report: Report):
+def _blocks(t: dict, prefix: str) -> int:
+    """How many blocks (or layers) under ``prefix`` the source holds: one more than the largest index."""
+    pat = re.compile(re.escape(prefix) + r"\.(\d+)\.")
+    idx = [int(m[1]) for m in map(pat.match, t) if m]
+    return max(idx) + 1 if idx else 0
+
+
+def _sizes(cfg, s: _Source) -> dict[str, tuple]:
+    """The sizes the source's tensors decide: each tower's width, patch size, MLP width and depth, the
+    decoder's width, MLP width, depth and (from config.json) head count."""
+    t, out = s.tensors, {}
+    for tw, prefix in keymap.TOWERS.items():
+        pe = t.get(f"{prefix}.patch_embed.proj.weight")
+        if pe is None:
+            continue
+        out[f"{tw}.width"] = (pe.shape[0], f"{prefix}.patch_embed.proj.weight's output channels")
+        out[f"{tw}.patch_size"] = (pe.shape[-1], f"{prefix}.patch_embed.proj.weight's kernel")
+        fc1 = t.get(f"{prefix}.blocks.0.mlp.fc1.weight")
+        if fc1 is not None:
+            out[f"{tw}.mlp_dim"] = (fc1.shape[0], f"{prefix}.blocks.0.mlp.fc1.weight's output features")
+        n, tower = _blocks(t, f"{prefix}.blocks"), getattr(cfg, tw)
+        full = f"{prefix}.norm.weight" in t     # a whole timm tower (OpenVLA's, CogVLA's), not one cut after its feature block
+        if n and (full or n not in (tower.depth, tower.blocks_used)):
+            out[f"{tw}.depth"] = (n, f"{prefix} holds blocks 0..{n - 1}" + (" and its final norm" if full else ""))
+    emb = t.get("language_model.model.embed_tokens.weight")
+    if emb is not None:
+        out["llm.width"] = (emb.shape[1], "columns of language_model.model.embed_tokens.weight")
+    gp = t.get("language_model.model.layers.0.mlp.gate_proj.weight")
+    if gp is not None:
+        out["llm.mlp_dim"] = (gp.shape[0], "language_model.model.layers.0.mlp.gate_proj.weight's output features")
+    n = _blocks(t, "language_model.model.layers")
+    if n:
+        out["llm.depth"] = (n, f"language_model.model.layers.0..{n - 1}")
+    tc = (s.config_json or {}).get("text_config")
+    if isinstance(tc, dict) and isinstance(tc.get("num_attention_heads"), int):
+        out["llm.num_heads"] = (tc["num_attention_heads"], "config.json text_config.num_attention_heads")
+    return out
+
+
+def _check_llm(cfg, config_json: dict | None, report: Report, explicit: set):
     tc = (config_json or {}).get("text_config")
     if not isinstance(tc, dict):
-        report.notes.append("config.json has no text_config: the decoder's head count is taken from the target config")
+        if "llm.num_heads" not in explicit:
+            raise ConvertError("the source has no config.json with a text_config, and the decoder's head count cannot be "
+                               "read from tensor shapes: put the model's config.json beside its safetensors, or pass "
+                               f"--set llm.num_heads=N (config '{cfg.name}' has {cfg.llm.num_heads})")
+        report.notes.append(f"config.json has no text_config: the decoder's head count is --set's {cfg.llm.num_heads}")
         return
     want = {"hidden_size": cfg.llm.width, "num_hidden_layers": cfg.llm.depth, "num_attention_heads": cfg.llm.num_heads,
             "intermediate_size": cfg.llm.mlp_dim}
@@ -283,8 +333,8 @@ def convert(kind: str, src: str, out: str, config: str | None = None, overrides:
     cfg = configs.get(name, overrides)
     report = Report(kind, src, base, name)
     s = _read(kind, src, base, step)
-    cfg = _derive(kind, cfg, s, set(overrides or {}), report)
-    _check_llm(cfg, s.config_json, report)
+    cfg = _derive(kind, cfg, s, dict(overrides or {}), report)
+    _check_llm(cfg, s.config_json, report, set(overrides or {}))
     if keep_lora and s.merged:
         raise ConvertError(f"--keep-lora: the weights in {src} already have lora_adapter/ merged in; pass --base DIR "
                            f"(the model it was fine-tuned from) to keep the adapter unmerged")
@@ -342,6 +392,11 @@ def convert(kind: str, src: str, out: str, config: str | None = None, overrides:
     if mismatched:
         raise ConvertError(f"{len(mismatched)} shape mismatch(es) between the source and config '{cfg.name}' "
                            f"(pick another --config or --set its fields):\n  " + "\n  ".join(mismatched[:20]))
+    lacking = [p for p in new if _why_new(p, kind).startswith("a module the source lacks")]
+    if lacking and not allow_new:
+        raise ConvertError(f"{len(lacking)} parameter(s) of config '{cfg.name}' have no source tensor, though an {kind} "
+                           f"checkpoint holds them (a partial or wrong --src? pass --allow-new to initialize them): "
+                           + ", ".join(_fold(["/".join(p) for p in lacking])[:12]))
     if new and not (kind == "openvla" or allow_new):
         raise ConvertError(f"{len(new)} parameter(s) of config '{cfg.name}' have no source tensor, which a fine-tuned "
                            f"{kind} run should hold (wrong --config? pass --allow-new to initialize them): "

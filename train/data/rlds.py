@@ -17,10 +17,12 @@ import hashlib
 import os
 import re
 import shutil
+import sys
 import time
 
 import numpy as np
 
+from cogvla_jax.errors import one_line
 from train.data import stats as stats_lib
 from train.data.episodes import Episodes, JpegImages
 from train.data.spec import CAMERAS, EPISODE_SPEC, STEP_SPEC, VERSION, DataError, describe, shape_matches
@@ -31,7 +33,14 @@ NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
 
 def _tf():
     try:
-        os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+        if "tensorflow" not in sys.modules:
+            # TensorFlow's C++ log lines (a warning and a 10-line source trace for every truncated
+            # shard, oneDNN notes at import) would surround the one-line DataError of a damaged
+            # dataset. JAX's import sets TF_CPP_MIN_LOG_LEVEL=1 (setdefault), so "1" is raised to 2
+            # here; oneDNN only changes float kernels, which the data path (JPEG, parsing) does not run.
+            if os.environ.get("TF_CPP_MIN_LOG_LEVEL", "1") == "1":
+                os.environ["TF_CPP_MIN_LOG_LEVEL"] = "2"
+            os.environ.setdefault("TF_ENABLE_ONEDNN_OPTS", "0")
         import tensorflow as tf
         import tensorflow_datasets as tfds
     except ImportError as e:
@@ -149,6 +158,8 @@ def resolve(path: str, data_dir: str | None = None) -> tuple[str, str]:
     """A dataset directory, a version directory or a name under ``data_dir`` -> (version dir, name)."""
     cand = path if os.path.isdir(path) or data_dir is None else os.path.join(data_dir, path)
     cand = os.path.abspath(cand)
+    if os.path.isfile(cand):
+        raise DataError(f"dataset {path!r}: {cand} is a file; expected a TFDS directory <name>/<version>/dataset_info.json")
     if not os.path.isdir(cand):
         where = f" in data_dir {data_dir}" if data_dir else ""
         known = list_datasets(data_dir) if data_dir and os.path.isdir(data_dir) else []
@@ -215,12 +226,28 @@ def check_spec(features, where: str) -> tuple[int, int, int]:
     return img_shape
 
 
+METADATA = ("dataset_info.json", "features.json")     # what tfds.builder_from_directory reads
+
+
 def _builder(tfds, vdir: str, name: str):
+    """The dataset's TFDS builder; a missing or damaged metadata file is one DataError naming it."""
+    import json
+
+    for f in METADATA:         # first as JSON, so that the error names the file that is damaged
+        p = os.path.join(vdir, f)
+        if not os.path.isfile(p):
+            raise DataError(f"dataset {name!r}: {p} is missing (a TFDS dataset directory holds {' and '.join(METADATA)})")
+        try:
+            with open(p) as fh:
+                obj = json.load(fh)
+        except ValueError as e:       # JSONDecodeError, UnicodeDecodeError
+            raise DataError(f"dataset {name!r}: {p} is not valid JSON ({one_line(e)})") from None
+        if not isinstance(obj, dict):
+            raise DataError(f"dataset {name!r}: {p} holds a JSON {type(obj).__name__}; expected an object")
     try:
         return tfds.builder_from_directory(vdir)
-    except Exception as e:  # noqa: BLE001 - tfds raises many types for a broken dataset_info.json
-        msg = " ".join(f"{type(e).__name__}: {e}".split())[:300]     # one line, as every CLI error
-        raise DataError(f"dataset {name!r}: cannot read {vdir}/dataset_info.json: {msg}") from None
+    except Exception as e:  # noqa: BLE001 - tfds raises many types (protobuf ParseError, KeyError, ...)
+        raise DataError(f"dataset {name!r}: cannot read {vdir}/dataset_info.json or features.json: {one_line(e)}") from None
 
 
 def open_dataset(path: str, data_dir: str | None = None, split: str = "train") -> Episodes:
@@ -251,7 +278,7 @@ def open_dataset(path: str, data_dir: str | None = None, split: str = "train") -
                 n += 1
         except (tf.errors.DataLossError, tf.errors.InvalidArgumentError) as e:
             raise DataError(f"dataset {name!r}: shard {shard} is truncated or corrupted (after {n} episodes): "
-                            f"{e.message.splitlines()[0]}") from None
+                            f"{one_line(e)}") from None
         if n != n_expected:
             raise DataError(f"dataset {name!r}: shard {shard} holds {n} episodes, but dataset_info.json says "
                             f"{n_expected} (a truncated shard?)")

@@ -22,6 +22,7 @@ from typing import Mapping
 import numpy as np
 
 from cogvla_jax.atomic import write_json
+from cogvla_jax.errors import one_line
 from train.data.spec import ACTION_DIM, STATE_DIM, DataError
 
 STAT_KEYS = ("mean", "std", "max", "min", "q01", "q99")
@@ -70,8 +71,10 @@ def load(path: str, action_dim: int = ACTION_DIM, proprio_dim: int = STATE_DIM) 
             obj = json.load(f)
     except FileNotFoundError:
         raise DataError(f"statistics file not found: {path}") from None
-    except json.JSONDecodeError as e:
-        raise DataError(f"statistics file {path} is not valid JSON: {e}") from None
+    except IsADirectoryError:
+        raise DataError(f"statistics file {path} is a directory; expected a JSON file") from None
+    except ValueError as e:      # JSONDecodeError, and UnicodeDecodeError for bytes that are not text
+        raise DataError(f"statistics file {path} is not valid JSON: {one_line(e)}") from None
     if not isinstance(obj, dict) or not obj:
         raise DataError(f"statistics file {path}: expected an object {{dataset name: statistics}}, got "
                         f"{type(obj).__name__ if not isinstance(obj, dict) else 'an empty object'}")
@@ -103,6 +106,10 @@ def validate_entry(entry, name: str, path: str = "<statistics>", action_dim: int
         bad = {k: n for k, n in lens.items() if n != want}
         if bad:
             raise DataError(f"{where}: '{group}' entries must be lists of {want} numbers; got lengths {bad}")
+        nonfinite = [k for k in STAT_KEYS if not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                     and np.isfinite(v) for v in g[k])]
+        if nonfinite:
+            raise DataError(f"{where}: '{group}' entries {nonfinite} must hold finite numbers")
 
 
 def arrays(entry: dict, group: str) -> dict[str, np.ndarray]:
