@@ -2,6 +2,7 @@
 
   bench/sim.py    simulation throughput (cogvla bench sim)
   bench/model.py  model latency, throughput, FLOPs, memory and the training step (cogvla bench model)
+  bench/libero.py real LIBERO's env build, step and render times, and a 50-episode evaluation
 """
 
 from __future__ import annotations

@@ -20,6 +20,7 @@
   cogvla serve --ckpt DIR [--host 127.0.0.1] [--port 8000] [--max-batch 8]   a websocket policy server (openpi's protocol)
   cogvla eval (--ckpt DIR | --server HOST:PORT | --policy expert|random) [--suites spatial,object,goal,long] [--tasks 0,3] [--devices N]
               [--episodes-per-task 50] [--nenv auto] [--seed S] [--replan K] --out DIR
+  cogvla eval --sim libero (--ckpt DIR | --server HOST:PORT | --policy random) [--suites ...] [--workers N]   real LIBERO
 """
 
 from __future__ import annotations
@@ -504,13 +505,34 @@ def cmd_plot_train(args) -> int:
     return 0
 
 
+def _without_sim(argv: list[str]) -> list[str]:
+    """``argv`` without its ``--sim X`` / ``--sim=X``."""
+    out, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a == "--sim":
+            skip = True
+        elif not a.startswith("--sim="):
+            out.append(a)
+    return out
+
+
 def cmd_eval(args) -> int:
     from envs.env import EnvInputError
     from eval.evaluate import EvalConfig, EvalError, command_line, evaluate
     from eval.policy import PolicyError
     from train.checkpoint import CheckpointError
 
+    if args.sim == "libero":        # eval/libero.py's own parser: it refuses the MJX-only flags (--physics, --nenv, --devices)
+        from eval import libero
+
+        return libero.main(_without_sim(args.argv[1:]), prog="cogvla eval --sim libero")
     try:
+        libero_only = [f for f, v in (("--workers", args.workers), ("--jpeg", args.jpeg or None),
+                                      ("--random-chunk", args.random_chunk)) if v is not None]
+        if libero_only:
+            raise UsageError(f"{', '.join(libero_only)}: only with --sim libero (real LIBERO)")
         if args.ckpt and args.server:
             raise UsageError("give either --ckpt DIR or --server HOST:PORT, not both")
         policy = "ckpt" if args.ckpt else ("server" if args.server else (args.policy or "ckpt"))
@@ -845,6 +867,13 @@ def main(argv=None) -> int:
     pev.add_argument("--overwrite", action="store_true", help="replace an earlier report in --out")
     pev.add_argument("--quiet", action="store_true", help="no progress bar")
     pev.add_argument("--json", action="store_true", help="print the results JSON instead of the table")
+    pev.add_argument("--sim", default="mjx", choices=["mjx", "libero"],
+                     help="mjx: our MJX suites (default); libero: real LIBERO, its robosuite scenes, init states and "
+                          "success checks with OpenVLA-OFT's protocol (pip install -e '.[libero]'; eval/libero.py, "
+                          "docs/fidelity.md)")
+    pev.add_argument("--workers", default=None, help="with --sim libero: LIBERO envs in parallel processes (auto: the CPU count)")
+    pev.add_argument("--jpeg", action="store_true", help="with --sim libero: JPEG-round-trip the frames as OpenVLA-OFT's evaluation does")
+    pev.add_argument("--random-chunk", type=int, default=None, help="with --sim libero: the random policy's chunk")
     pev.set_defaults(fn=cmd_eval)
 
     ptc = sub.add_parser("trace", help="one episode of a checkpoint and of the expert from the same evaluation state, "

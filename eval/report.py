@@ -72,7 +72,7 @@ def markdown(res: dict) -> str:
     suites = res["suites"]
     name = res["policy"]["name"]
     head = "| Method | " + " | ".join(s.capitalize() for s in SUITE_ORDER) + " | Average |"
-    lines = [f"# Evaluation: {name}", "",
+    lines = [f"# Evaluation{' in real LIBERO' if res.get('sim') == 'libero' else ''}: {name}", "",
              f"{res['episodes']} episodes on {res['device']} ({res['physics']} physics), seed {res['protocol']['seed']}, "
              f"{res['protocol']['episodes_per_task']} per task. SR % with Wilson 95% intervals.", "",
              head, "|" + "---|" * (len(SUITE_ORDER) + 2)]
@@ -82,8 +82,12 @@ def markdown(res: dict) -> str:
     for label, row in PUBLISHED.items():
         lines.append(f"| {label} | " + " | ".join(f"{row[s]:.1f}" for s in SUITE_ORDER)
                      + f" | {np.mean(list(row.values())):.1f} |")
-    lines += ["", "Published rows are LIBERO numbers (the paper's Table 1), not this harness; our suites "
-              "re-create LIBERO's tasks in MJX (docs/envs.md).", ""]
+    if res.get("sim") == "libero":
+        lines += ["", "This run is in real LIBERO (robosuite scenes, LIBERO's init states and success checks) "
+                  "with OpenVLA-OFT's protocol (docs/fidelity.md); published rows are the paper's Table 1.", ""]
+    else:
+        lines += ["", "Published rows are LIBERO numbers (the paper's Table 1), not this harness; our suites "
+                  "re-create LIBERO's tasks in MJX (docs/envs.md).", ""]
     for s in SUITE_ORDER:
         if s not in suites:
             continue

@@ -37,7 +37,7 @@ from cogvla_jax import cli
 _USAGE_CONTINUATION = re.compile(r"^\s+\S")
 # the CLI's form of an error: "cogvla <command>[ <subcommand>]: <message>" (argparse's own:
 # "cogvla <command>: error: <message>")
-_ERROR_FORM = re.compile(r"^cogvla(?: [a-z][\w-]*){0,2}: \S")
+_ERROR_FORM = re.compile(r"^cogvla(?: [a-z][\w-]*){0,2}(?: --sim libero)?: \S")
 
 
 def error_line(stderr: str) -> str:
@@ -581,6 +581,17 @@ CASES = [
     C("plot-train-metrics-first-line-cut", ["plot-train", "{run-metrics-first-line-cut}", "--out", "{new}"], "metrics.jsonl"),
     C("plot-train-run-json-truncated", ["plot-train", "{run-json-truncated-for-plot}", "--out", "{new}"], "run.json"),
     C("plot-train-out-is-a-directory", ["plot-train", "{run}", "--out", "{outdir}"], "--out"),
+    # ---- eval --sim libero (eval/libero.py's own parser and checks; no LIBERO worker starts)
+    C("eval-libero-only-flag-on-mjx", ["eval", "--policy", "random", "--workers", "2", "--out", "{new}"], "only with --sim libero"),
+    C("eval-libero-mjx-only-flag", ["eval", "--sim", "libero", "--policy", "random", "--physics", "mujoco", "--out", "{new}"],
+      "unrecognized arguments: --physics"),
+    C("eval-libero-zero-episodes", ["eval", "--sim", "libero", "--policy", "random", "--episodes-per-task", "0",
+                                    "--out", "{new}"], "--episodes-per-task"),
+    C("eval-libero-unknown-sim", ["eval", "--sim", "robosuite", "--policy", "random", "--out", "{new}"], "--sim"),
+    C("eval-libero-ckpt-missing", ["eval", "--sim", "libero", "--ckpt", "{new}", "--tasks", "0", "--out", "{new}"],
+      "no such directory"),
+    C("eval-libero-out-holds-results", ["eval", "--sim", "libero", "--policy", "random", "--out", "{outdir}"],
+      "holds results.json"),
     # ---- trace
     C("trace-no-ckpt", ["trace", "--suite", "spatial", "--task", "0"], "--ckpt"),
     C("trace-unknown-suite", ["trace", "--ckpt", "{params}", "--suite", "kitchen", "--task", "0"], "--suite"),

@@ -86,6 +86,17 @@ def _inverse(a, how):
     return a
 
 
+def _source_tensors(flat):
+    """Our parameters (without the heads an OpenVLA model lacks) under OpenVLA's names and layouts."""
+    out = {}
+    for path, v in flat.items():
+        if path[0] in ("action_head", "proprio_projector"):
+            continue
+        names, how = keymap.source_name(path)
+        out[names[0]] = _inverse(np.asarray(v, np.float32), how)
+    return out
+
+
 def _write_openvla(d, flat, extra=None, drop=(), stats=True, heads=None):
     """Our parameters written back in OpenVLA's layout (through keymap's names), as two shards, with
     a config.json whose text_config gives the decoder's head count (``heads``: tiny-dense's; 0: none)."""
@@ -95,13 +106,7 @@ def _write_openvla(d, flat, extra=None, drop=(), stats=True, heads=None):
     heads = configs.get("tiny-dense", SMALL).llm.num_heads if heads is None else heads
     if heads:
         json.dump({"text_config": {"num_attention_heads": heads}}, open(os.path.join(d, "config.json"), "w"))
-    tensors = {}
-    for path, v in flat.items():
-        if path[0] in ("action_head", "proprio_projector"):
-            continue
-        names, how = keymap.source_name(path)
-        tensors[names[0]] = _inverse(np.asarray(v, np.float32), how)
-    tensors.update(extra or {})
+    tensors = {**_source_tensors(flat), **(extra or {})}
     gone = drop if callable(drop) else set(drop).__contains__
     tensors = {k: v for k, v in tensors.items() if not gone(k)}
     vision = {k: v for k, v in tensors.items() if k.startswith("vision_backbone.")}
@@ -247,15 +252,6 @@ def test_sizes_come_from_the_source_and_a_mismatch_is_refused(dense, tmp_path):
     assert any(t.startswith("dino/") for t, _ in rep.new)
     assert not os.path.exists(tmp_path / "o9") and not os.path.exists(tmp_path / "o7")
 
-
-def _source_tensors(flat):
-    out = {}
-    for path, v in flat.items():
-        if path[0] in ("action_head", "proprio_projector"):
-            continue
-        names, how = keymap.source_name(path)
-        out[names[0]] = _inverse(np.asarray(v, np.float32), how)
-    return out
 
 
 def test_damaged_safetensors_are_one_line_errors(dense, tmp_path, capsys):
