@@ -14,6 +14,12 @@ import shutil
 if shutil.which("nvidia-smi") is None and "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
 
+# TensorFlow's C++ log level is read once per process, at its first log line. `cogvla` raises it to 2
+# before it imports TensorFlow (train.data.rlds._tf), so a damaged shard's error is one line; in
+# this one test process an earlier test may import TensorFlow first, so set it here, before JAX's
+# import sets it to 1 (setdefault), to give every test the level the command line runs with.
+os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+
 import jax
 import numpy as np
 import pytest

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import os
 import shutil
 import sys
@@ -94,6 +95,10 @@ def _drop_closed_loop_callbacks() -> None:
     of tracebacks on stderr, before and after the one-line CheckpointError that names the damage.
     This hook drops exactly those (raised in asyncio's ``_check_closed``) and passes on everything
     else. It is (re)installed before each restore, over whatever hook is current."""
+    # the same failed restore can also leave orbax's other read tasks with exceptions nobody
+    # retrieves; asyncio logs each ("Task exception was never retrieved", with its traceback) when
+    # the task is collected, which may be after the one-line error. Drop exactly those records.
+    logging.getLogger("asyncio").addFilter(_unretrieved_restore_task)     # once: a filter is added once
     if getattr(sys.unraisablehook, "_drops_closed_loop_callbacks", False):
         return
     previous = sys.unraisablehook
@@ -110,6 +115,11 @@ def _drop_closed_loop_callbacks() -> None:
 
     hook._drops_closed_loop_callbacks = True
     sys.unraisablehook = hook
+
+
+def _unretrieved_restore_task(record: logging.LogRecord) -> bool:
+    msg = record.getMessage()
+    return not (msg.startswith("Task exception was never retrieved") and "coro=<async_deserialize()" in msg)
 
 
 def restore_step(mngr: ocp.CheckpointManager, step: int, abstract_state, state_cls):
