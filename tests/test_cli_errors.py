@@ -549,7 +549,7 @@ CASES = [
     C("convert-no-from", ["convert", "--src", "{src}", "--out", "{new}"], "--from"),
     C("convert-unknown-from", ["convert", "--from", "llava", "--src", "{src}", "--out", "{new}"], "--from"),
     C("convert-src-missing", ["convert", "--from", "openvla", "--src", "{new}", "--out", "{outdir}/x"], "no such directory"),
-    C("convert-src-a-file", ["convert", "--from", "openvla", "--src", "{a-file}", "--out", "{new}"], "a-file.txt"),
+    C("convert-src-a-file", ["convert", "--from", "openvla", "--src", "{a-file}", "--out", "{new}"], "a file, not a directory"),
     C("convert-src-no-weights", ["convert", "--from", "openvla", "--src", "{empty-dir}", "--out", "{new}"], "model*.safetensors"),
     C("convert-out-exists", ["convert", "--from", "openvla", "--src", "{src}", "--out", "{outdir}"], "--overwrite"),
     C("convert-safetensors-truncated", ["convert", "--from", "openvla", "--src", "{src-st-truncated}", "--out", "{new}"],

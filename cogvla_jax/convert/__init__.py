@@ -147,10 +147,10 @@ class _Source:
 
 
 def _read(kind: str, src: str, base: str | None, step: int | None) -> _Source:
-    if not os.path.isdir(src):
-        raise SourceError(f"--src {src}: no such directory")
-    if base is not None and not os.path.isdir(base):
-        raise SourceError(f"--base {base}: no such directory")
+    for flag, d in (("--src", src), ("--base", base)):
+        if d is not None and not os.path.isdir(d):
+            raise SourceError(f"{flag} {d}: {'a file, not a directory' if os.path.exists(d) else 'no such directory'} "
+                              f"(expected the checkpoint's directory, with its model*.safetensors)")
     comps = component_files(src, step)
     adapter = read_adapter(src)
     src_files = safetensors_files(src)
