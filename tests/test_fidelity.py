@@ -1,0 +1,29 @@
+"""bench.fidelity: our cameras against real LIBERO's (docs/fidelity.md). Needs the libero extra."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from eval.libero import missing_libero
+
+MISSING = missing_libero()
+
+
+@pytest.mark.skipif(MISSING is not None, reason=f"real LIBERO checks skipped: {MISSING}")
+def test_spatial_agentview_matches_libero_within_5_cm_and_2_degrees():
+    from bench.fidelity import libero, ours
+
+    a, b = ours("spatial"), libero("spatial")
+    assert np.linalg.norm(np.subtract(a["agentview_from_base_m"], b["agentview_from_base_m"])) < 0.05
+    assert abs(a["agentview_pitch_deg"] - b["agentview_pitch_deg"]) < 2.0
+    assert a["agentview_yaw_deg"] == b["agentview_yaw_deg"] and a["agentview_fovy_deg"] == b["agentview_fovy_deg"]
+    assert a["wrist_fovy_deg"] == b["wrist_fovy_deg"]
+
+
+def test_bad_suites_are_one_line(capsys):
+    from bench.fidelity import main
+
+    assert main(["--suites", "kitchen"]) == 2
+    err = capsys.readouterr().err
+    assert "--suites expects some of" in err and len(err.strip().splitlines()) == 1
