@@ -1,6 +1,12 @@
-"""The cameras of our MJX suites against real LIBERO's, for docs/fidelity.md's table.
+"""Our MJX suites against real LIBERO's, for docs/fidelity.md's table: the cameras and the tasks.
 
     python -m bench.fidelity [--suites spatial,object,goal,long] [--out bench/results/fidelity-cameras.json]
+
+Tasks: for every task, LIBERO's BDDL file (parsed by LIBERO's own ``robosuite_parse_problem``,
+no scene built) against ours: the instruction, the goal predicates (names normalized: our
+``"basket_1/contain_region"`` is LIBERO's ``basket_1_contain_region``, our drawer joint
+``"wooden_cabinet_1/top_drawer"`` is LIBERO's ``wooden_cabinet_1_top_region``, our stove knob
+is LIBERO's stove), the objects and fixtures, and the max steps.
 
 For task 0 of each suite, both scenes are built and forwarded at their initial pose, and each camera
 is described in the robot's own frame, so that the two worlds' origins and table heights do not
@@ -89,6 +95,67 @@ def libero(suite: str) -> dict:
         env.close()
 
 
+TABLES = ("main_table", "kitchen_table", "living_room_table", "study_table", "floor")   # each scene's support
+
+
+def _table(name: str) -> str:
+    """A region of the scene's table (ours is always main_table; LIBERO's differs by scene) -> table_..."""
+    for t in TABLES:
+        if name == t or name.startswith(t + "_"):
+            return "table" + name[len(t):]
+    return name
+
+
+def _our_goal(g) -> tuple:
+    pred, a, b = g.pred.lower(), g.a, _table(g.b.replace("/", "_"))
+    if pred in ("open", "close", "turnon") and "/" in a:
+        fixture, part = a.split("/", 1)        # a drawer's joint names its region (top_drawer: top); a door or knob: the fixture
+        a = f"{fixture}_{part[: -len('_drawer')]}" if part.endswith("_drawer") else fixture
+    return (pred, a, b) if b else (pred, a)
+
+
+def _libero_goal(g: list) -> tuple:
+    pred, *args = g
+    args = [x[: -len("_region")] if pred in ("open", "close") and x.endswith("_region") else _table(x) for x in args]
+    return (pred, *args)
+
+
+def tasks(suites) -> dict:
+    """Per suite, per task: does LIBERO's BDDL agree with our task (instruction, goals, objects,
+    max steps), and where not, both sides."""
+    from envs import tasks as tasks_lib
+    from eval import libero as lib
+
+    lib.require_libero()
+    with lib._quiet_stdout():
+        from libero.libero import benchmark, get_libero_path
+        from libero.libero.envs.bddl_utils import robosuite_parse_problem
+
+        out = {}
+        for s in suites:
+            bench = benchmark.get_benchmark_dict()[lib.LIBERO_SUITES[s]]()
+            rows = []
+            for i, t in enumerate(tasks_lib.suite_tasks(s)):
+                lt = bench.get_task(i)
+                p = robosuite_parse_problem(os.path.join(get_libero_path("bddl_files"), lt.problem_folder, lt.bddl_file))
+                ours_goals = sorted(_our_goal(g) for g in t.goals)
+                theirs_goals = sorted(_libero_goal(g) for g in p["goal_state"])
+                theirs_objects = {n for names in list(p["objects"].values()) + list(p["fixtures"].values())
+                                  for n in names} - set(TABLES)
+                ours_objects = set(t.layout)
+                rows.append({"task": i, "instruction": t.instruction == lt.language,
+                             "goals": ours_goals == theirs_goals, "objects": ours_objects == theirs_objects,
+                             "max_steps": t.max_steps == lib.MAX_STEPS[s],
+                             **({} if t.instruction == lt.language else {"ours_instruction": t.instruction,
+                                                                        "libero_instruction": lt.language}),
+                             **({} if ours_goals == theirs_goals else {"ours_goals": ours_goals, "libero_goals": theirs_goals}),
+                             **({} if ours_objects == theirs_objects else {
+                                 "objects_only_ours": sorted(ours_objects - theirs_objects),
+                                 "objects_only_libero": sorted(theirs_objects - ours_objects)})})
+            out[s] = rows
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.fidelity", description=__doc__.splitlines()[0])
     ap.add_argument("--suites", default="spatial,object,goal,long")
@@ -104,6 +171,7 @@ def main(argv=None) -> int:
         return 2
     try:
         rows = {s: {"ours": ours(s), "libero": libero(s)} for s in suites}
+        table = tasks(suites)
     except LiberoError as e:
         print(f"bench.fidelity: {e}", file=sys.stderr)
         return 2
@@ -112,6 +180,14 @@ def main(argv=None) -> int:
     for s, r in rows.items():
         for k in keys:
             print(f"{s:8s} {k:24s} {str(r['ours'][k]):>28s} {str(r['libero'][k]):>28s}")
+    print(f"\n{'suite':8s} {'tasks':>5s} {'instruction':>12s} {'goals':>6s} {'objects':>8s} {'max steps':>10s}  (tasks that agree)")
+    for s, r in table.items():
+        print(f"{s:8s} {len(r):5d} " + " ".join(f"{sum(x[k] for x in r):>{w}d}" for k, w in
+                                                 (("instruction", 12), ("goals", 6), ("objects", 8), ("max_steps", 10))))
+        for x in r:
+            diff = {k: v for k, v in x.items() if k not in ("task", "instruction", "goals", "objects", "max_steps")}
+            if diff:
+                print(f"  {s} {x['task']}: {diff}")
     if args.out:
         import shlex
 
@@ -119,7 +195,7 @@ def main(argv=None) -> int:
         from cogvla_jax.atomic import write_json
 
         cmd = "python -m bench.fidelity " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
-        write_json(args.out, {"bench": "fidelity-cameras", "command": cmd, "commit": commit(), "task": 0, "suites": rows})
+        write_json(args.out, {"bench": "fidelity-cameras", "command": cmd, "commit": commit(), "cameras_task": 0, "suites": rows, "tasks": table})
     return 0
 
 

@@ -27,3 +27,16 @@ def test_bad_suites_are_one_line(capsys):
     assert main(["--suites", "kitchen"]) == 2
     err = capsys.readouterr().err
     assert "--suites expects some of" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.skipif(MISSING is not None, reason=f"real LIBERO checks skipped: {MISSING}")
+def test_every_instruction_and_max_steps_is_libero_s_and_the_goals_of_spatial_and_object():
+    """LIBERO's BDDL files against our 40 tasks (docs/fidelity.md): the instructions and the max
+    steps agree everywhere; the goal predicates on spatial and object (goal 3 adds an Open, four
+    long tasks name their mugs and book differently: the table lists them)."""
+    from bench.fidelity import tasks
+
+    t = tasks(["spatial", "object", "goal", "long"])
+    assert all(r["instruction"] and r["max_steps"] for s in t.values() for r in s)
+    assert all(r["goals"] for s in ("spatial", "object") for r in t[s])
+    assert [r["task"] for r in t["goal"] if not r["goals"]] == [3]
