@@ -1,6 +1,6 @@
 """Our MJX suites against real LIBERO's, for docs/fidelity.md's table: the cameras and the tasks.
 
-    python -m bench.fidelity [--suites spatial,object,goal,long] [--out bench/results/fidelity-cameras.json]
+    python -m bench.fidelity [--suites spatial,object,goal,long] [--out bench/results/fidelity.json]
 
 Tasks: for every task, LIBERO's BDDL file (parsed by LIBERO's own ``robosuite_parse_problem``,
 no scene built) against ours: the instruction, the goal predicates (names normalized: our
@@ -195,7 +195,7 @@ def main(argv=None) -> int:
         from cogvla_jax.atomic import write_json
 
         cmd = "python -m bench.fidelity " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
-        write_json(args.out, {"bench": "fidelity-cameras", "command": cmd, "commit": commit(), "cameras_task": 0, "suites": rows, "tasks": table})
+        write_json(args.out, {"bench": "fidelity", "command": cmd, "commit": commit(), "cameras_task": 0, "suites": rows, "tasks": table})
     return 0
 
 
