@@ -60,13 +60,9 @@ def _check_out_file(flag: str, path: str | None) -> None:
         raise UsageError(f"{flag} {path}: {parent} is a file, not a directory")
 
 
-def _as_flags(e: Exception) -> str:
-    """An error's message with the library's argument names as the command line spells them."""
-    return str(e).replace("episodes_per_task:", "--episodes-per-task:")
-
-
-def _check_positive(flag: str, value, none_ok: bool = True) -> None:
-    if value is None and none_ok:
+def _check_positive(flag: str, value) -> None:
+    """None (the default) or a positive int."""
+    if value is None:
         return
     if not (isinstance(value, int) and value >= 1):
         raise UsageError(f"{flag} expects a positive int; got {value!r}")
@@ -168,9 +164,9 @@ def cmd_experts(args) -> int:
         try:
             with _stdout_to_stderr(args.json):
                 r = expert_success(s, args.episodes_per_task, physics=args.physics, batch_size=args.batch_size,
-                                   tasks=tasks)
+                                   tasks=tasks, flag="--episodes-per-task")
         except ValueError as e:
-            print(f"cogvla experts: {_as_flags(e)}", file=sys.stderr)
+            print(f"cogvla experts: {e}", file=sys.stderr)
             return 2
         results.append(r)
         if not args.json:
@@ -224,10 +220,10 @@ def cmd_demos(args) -> int:
         _check_positive("--batch-size", args.batch_size)
         if args.name is not None and not rlds.NAME_RE.match(args.name):
             raise ValueError(f"--name {args.name!r}: expected lowercase letters, digits and '_' (a TFDS builder name)")
-        iids = init_ids_for(args.episodes_per_task, args.seed, split=args.split)
+        iids = init_ids_for(args.episodes_per_task, args.seed, split=args.split, flag="--episodes-per-task")
         env = make_env(args.suite, physics=args.physics, resolution=args.resolution)
     except (ValueError, EnvInputError) as e:
-        print(f"cogvla demos: {_as_flags(e)}", file=sys.stderr)
+        print(f"cogvla demos: {e}", file=sys.stderr)
         return 2
     tid, iid = episode_grid(range(len(env.tasks)) if tasks is None else tasks, iids)
     with _stdout_to_stderr():
@@ -297,7 +293,7 @@ def cmd_ladder(args) -> int:
                                             sets=sets, physics=args.physics, resume=args.resume,
                                             noise=args.demo_noise, log=log, tasks=tasks))
     except (ValueError, ConfigError, DataError, RunDirError, CheckpointError) as e:
-        print(f"cogvla ladder: {_as_flags(e)}", file=sys.stderr)
+        print(f"cogvla ladder: {e}", file=sys.stderr)
         return 2
     res = {**provenance, **results[0]} if len(results) == 1 else {**provenance, "suites": results}
     if args.out:
@@ -392,9 +388,9 @@ def _train_sources(args, cfg):
 
     try:
         tasks = _parse_tasks(args.tasks)
-        init_ids_for(args.episodes_per_task, 0, split="train")      # 1..the training states per task
+        init_ids_for(args.episodes_per_task, 0, split="train", flag="--episodes-per-task")   # 1..the training states
     except ValueError as e:
-        raise UsageError(_as_flags(e)) from None
+        raise UsageError(str(e)) from None
     if args.resolution is not None and args.resolution < 8:
         raise UsageError(f"--resolution expects a frame size >= 8; got {args.resolution}")
     noise = getattr(args, "demo_noise", 0.0)       # cogvla grid has no --demo-noise

@@ -192,14 +192,14 @@ def collect_demos(env: Env, task_ids, init_ids, *, split: str = "train", batch_s
                  summary=summary)
 
 
-def init_ids_for(episodes_per_task: int, seed: int = 0, split: str = "eval") -> np.ndarray:
+def init_ids_for(episodes_per_task: int, seed: int = 0, split: str = "eval", flag: str = "episodes_per_task") -> np.ndarray:
     """Which initial states of ``split`` a run uses: the first N for seed 0, else N drawn without
-    replacement."""
+    replacement. ``flag``: how the caller names the count, for the error (a command-line flag)."""
     from envs.initstates import num_states
 
     n = num_states(split)
     if not 1 <= episodes_per_task <= n:
-        raise ValueError(f"episodes_per_task: expected 1..{n} ({split} initial states per task), got {episodes_per_task}")
+        raise ValueError(f"{flag}: expected 1..{n} ({split} initial states per task), got {episodes_per_task}")
     if seed == 0:
         return np.arange(episodes_per_task, dtype=np.int32)
     return np.sort(np.random.default_rng(seed).choice(n, episodes_per_task, replace=False)).astype(np.int32)

@@ -12,10 +12,11 @@ from envs.env import episode_grid, make_env, padded_batches, rollout_expert_stat
 
 
 def expert_success(suite: str, episodes_per_task: int = tasks_lib.NUM_INIT_STATES, *, physics: str = "auto",
-                   batch_size: int | None = None, tasks: list[int] | None = None) -> dict:
-    """Roll the expert out on ``episodes_per_task`` initial states of each task; per-task rates."""
+                   batch_size: int | None = None, tasks: list[int] | None = None, flag: str = "episodes_per_task") -> dict:
+    """Roll the expert out on ``episodes_per_task`` initial states of each task; per-task rates.
+    ``flag``: how the caller names the count, for the error (a command-line flag)."""
     if not 1 <= episodes_per_task <= tasks_lib.NUM_INIT_STATES:
-        raise ValueError(f"episodes_per_task: expected 1..{tasks_lib.NUM_INIT_STATES}, got {episodes_per_task}")
+        raise ValueError(f"{flag}: expected 1..{tasks_lib.NUM_INIT_STATES}, got {episodes_per_task}")
     env = make_env(suite, physics=physics)
     task_list = list(range(len(env.tasks))) if tasks is None else tasks
     tid, iid = episode_grid(task_list, np.arange(episodes_per_task))

@@ -66,10 +66,7 @@ def run_demo(cfg: DemoConfig, overrides: dict | None = None, log=print, progress
     from envs.tasks import NUM_INIT_STATES
     from train import checkpoint as ckpt_lib
 
-    try:
-        init_ids_for(cfg.demo_episodes_per_task, cfg.seed, split="train")
-    except ValueError as e:
-        raise ValueError(str(e).replace("episodes_per_task:", "--demo-episodes-per-task:")) from None
+    init_ids_for(cfg.demo_episodes_per_task, cfg.seed, split="train", flag="--demo-episodes-per-task")
     if not (isinstance(cfg.resolution, int) and cfg.resolution >= 8):
         raise ValueError(f"--resolution: expected a frame size >= 8, got {cfg.resolution!r}")
     if cfg.shipped and os.path.isdir(cfg.shipped):

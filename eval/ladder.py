@@ -46,7 +46,7 @@ def replay(suite: str, episodes_per_task: int = 10, tasks=None, physics: str = "
 
     log = log or (lambda m: None)
     t0 = time.perf_counter()
-    init_ids = init_ids_for(episodes_per_task, seed, split="train")      # checked before the build
+    init_ids = init_ids_for(episodes_per_task, seed, split="train", flag="--episodes-per-task")   # checked before the build
     env = make_env(suite, physics=physics, resolution=32)     # nothing is rendered
     tid, iid = episode_grid(range(len(env.tasks)) if tasks is None else list(tasks), init_ids)
     demos = collect_demos(env, tid, iid, split="train", batch_size=batch_size, progress=False, render=False)
@@ -98,11 +98,8 @@ def state(suite: str, run_dir: str, episodes_per_task: int = 50, eval_episodes_p
     log = log or (lambda m: None)
     run = train_config.get("state-mlp", dict(sets or {}))
     preflight(run, run_dir, resume)                       # a clash with run_dir fails before any rollout
-    init_ids_for(episodes_per_task, 0, split="train")     # both counts are checked before any rollout
-    try:
-        eval_ids = init_ids_for(eval_episodes_per_task, 0, split="eval")
-    except ValueError as e:
-        raise ValueError(str(e).replace("episodes_per_task:", "--eval-episodes-per-task:")) from None
+    init_ids_for(episodes_per_task, 0, split="train", flag="--episodes-per-task")   # both counts, before any rollout
+    eval_ids = init_ids_for(eval_episodes_per_task, 0, split="eval", flag="--eval-episodes-per-task")
     t0 = time.perf_counter()
     src = memory.from_rollouts(suite, episodes_per_task, physics=physics, render=False, split="train",
                                batch_size=batch_size, progress=progress, noise=noise, tasks=tasks)
