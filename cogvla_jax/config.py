@@ -319,12 +319,12 @@ def override(cfg: Any, updates: Mapping[str, Any], prefix: str = "") -> Any:
     for path, value in updates.items():
         parts = path.split(".")
         node = tree
-        for i, part in enumerate(parts[:-1]):
+        for part in parts[:-1]:
             node = node.setdefault(part, {})
             if isinstance(node, _Edit):
                 raise ConfigError(f"overrides '{node.path}' and '{prefix}{path}' both set it")
         if parts[-1] in node:
-            raise ConfigError(f"overrides '{prefix}{path}' and '{_first_path(node[parts[-1]]) if isinstance(node[parts[-1]], dict) else node[parts[-1]].path}' both set it")
+            raise ConfigError(f"overrides '{prefix}{path}' and '{_path_of(node[parts[-1]])}' both set it")
         node[parts[-1]] = _Edit(prefix + path, value)
     return _apply(cfg, tree, 0) if tree else cfg
 
@@ -339,7 +339,7 @@ def _apply(obj: Any, tree: dict, depth: int) -> Any:
     names = [f.name for f in dataclasses.fields(obj)]
     kw = {}
     for head, sub in tree.items():
-        path = sub.path if isinstance(sub, _Edit) else _first_path(sub)
+        path = _path_of(sub)
         if head not in names:
             raise ConfigError(f"unknown config field '{path}': '{head}' is not one of {names}")
         current = getattr(obj, head)
@@ -355,9 +355,9 @@ def _apply(obj: Any, tree: dict, depth: int) -> Any:
     return dataclasses.replace(obj, **kw)
 
 
-def _first_path(tree: dict) -> str:
-    v = next(iter(tree.values()))
-    return v.path if isinstance(v, _Edit) else _first_path(v)
+def _path_of(node) -> str:
+    """An edit's path, or the first path under a section of edits (for messages)."""
+    return node.path if isinstance(node, _Edit) else _path_of(next(iter(node.values())))
 
 
 def to_dict(cfg: Any) -> dict:
