@@ -200,6 +200,12 @@ def init_ids_for(episodes_per_task: int, seed: int = 0, split: str = "eval", fla
     n = num_states(split)
     if not 1 <= episodes_per_task <= n:
         raise ValueError(f"{flag}: expected 1..{n} ({split} initial states per task), got {episodes_per_task}")
+    return pick_states(n, episodes_per_task, seed)
+
+
+def pick_states(n: int, k: int, seed: int = 0) -> np.ndarray:
+    """k of a task's n initial states: the first k for seed 0 (LIBERO's and OpenVLA-OFT's protocol),
+    else k drawn without replacement, sorted; (k,) int32."""
     if seed == 0:
-        return np.arange(episodes_per_task, dtype=np.int32)
-    return np.sort(np.random.default_rng(seed).choice(n, episodes_per_task, replace=False)).astype(np.int32)
+        return np.arange(k, dtype=np.int32)
+    return np.sort(np.random.default_rng(seed).choice(n, k, replace=False)).astype(np.int32)

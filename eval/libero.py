@@ -158,11 +158,11 @@ def init_states(suite: str, task: int) -> np.ndarray:
 
 
 def init_ids_for(episodes_per_task: int, seed: int = 0) -> np.ndarray:
-    """Which of a task's 50 init states a run uses: the first N for seed 0 (OpenVLA-OFT's), else N drawn."""
-    if seed == 0:
-        return np.arange(episodes_per_task, dtype=np.int32)
-    picked = np.random.default_rng(seed).choice(NUM_INIT_STATES, episodes_per_task, replace=False)
-    return np.sort(picked).astype(np.int32)
+    """Which of a task's 50 init states a run uses: the first N for seed 0 (OpenVLA-OFT's), else N drawn
+    (the rule our evaluation uses, ``envs.demos.pick_states``)."""
+    from envs.demos import pick_states
+
+    return pick_states(NUM_INIT_STATES, episodes_per_task, seed)
 
 
 def jpeg_round_trip(img: np.ndarray, quality: int = 95) -> np.ndarray:
