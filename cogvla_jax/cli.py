@@ -138,9 +138,70 @@ def cmd_tasks(args) -> int:
     return 0
 
 
+def _libero_only_defaults(args, flags) -> None:
+    """--sim libero refuses the MJX-only flags that were given (ValueError naming them)."""
+    given = [f for f, default in flags if getattr(args, f.lstrip("-").replace("-", "_")) != default]
+    if given:
+        raise ValueError(f"{', '.join(given)}: MJX-only; --sim libero runs LIBERO's robosuite sim in --workers processes")
+
+
+def cmd_experts_libero(args) -> int:
+    from eval import libero as L
+    from eval.libero_demos import expert_success_libero
+
+    try:
+        _libero_only_defaults(args, [("--physics", "auto"), ("--batch-size", None)])
+        tasks = _parse_tasks(args.tasks)
+        _check_positive("--workers", args.workers)
+        _check_out_file("--out", args.out)
+        suites = tuple(L.LIBERO_SUITES) if args.suite == "all" else (L.suite_name(args.suite),)
+        if tasks is not None and len(suites) != 1:
+            raise ValueError("--tasks needs one --suite, not 'all'")
+        L.require_libero()
+    except ValueError as e:
+        print(f"cogvla experts: {e}", file=sys.stderr)
+        return 2
+    provenance = {}
+    if args.out:
+        from bench import commit
+        provenance = {"commit": commit()}
+    try:
+        with _stdout_to_stderr(args.json):
+            r = expert_success_libero(suites, tasks=tasks, episodes_per_task=args.episodes_per_task,
+                                      workers=args.workers, progress=not args.json)
+    except ValueError as e:
+        print(f"cogvla experts: {e}", file=sys.stderr)
+        return 2
+    if not args.json:
+        for s, sr in r["suites"].items():
+            rate = "n/a" if sr["success"] is None else f"{sr['successes']}/{sr['episodes']} = {sr['success']:.3f}"
+            print(f"{s} in LIBERO: {rate} on LIBERO's init states ({r['wall_s']} s in all)")
+            for t in sr["tasks"]:
+                if t["success"] is None:
+                    print(f"  {t['index']}  not implemented ({', '.join(t['not_implemented'])})  {t['instruction']}")
+                    continue
+                fails = " ".join(f"{f['init']}@{f['prim']}.{f['phase']}" for f in t["failed"])
+                print(f"  {t['index']}  {t['success']:.2f}  steps {t['mean_steps']:>5}  {t['instruction']}"
+                      + (f"\n       failed (init@primitive.phase): {fails}" if fails else ""))
+    if args.out:
+        from bench import device_name
+        from cogvla_jax.atomic import write_json
+        from eval.evaluate import command_line
+
+        write_json(args.out, {"bench": "experts", "command": command_line(args.argv), **provenance,
+                              "device": device_name(), **r})
+        print(f"wrote {args.out}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(r, indent=2))
+    return 0
+
+
 def cmd_experts(args) -> int:
     from envs.expert_eval import expert_success
     from envs.tasks import SUITES
+
+    if args.sim == "libero":
+        return cmd_experts_libero(args)
 
     suites = SUITES if args.suite == "all" else (args.suite,)
     if any(s not in SUITES for s in suites):
@@ -202,12 +263,58 @@ def _parse_tasks(text):
     return tasks
 
 
+def cmd_demos_libero(args) -> int:
+    from eval import libero as L
+    from eval.libero_demos import check_mapped, collect_libero_demos
+    from train.data import rlds
+
+    try:
+        _libero_only_defaults(args, [("--physics", "auto"), ("--batch-size", None), ("--seed", 0)])
+        if args.split != "train":
+            raise ValueError("--split eval: LIBERO's 50 init states per task are what a policy is scored on; "
+                             "demonstrations in LIBERO start from layouts its sampler draws (the train split)")
+        tasks = _parse_tasks(args.tasks)
+        _check_positive("--workers", args.workers)
+        _check_positive("--episodes-per-task", args.episodes_per_task)
+        _check_positive("--resolution", args.resolution)
+        if args.name is not None and not rlds.NAME_RE.match(args.name):
+            raise ValueError(f"--name {args.name!r}: expected lowercase letters, digits and '_' (a TFDS builder name)")
+        suite = L.suite_name(args.suite)
+        check_mapped(suite, tasks)
+        L.require_libero()
+    except (ValueError, NotImplementedError) as e:
+        print(f"cogvla demos: {e}", file=sys.stderr)
+        return 2
+    try:
+        with _stdout_to_stderr():
+            demos = collect_libero_demos(suite, tasks=tasks, episodes_per_task=args.episodes_per_task,
+                                         resolution=args.resolution, workers=args.workers, progress=not args.quiet)
+            path = rlds.write_demos(demos, args.out, name=args.name or f"libero_{suite}_cogvla", overwrite=args.overwrite)
+    except (ValueError, NotImplementedError) as e:
+        print(f"cogvla demos: {e}", file=sys.stderr)
+        return 2
+    s = demos.summary
+    print(f"wrote {path}: {s['episodes_kept']}/{s['episodes_attempted']} LIBERO episodes from layouts of LIBERO's sampler kept "
+          f"(expert success {s['expert_success']:.3f}), {s['steps']} steps at {s['resolution']}x{s['resolution']}; "
+          f"summary in {path}/summary.json")
+    for t in s["tasks"]:
+        print(f"  task {t['index']}: {t['succeeded']}/{t['attempted']} episodes, {t['steps']} steps, "
+              f"{t['noops_dropped']} no-ops dropped  {t['instruction']}")
+    return 0
+
+
 def cmd_demos(args) -> int:
     from envs.demos import collect_demos, init_ids_for
     from envs.env import EnvInputError, episode_grid, make_env
     from envs.tasks import SUITES
     from train.data import rlds
     from train.data.spec import DataError
+
+    if args.sim == "libero":
+        if os.path.exists(args.out) and not args.overwrite:
+            print(f"cogvla demos: --out {args.out} exists; pass --overwrite to replace it", file=sys.stderr)
+            return 2
+        return cmd_demos_libero(args)
 
     if args.suite not in SUITES:
         print(f"cogvla demos: --suite expects one of {list(SUITES)}; got {args.suite!r}", file=sys.stderr)
@@ -716,6 +823,9 @@ def main(argv=None) -> int:
     pe.add_argument("--tasks", default=None, help="comma-separated task indices of the one suite (default: all 10)")
     pe.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"])
     pe.add_argument("--batch-size", type=int, default=None, help="episodes per rollout batch (default: all)")
+    pe.add_argument("--sim", default="mjx", choices=["mjx", "libero"],
+                    help="mjx: our suites (default); libero: real LIBERO, on its init states (the libero extra)")
+    pe.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="--sim libero: LIBERO worker processes")
     pe.add_argument("--json", action="store_true")
     pe.add_argument("--out", default=None, help="also write the results as JSON (atomically), with the command, "
                                                 "commit and device")
@@ -768,6 +878,9 @@ def main(argv=None) -> int:
                     help="initial states to start from: train (default; disjoint from what cogvla eval scores) or eval")
     pd.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"])
     pd.add_argument("--batch-size", type=int, default=None, help="episodes per rollout batch (default: all)")
+    pd.add_argument("--sim", default="mjx", choices=["mjx", "libero"],
+                    help="mjx: our suites (default); libero: real LIBERO, from layouts its sampler draws (the libero extra)")
+    pd.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="--sim libero: LIBERO worker processes")
     pd.add_argument("--overwrite", action="store_true")
     pd.add_argument("--quiet", action="store_true", help="no progress bar")
     pd.set_defaults(fn=cmd_demos)

@@ -326,12 +326,65 @@ class _Worker:
         self.last_state = reply[2]
         return reply
 
+    def expert(self, suite: str, task: int, init: int | None, max_steps: int, rng=None, record: bool = False,
+               wait_steps: int = NUM_WAIT_STEPS):
+        """One episode of our scripted expert (``eval.libero_expert``), run here beside the sim, from
+        LIBERO's init state ``init``, or, with ``init=None``, from the layout ``env.reset()`` sampled
+        (LIBERO's own placement sampler: a state that is none of the 50 evaluation states).
+
+        ``record``: also return, per control step after the wait, the observation before the
+        action (both frames upright, the 8-D state, the 7 arm joints) and the action."""
+        from eval.libero_expert import LiberoExpert
+
+        self._env_for(suite, task)
+        t0 = time.perf_counter()
+        if rng is None:
+            self.env.seed(0)
+        else:
+            np.random.set_state(rng)
+        obs = self.env.reset()
+        rng_after = np.random.get_state()
+        self._gate_cameras()
+        if init is not None:
+            obs = self.env.set_init_state(self.states[init])
+        start_state = np.asarray(self.env.get_sim_state(), np.float64)
+        self.tm["reset"] += time.perf_counter() - t0
+        for i in range(wait_steps):
+            obs, _, _, _ = self._step(DUMMY_ACTION, record and i == wait_steps - 1)
+        ex = LiberoExpert(self.env, suite, task)
+        ex.reset()
+        rec = {"frames": [], "state": [], "joint_state": [], "action": []}
+        success, t, error = False, 0, None
+        while t < max_steps:
+            a = ex.act()
+            if record:
+                rec["frames"].append(np.stack([np.ascontiguousarray(obs[c][::-1, ::-1]) for c in CAMERAS]))
+                rec["state"].append(proprio(obs))
+                rec["joint_state"].append(np.asarray(obs["robot0_joint_pos"], np.float32))
+                rec["action"].append(a.astype(np.float32))
+            try:
+                obs, _, done, _ = self._step(a, record)
+            except Exception as e:  # robosuite refused the step
+                error = f"{type(e).__name__}: {e}"
+                break
+            t += 1
+            if done:
+                success = True
+                break
+        info = {"prim": ex.phase[0], "phase": ex.phase[1], "rng_after": rng_after, "error": error,
+                "start_state": start_state}
+        if record:
+            info["record"] = {k: np.stack(v) if v else np.zeros((0,), np.float32) for k, v in rec.items()}
+        return ("expert", success, t, info)
+
     def handle(self, msg):
         kind = msg[0]
         if kind == "start":
             return self.start(*msg[1:])
         if kind == "act":
             return self.act(*msg[1:])
+        if kind == "expert":
+            return self.expert(*msg[1:])
         if kind == "timing":
             return ("timing", dict(self.tm))
         if kind == "set":        # tests: {"render_every_step": bool, "debug": bool}

@@ -97,6 +97,7 @@ def heavy_work_refused(monkeypatch, files):       # after the session's files ar
     import cogvla_jax.models
     import envs.demos
     import envs.env
+    import eval.libero
     import eval.rollout
     import eval.serve
     import train.checkpoint
@@ -117,7 +118,8 @@ def heavy_work_refused(monkeypatch, files):       # after the session's files ar
               (bench.model, "emit", "wrote a benchmark result"),
               (cogvla_jax.info, "run_forward", "ran a forward"),
               (cogvla_jax.info, "xla_flops", "compiled for XLA's FLOP count"),
-              (train.checkpoint, "write_params_checkpoint", "wrote a parameter checkpoint")]
+              (train.checkpoint, "write_params_checkpoint", "wrote a parameter checkpoint"),
+              (eval.libero.LiberoPool, "__init__", "started LIBERO workers")]
     for obj, name, what in refuse:
         monkeypatch.setattr(obj, name, _refuse(what))
     popen = subprocess.Popen
@@ -386,6 +388,13 @@ CASES = [
     C("experts-tasks-with-all", ["experts", "--suite", "all", "--tasks", "1"], "--tasks needs one --suite"),
     C("experts-unknown-physics", ["experts", "--suite", "spatial", "--physics", "gpu"], "--physics"),
     C("experts-out-is-a-directory", ["experts", "--suite", "spatial", "--out", "{outdir}"], "--out"),
+    C("experts-libero-physics", ["experts", "--sim", "libero", "--suite", "spatial", "--physics", "jax"], "--physics: MJX-only"),
+    C("experts-libero-batch", ["experts", "--sim", "libero", "--suite", "spatial", "--batch-size", "8"], "--batch-size: MJX-only"),
+    C("experts-libero-zero-workers", ["experts", "--sim", "libero", "--suite", "spatial", "--workers", "0"], "--workers"),
+    C("experts-libero-too-many-episodes", ["experts", "--sim", "libero", "--suite", "spatial", "--episodes-per-task", "51"],
+      "--episodes-per-task: expected an int in 1..50"),
+    C("experts-libero-tasks-with-all", ["experts", "--sim", "libero", "--suite", "all", "--tasks", "1"], "--tasks needs one --suite"),
+    C("experts-libero-unknown-sim", ["experts", "--sim", "robosuite", "--suite", "spatial"], "--sim"),
     # ---- ladder
     C("ladder-unknown-rung", ["ladder", "vision", "--suite", "spatial"], "the rungs are 'replay' and 'state'"),
     C("ladder-unknown-suite", ["ladder", "replay", "--suite", "kitchen"], "--suite expects one of"),
@@ -433,6 +442,13 @@ CASES = [
     C("demos-out-exists", ["demos", "--suite", "spatial", "--out", "{outdir}"], "--overwrite"),
     C("demos-out-is-a-file", ["demos", "--suite", "spatial", "--out", "{file}"], "--overwrite"),
     C("demos-bad-split", ["demos", "--suite", "spatial", "--split", "test", "--out", "{new}"], "--split"),
+    C("demos-libero-eval-split", ["demos", "--sim", "libero", "--suite", "spatial", "--split", "eval", "--out", "{new}"],
+      "--split eval: LIBERO's 50 init states"),
+    C("demos-libero-seed", ["demos", "--sim", "libero", "--suite", "spatial", "--seed", "3", "--out", "{new}"], "--seed: MJX-only"),
+    C("demos-libero-zero-workers", ["demos", "--sim", "libero", "--suite", "spatial", "--workers", "0", "--out", "{new}"], "--workers"),
+    C("demos-libero-unmapped-task", ["demos", "--sim", "libero", "--suite", "goal", "--tasks", "0", "--out", "{new}"],
+      "does not implement the primitives of tasks [0]"),
+    C("demos-libero-out-exists", ["demos", "--sim", "libero", "--suite", "spatial", "--out", "{outdir}"], "--overwrite"),
     # ---- data inspect
     C("data-unknown-subcommand", ["data", "list", "{data}"], "the subcommand is 'inspect'"),
     C("data-no-path", ["data", "inspect"], "path"),

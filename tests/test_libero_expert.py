@@ -1,0 +1,138 @@
+"""Our scripted experts in real LIBERO (eval/libero_expert.py, eval/libero_demos.py): the geometry
+they read from LIBERO's scene, one expert episode on a LIBERO init state, and a demonstration
+written in OpenVLA's RLDS layout and read back by our loader. The LIBERO parts are skipped, saying
+how to install it, without the optional extra ``libero``; they build one env (spatial task 0) per
+worker and take under a minute on 2 CPU cores."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from eval import libero as lib
+from eval import libero_expert as lx
+
+MISSING = lib.missing_libero()
+needs_libero = pytest.mark.skipif(MISSING is not None, reason=f"real LIBERO checks skipped: {MISSING}")
+
+
+# ---------------------------------------------------------------------- without LIBERO
+
+def test_yaw_frame_keeps_the_heading_and_stands_upright():
+    psi = 0.7
+    c, s = np.cos(psi), np.sin(psi)
+    Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+    tilt = np.array([[1, 0, 0], [0, np.cos(0.2), -np.sin(0.2)], [0, np.sin(0.2), np.cos(0.2)]])
+    np.testing.assert_allclose(lx._yaw_frame(Rz @ tilt), Rz, atol=1e-12)
+    # a body lying on its side (x axis vertical): the heading comes from its y axis
+    side = np.array([[0, 0, -1.0], [0, 1, 0], [1, 0, 0]])
+    F = lx._yaw_frame(Rz @ side)
+    np.testing.assert_allclose(F[:, 2], [0, 0, 1])
+    assert abs(np.arctan2(F[1, 0], F[0, 0]) - (psi + np.pi / 2)) < 1e-9
+
+
+def test_collision_box_of_a_yawed_body_in_its_own_frame():
+    import mujoco
+
+    xml = """<mujoco><worldbody>
+      <body name="thing" pos="0.3 0.1 0.9" euler="0 0 40">
+        <geom type="box" size="0.05 0.02 0.03" pos="0.01 0 0.03"/>
+        <geom type="box" size="0.01 0.01 0.01" contype="0" conaffinity="0" pos="0.5 0 0"/>
+        <body name="part" pos="0 0 0.06"><geom type="box" size="0.01 0.01 0.02" pos="0 0 0.02"/></body>
+      </body></worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    lo, hi, F = lx.collision_box(m, d, m.body("thing").id)
+    # the visual-only geom is left out; the child body's geom counts; the box is in the body's yaw frame
+    np.testing.assert_allclose(lo, [-0.04, -0.02, 0.0], atol=1e-9)
+    np.testing.assert_allclose(hi, [0.06, 0.02, 0.10], atol=1e-9)
+    assert abs(np.degrees(np.arctan2(F[1, 0], F[0, 0])) - 40) < 1e-6
+    part = lx._Part(m, d, m.body("thing").id)
+    np.testing.assert_allclose(part.half, [0.05, 0.02, 0.10], atol=1e-9)
+    pos, _ = part.pose(d)
+    np.testing.assert_allclose(pos, d.xpos[m.body("thing").id] + F @ [0.01, 0, 0], atol=1e-9)
+
+
+def test_grasp_turns_where_the_long_sides_disagree():
+    from envs.objects import get as get_spec
+    from envs.tasks import Step
+
+    class Box:   # a LIBERO box of the cookie box, long along y where ours is long along x
+        half = np.array([0.03, 0.045, 0.035])
+
+    spec = get_spec("cookie_box")
+    (gx, gy, gz), yaw = lx.LiberoExpert._grasp(None, spec, Step("pick_place", "cookie_box_1", "plate_1"), Box)
+    # ours closes across the short side (yaw pi/2, along y); turned, across LIBERO's short side (x)
+    assert abs(np.cos(yaw)) > 0.999 and abs(gx) < 1e-9 and abs(gy) < 1e-9
+    assert gz == pytest.approx(max(spec.grasp.pos[2] * 0.035 / spec.half_extents[2], 0.035 - 0.028))
+
+
+def test_names_that_libero_spells_differently():
+    assert lx.libero_name("ramekin_1") == "glazed_rim_porcelain_ramekin_1"
+    assert lx.libero_name("akita_black_bowl_1") == "akita_black_bowl_1"
+
+
+def test_tasks_with_unmapped_primitives_are_reported_not_run():
+    from eval.libero_demos import collect_libero_demos, expert_success_libero
+
+    r = expert_success_libero(("goal",), tasks=[0, 7], episodes_per_task=1, workers=1, progress=False)
+    rows = r["suites"]["goal"]["tasks"]
+    assert [x["not_implemented"] for x in rows] == [["open"], ["turn_on"]]
+    assert r["suites"]["goal"]["success"] is None and r["suites"]["goal"]["tasks_not_implemented"] == [0, 7]
+    with pytest.raises(NotImplementedError, match=r"tasks \[0\] yet \(\['open'\]\); pass --tasks"):
+        collect_libero_demos("goal", tasks=[0], episodes_per_task=1, workers=1, progress=False)
+    with pytest.raises(lib.LiberoError, match="--episodes-per-task: expected an int in 1..50"):
+        expert_success_libero(("spatial",), episodes_per_task=51)
+
+
+# ---------------------------------------------------------------------- with LIBERO
+
+@needs_libero
+def test_the_expert_solves_a_libero_init_state_and_says_what_it_cannot_do():
+    from eval.libero_demos import expert_success_libero
+
+    r = expert_success_libero(("spatial",), tasks=[0], episodes_per_task=1, workers=1, progress=False)
+    t = r["suites"]["spatial"]["tasks"][0]
+    assert t["successes"] == 1 and t["episodes"] == 1, t
+    assert t["mean_steps"] < lib.MAX_STEPS["spatial"]
+    assert r["suites"]["spatial"]["ci95"][1] == 1.0
+
+
+@needs_libero
+def test_a_libero_demonstration_round_trips_through_rlds(tmp_path):
+    from eval.libero_demos import collect_libero_demos
+    from train.data import rlds
+
+    demos = collect_libero_demos("spatial", tasks=[0], episodes_per_task=1, resolution=64, workers=1, progress=False)
+    assert demos.num_episodes == 1 and demos.summary["sim"] == "libero" and demos.split == "train"
+    n = int(demos.lengths[0])
+    assert demos.frames.shape == (n, 2, 64, 64, 3) and demos.state.shape == (n, 8) and demos.action.shape == (n, 7)
+    assert set(np.unique(demos.action[:, 6])) <= {-1.0, 1.0}
+    path = rlds.write_demos(demos, str(tmp_path / "libero_spatial_cogvla"))
+    assert json.load(open(os.path.join(path, "summary.json")))["episodes_kept"] == 1
+    src = rlds.open_dataset(str(tmp_path / "libero_spatial_cogvla"))
+    assert int(src.num_steps) == n
+
+
+@needs_libero
+def test_demonstrations_start_from_none_of_the_evaluation_states():
+    pool = lib.LiberoPool(1, 64)
+    try:
+        from eval.libero_demos import TRAIN_SEED
+
+        states = lib.init_states("spatial", 0)
+        for k in range(2):
+            rng = np.random.RandomState(TRAIN_SEED + k).get_state()
+            _, _, _, info = pool.call(0, ("expert", "spatial", 0, None, 1, rng, False))
+            start = info["start_state"]
+            assert start.shape == states.shape[1:]
+            # the objects' free joints differ from every one of LIBERO's 50 evaluation states
+            assert np.min(np.abs(states - start).max(axis=1)) > 1e-3
+        _, _, _, info = pool.call(0, ("expert", "spatial", 0, 3, 1, None, False))
+        np.testing.assert_allclose(info["start_state"], states[3])
+    finally:
+        pool.close()
