@@ -12,8 +12,13 @@ For task 0 of each suite, both scenes are built and forwarded at their initial p
 is described in the robot's own frame, so that the two worlds' origins and table heights do not
 matter: the agentview camera's position relative to the robot base, the pitch of its optical axis
 (degrees below horizontal) and its yaw, and its vertical field of view; the wrist camera's field of
-view and its offset from the hand body. Prints a table and writes JSON (atomically). Needs the
-``libero`` extra (``pip install -e '.[libero]'``).
+view and its offset from the hand body.
+
+Layouts (``layouts``): for every task, each movable object both scenes hold, in the robot base's
+frame, ours over our first ``--layout-states`` evaluation states against LIBERO's over its init
+states: the distance between the two mean positions in the table plane, and each side's spread.
+
+Prints the tables and writes JSON (atomically). Needs the ``libero`` extra (``pip install -e '.[libero]'``).
 """
 
 from __future__ import annotations
@@ -24,6 +29,8 @@ import os
 import sys
 
 import numpy as np
+
+from eval.libero_expert import TABLES   # each scene's support: ours is always main_table
 
 # (our name, LIBERO's name) of the bodies and cameras compared
 BASE = ("panda_link0", "robot0_base")
@@ -95,7 +102,6 @@ def libero(suite: str) -> dict:
         env.close()
 
 
-TABLES = ("main_table", "kitchen_table", "living_room_table", "study_table", "floor")   # each scene's support
 
 
 def _table(name: str) -> str:
@@ -156,10 +162,82 @@ def tasks(suites) -> dict:
     return out
 
 
+def layouts(suites, n: int = 10, tasks_of=None) -> dict:
+    """Per task, the objects both scenes hold (LIBERO's names mapped by eval.libero_expert.LIBERO_NAMES):
+    where each stands in the robot base's frame, ours over our first ``n`` evaluation states and
+    LIBERO's over its first ``n`` init states. ``offset_cm``: the distance in the table plane
+    between the two mean positions; ``spread_cm``: each side's RMS distance from its own mean.
+    ``tasks_of``: {suite: task indices} to measure (default: all)."""
+    import mujoco
+
+    from envs.env import make_env
+    from eval import libero as lib
+    from eval.libero_expert import libero_name
+
+    lib.require_libero()
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    w = lib._Worker(32)
+    out = {}
+    try:
+        for s in suites:
+            env = make_env(s, physics="mujoco", resolution=32)
+            sc, m = env.scene, env.scene.model
+            d = mujoco.MjData(m)
+            st = env.init_states
+            rows = []
+            for t, task in enumerate(env.tasks):
+                if tasks_of is not None and t not in tasks_of[s]:
+                    continue
+                names = [k for k in task.layout if not get_fixture(k)]
+                ours = {k: [] for k in names}
+                for i in range(n):
+                    d.qpos[:] = st.qpos[t, i]
+                    d.mocap_pos[:], d.mocap_quat[:] = st.mocap_pos[t, i], st.mocap_quat[t, i]
+                    mujoco.mj_forward(m, d)
+                    base = d.xpos[sc.body(BASE[0])].copy()
+                    for k in names:
+                        ours[k].append(d.xpos[sc.body(k)] - base)
+                w._env_for(s, t)
+                lm = w.env.env.sim.model._model
+                theirs = {k: [] for k in names}
+                for i in range(n):
+                    w.env.set_init_state(w.states[i])
+                    ld = w.env.env.sim.data._data
+                    base = np.asarray(ld.xpos[mujoco.mj_name2id(lm, mujoco.mjtObj.mjOBJ_BODY, BASE[1])])
+                    for k in names:
+                        b = mujoco.mj_name2id(lm, mujoco.mjtObj.mjOBJ_BODY, f"{libero_name(k)}_main")
+                        if b >= 0:
+                            theirs[k].append(np.asarray(ld.xpos[b]) - base)
+                objs = {}
+                for k in names:
+                    if not theirs[k]:
+                        objs[k] = None                 # LIBERO's scene lacks it
+                        continue
+                    a, b = np.asarray(ours[k])[:, :2], np.asarray(theirs[k])[:, :2]
+                    spread = lambda x: float(np.sqrt(((x - x.mean(0)) ** 2).sum(1).mean())) * 100  # noqa: E731
+                    objs[k] = {"offset_cm": round(float(np.linalg.norm(a.mean(0) - b.mean(0))) * 100, 1),
+                               "spread_cm": [round(spread(a), 1), round(spread(b), 1)]}
+                found = [v["offset_cm"] for v in objs.values() if v]
+                rows.append({"task": t, "objects": objs, "mean_offset_cm": round(float(np.mean(found)), 1) if found else None,
+                             "max_offset_cm": max(found) if found else None})
+            out[s] = rows
+    finally:
+        w.close()
+    return out
+
+
+def get_fixture(name: str) -> bool:
+    from envs.objects import get as get_spec
+    from envs.scene import instance_kind
+
+    return name == "main_table" or get_spec(instance_kind(name)).fixture
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.fidelity", description=__doc__.splitlines()[0])
     ap.add_argument("--suites", default="spatial,object,goal,long")
     ap.add_argument("--out", default=None, help="the JSON to write")
+    ap.add_argument("--layout-states", type=int, default=10, help="init states per task for the layout distances")
     args = ap.parse_args(argv)
     from envs.tasks import SUITES
     from eval.libero import LiberoError
@@ -172,6 +250,7 @@ def main(argv=None) -> int:
     try:
         rows = {s: {"ours": ours(s), "libero": libero(s)} for s in suites}
         table = tasks(suites)
+        places = layouts(suites, args.layout_states)
     except LiberoError as e:
         print(f"bench.fidelity: {e}", file=sys.stderr)
         return 2
@@ -188,6 +267,11 @@ def main(argv=None) -> int:
             diff = {k: v for k, v in x.items() if k not in ("task", "instruction", "goals", "objects", "max_steps")}
             if diff:
                 print(f"  {s} {x['task']}: {diff}")
+    print(f"\n{'suite':8s} {'task':>4s} {'mean offset cm':>15s} {'max':>6s}  (objects' mean positions from the robot base, ours vs LIBERO's)")
+    for s, r in places.items():
+        for x in r:
+            print(f"{s:8s} {x['task']:4d} {x['mean_offset_cm']!s:>15s} {x['max_offset_cm']!s:>6s}  "
+                  + ", ".join(f"{k} {v['offset_cm']}" if v else f"{k} (not in LIBERO)" for k, v in x["objects"].items()))
     if args.out:
         import shlex
 
@@ -195,7 +279,8 @@ def main(argv=None) -> int:
         from cogvla_jax.atomic import write_json
 
         cmd = "python -m bench.fidelity " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
-        write_json(args.out, {"bench": "fidelity", "command": cmd, "commit": commit(), "cameras_task": 0, "suites": rows, "tasks": table})
+        write_json(args.out, {"bench": "fidelity", "command": cmd, "commit": commit(), "cameras_task": 0, "suites": rows, "tasks": table,
+                              "layout_states": args.layout_states, "layouts": places})
     return 0
 
 

@@ -40,3 +40,21 @@ def test_every_instruction_and_max_steps_is_libero_s_and_the_goals_of_spatial_an
     assert all(r["instruction"] and r["max_steps"] for s in t.values() for r in s)
     assert all(r["goals"] for s in ("spatial", "object") for r in t[s])
     assert [r["task"] for r in t["goal"] if not r["goals"]] == [3]
+
+
+@pytest.mark.skipif(MISSING is not None, reason=f"real LIBERO checks skipped: {MISSING}")
+def test_layout_offsets_of_spatial_0_name_every_object_in_both_scenes():
+    from bench import fidelity
+
+    r = fidelity.layouts(["spatial"], n=2, tasks_of={"spatial": [0]})["spatial"]
+    assert [x["task"] for x in r] == [0]
+    objs = r[0]["objects"]
+    # every movable object of ours is found in LIBERO's scene, under LIBERO's name where it differs
+    assert {"akita_black_bowl_1", "plate_1", "cookie_box_1", "ramekin_1"} <= set(objs) and all(objs.values()), objs
+    offsets = [v["offset_cm"] for v in objs.values()]
+    assert r[0]["max_offset_cm"] == max(offsets) and r[0]["mean_offset_cm"] == pytest.approx(np.mean(offsets), abs=0.05)
+    # both sides perturb one fixed layout by a few cm: their spreads are small, and on a table about
+    # a metre across no offset can reach a metre (our spatial layouts are not LIBERO's: docs/fidelity.md)
+    for v in objs.values():
+        assert len(v["spread_cm"]) == 2 and 0 < min(v["spread_cm"]) and max(v["spread_cm"]) < 5
+        assert 0 <= v["offset_cm"] < 100
