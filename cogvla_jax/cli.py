@@ -293,14 +293,17 @@ def cmd_demos_libero(args) -> int:
     except (ValueError, NotImplementedError) as e:
         print(f"cogvla demos: {e}", file=sys.stderr)
         return 2
-    s = demos.summary
-    print(f"wrote {path}: {s['episodes_kept']}/{s['episodes_attempted']} LIBERO episodes from layouts of LIBERO's sampler kept "
-          f"(expert success {s['expert_success']:.3f}), {s['steps']} steps at {s['resolution']}x{s['resolution']}; "
-          f"summary in {path}/summary.json")
+    _print_demos(path, demos.summary, "LIBERO episodes from layouts of LIBERO's sampler", "robosuite's physics and renderer")
+    return 0
+
+
+def _print_demos(path: str, s: dict, episodes: str, engines: str) -> None:
+    print(f"wrote {path}: {s['episodes_kept']}/{s['episodes_attempted']} {episodes} kept (expert success "
+          f"{s['expert_success']:.3f}), {s['steps']} steps at {s['resolution']}x{s['resolution']} "
+          f"({engines}); summary in {path}/summary.json")
     for t in s["tasks"]:
         print(f"  task {t['index']}: {t['succeeded']}/{t['attempted']} episodes, {t['steps']} steps, "
               f"{t['noops_dropped']} no-ops dropped  {t['instruction']}")
-    return 0
 
 
 def cmd_demos(args) -> int:
@@ -341,12 +344,7 @@ def cmd_demos(args) -> int:
             print(f"cogvla demos: {e}", file=sys.stderr)
             return 2
     s = demos.summary
-    print(f"wrote {path}: {s['episodes_kept']}/{s['episodes_attempted']} episodes from {s['split']} initial states kept (expert success "
-          f"{s['expert_success']:.3f}), {s['steps']} steps at {s['resolution']}x{s['resolution']} "
-          f"({s['physics']} physics, {s['render']} renderer); summary in {path}/summary.json")
-    for t in s["tasks"]:
-        print(f"  task {t['index']}: {t['succeeded']}/{t['attempted']} episodes, {t['steps']} steps, "
-              f"{t['noops_dropped']} no-ops dropped  {t['instruction']}")
+    _print_demos(path, s, f"episodes from {s['split']} initial states", f"{s['physics']} physics, {s['render']} renderer")
     return 0
 
 

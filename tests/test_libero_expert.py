@@ -1,8 +1,8 @@
 """Our scripted experts in real LIBERO (eval/libero_expert.py, eval/libero_demos.py): the geometry
 they read from LIBERO's scene, one expert episode on a LIBERO init state, and a demonstration
 written in OpenVLA's RLDS layout and read back by our loader. The LIBERO parts are skipped, saying
-how to install it, without the optional extra ``libero``; they build one env (spatial task 0) per
-worker and take under a minute on 2 CPU cores."""
+how to install it, without the optional extra ``libero``; they build one env (object task 0, spatial task 0) per
+worker and take about two minutes on 2 CPU cores."""
 
 from __future__ import annotations
 
@@ -92,14 +92,15 @@ def test_tasks_with_unmapped_primitives_are_reported_not_run():
 # ---------------------------------------------------------------------- with LIBERO
 
 @needs_libero
-def test_the_expert_solves_a_libero_init_state_and_says_what_it_cannot_do():
+def test_the_expert_solves_a_libero_init_state():
     from eval.libero_demos import expert_success_libero
 
-    r = expert_success_libero(("spatial",), tasks=[0], episodes_per_task=1, workers=1, progress=False)
-    t = r["suites"]["spatial"]["tasks"][0]
+    # object 0 (the alphabet soup into the basket): 10 of LIBERO's first 10 states in the committed run
+    r = expert_success_libero(("object",), tasks=[0], episodes_per_task=1, workers=1, progress=False)
+    t = r["suites"]["object"]["tasks"][0]
     assert t["successes"] == 1 and t["episodes"] == 1, t
-    assert t["mean_steps"] < lib.MAX_STEPS["spatial"]
-    assert r["suites"]["spatial"]["ci95"][1] == 1.0
+    assert t["mean_steps"] < lib.MAX_STEPS["object"]
+    assert r["suites"]["object"]["ci95"][1] == 1.0
 
 
 @needs_libero
@@ -107,14 +108,14 @@ def test_a_libero_demonstration_round_trips_through_rlds(tmp_path):
     from eval.libero_demos import collect_libero_demos
     from train.data import rlds
 
-    demos = collect_libero_demos("spatial", tasks=[0], episodes_per_task=1, resolution=64, workers=1, progress=False)
+    demos = collect_libero_demos("object", tasks=[0], episodes_per_task=1, resolution=64, workers=1, progress=False)
     assert demos.num_episodes == 1 and demos.summary["sim"] == "libero" and demos.split == "train"
     n = int(demos.lengths[0])
     assert demos.frames.shape == (n, 2, 64, 64, 3) and demos.state.shape == (n, 8) and demos.action.shape == (n, 7)
     assert set(np.unique(demos.action[:, 6])) <= {-1.0, 1.0}
-    path = rlds.write_demos(demos, str(tmp_path / "libero_spatial_cogvla"))
+    path = rlds.write_demos(demos, str(tmp_path / "libero_object_cogvla"))
     assert json.load(open(os.path.join(path, "summary.json")))["episodes_kept"] == 1
-    src = rlds.open_dataset(str(tmp_path / "libero_spatial_cogvla"))
+    src = rlds.open_dataset(str(tmp_path / "libero_object_cogvla"))
     assert int(src.num_steps) == n
 
 
