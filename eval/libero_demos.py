@@ -19,6 +19,7 @@ evaluation states. The frames are upright (rotated 180 degrees from robosuite's,
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 
@@ -38,9 +39,10 @@ def _tasks_of(suites, tasks) -> list[tuple[str, int]]:
     return [(s, t) for s in names for t in per[s]]
 
 
-def _run(jobs, workers: int, resolution: int, record: bool, progress: bool, label: str):
+def _run(jobs, workers: int, resolution: int, record: bool, progress: bool, label: str, pool=None):
     """jobs: [(suite, task, [(init or None, rng or None), ...])], one task's episodes in order on
-    one worker -> {(suite, task): [(success, steps, info), ...]}."""
+    one worker -> {(suite, task): [(success, steps, info), ...]}. ``pool``: a LiberoPool to use (at
+    the frames' resolution) instead of starting one."""
     out = {}
     total = sum(len(j[2]) for j in jobs)
     done = 0
@@ -48,7 +50,10 @@ def _run(jobs, workers: int, resolution: int, record: bool, progress: bool, labe
     queue = list(jobs)
     if not jobs:
         return out
-    with L.LiberoPool(min(workers, max(len(jobs), 1)), resolution) as pool:
+    if pool is not None and record and pool.resolution != resolution:
+        raise L.LiberoError(f"resolution {resolution}: the pool given renders at {pool.resolution}")
+    with (contextlib.nullcontext(pool) if pool is not None else
+          L.LiberoPool(min(workers, max(len(jobs), 1)), resolution)) as pool:
         busy = {}                      # worker -> (job, next episode index)
         def feed(i):
             job, k = busy[i]
@@ -86,8 +91,9 @@ def _run(jobs, workers: int, resolution: int, record: bool, progress: bool, labe
 
 
 def expert_success_libero(suites=("spatial",), tasks=None, episodes_per_task: int = 10, workers: int = 2,
-                          progress: bool = True) -> dict:
-    """Our experts on LIBERO's first ``episodes_per_task`` init states of each task, in LIBERO."""
+                          progress: bool = True, pool=None) -> dict:
+    """Our experts on LIBERO's first ``episodes_per_task`` init states of each task, in LIBERO
+    (``pool``: an open ``eval.libero.LiberoPool`` to run in, else one of ``workers`` is started)."""
     if not (isinstance(episodes_per_task, int) and 1 <= episodes_per_task <= L.NUM_INIT_STATES):
         raise L.LiberoError(f"--episodes-per-task: expected an int in 1..{L.NUM_INIT_STATES} (LIBERO has "
                             f"{L.NUM_INIT_STATES} init states per task), got {episodes_per_task!r}")
@@ -101,7 +107,7 @@ def expert_success_libero(suites=("spatial",), tasks=None, episodes_per_task: in
             runnable.append((s, t))
     t0 = time.perf_counter()
     jobs = [(s, t, [(k, None) for k in range(episodes_per_task)]) for s, t in runnable]
-    runs = _run(jobs, workers, 64, False, progress, "experts in LIBERO")
+    runs = _run(jobs, workers, 64, False, progress, "experts in LIBERO", pool)
     result = {"sim": "libero", "episodes_per_task": episodes_per_task, "versions": L.versions(),
               "wall_s": round(time.perf_counter() - t0, 1), "suites": {}}
     for s, t in pairs:
@@ -140,7 +146,7 @@ def check_mapped(suite: str, tasks=None) -> None:
 
 
 def collect_libero_demos(suite: str, tasks=None, episodes_per_task: int = 10, resolution: int = 128,
-                         workers: int = 2, progress: bool = True) -> Demos:
+                         workers: int = 2, progress: bool = True, pool=None) -> Demos:
     """Expert episodes in LIBERO from training layouts (``TRAIN_SEED``), kept where they succeed,
     no-ops dropped: ``envs.demos.Demos`` for ``train.data.rlds.write_demos``."""
     if not (isinstance(episodes_per_task, int) and episodes_per_task >= 1):
@@ -149,7 +155,7 @@ def collect_libero_demos(suite: str, tasks=None, episodes_per_task: int = 10, re
     check_mapped(suite, tasks)
     jobs = [(s, t, [(None, np.random.RandomState(TRAIN_SEED + 1000 * t + k).get_state()) for k in range(episodes_per_task)])
             for s, t in pairs]
-    runs = _run(jobs, workers, resolution, True, progress, f"{suite}: expert demonstrations in LIBERO")
+    runs = _run(jobs, workers, resolution, True, progress, f"{suite}: expert demonstrations in LIBERO", pool)
     tasks_all = suite_tasks(suite)
     eps, summary_tasks = [], []
     for s, t in pairs:

@@ -16,7 +16,6 @@ from eval import libero as lib
 from eval import libero_expert as lx
 
 MISSING = lib.missing_libero()
-needs_libero = pytest.mark.skipif(MISSING is not None, reason=f"real LIBERO checks skipped: {MISSING}")
 
 
 # ---------------------------------------------------------------------- without LIBERO
@@ -91,24 +90,33 @@ def test_tasks_with_unmapped_primitives_are_reported_not_run():
 
 # ---------------------------------------------------------------------- with LIBERO
 
-@needs_libero
-def test_the_expert_solves_a_libero_init_state():
+@pytest.fixture(scope="module")
+def pool():
+    """One worker at 64 px for the file: each env is built once (object 0, spatial 0)."""
+    if MISSING is not None:
+        pytest.skip(f"real LIBERO checks skipped: {MISSING}")
+    with lib.LiberoPool(1, 64) as p:
+        yield p
+
+
+def test_the_expert_solves_a_libero_init_state(pool):
     from eval.libero_demos import expert_success_libero
 
     # object 0 (the alphabet soup into the basket): 10 of LIBERO's first 10 states in the committed run
-    r = expert_success_libero(("object",), tasks=[0], episodes_per_task=1, workers=1, progress=False)
+    r = expert_success_libero(("object",), tasks=[0], episodes_per_task=1, progress=False, pool=pool)
     t = r["suites"]["object"]["tasks"][0]
     assert t["successes"] == 1 and t["episodes"] == 1, t
     assert t["mean_steps"] < lib.MAX_STEPS["object"]
     assert r["suites"]["object"]["ci95"][1] == 1.0
 
 
-@needs_libero
-def test_a_libero_demonstration_round_trips_through_rlds(tmp_path):
+def test_a_libero_demonstration_round_trips_through_rlds(tmp_path, pool):
     from eval.libero_demos import collect_libero_demos
     from train.data import rlds
 
-    demos = collect_libero_demos("object", tasks=[0], episodes_per_task=1, resolution=64, workers=1, progress=False)
+    demos = collect_libero_demos("object", tasks=[0], episodes_per_task=1, resolution=64, progress=False, pool=pool)
+    with pytest.raises(lib.LiberoError, match="resolution 128: the pool given renders at 64"):
+        collect_libero_demos("object", tasks=[0], episodes_per_task=1, resolution=128, progress=False, pool=pool)
     assert demos.num_episodes == 1 and demos.summary["sim"] == "libero" and demos.split == "train"
     n = int(demos.lengths[0])
     assert demos.frames.shape == (n, 2, 64, 64, 3) and demos.state.shape == (n, 8) and demos.action.shape == (n, 7)
@@ -119,21 +127,16 @@ def test_a_libero_demonstration_round_trips_through_rlds(tmp_path):
     assert int(src.num_steps) == n
 
 
-@needs_libero
-def test_demonstrations_start_from_none_of_the_evaluation_states():
-    pool = lib.LiberoPool(1, 64)
-    try:
-        from eval.libero_demos import TRAIN_SEED
+def test_demonstrations_start_from_none_of_the_evaluation_states(pool):
+    from eval.libero_demos import TRAIN_SEED
 
-        states = lib.init_states("spatial", 0)
-        for k in range(2):
-            rng = np.random.RandomState(TRAIN_SEED + k).get_state()
-            _, _, _, info = pool.call(0, ("expert", "spatial", 0, None, 1, rng, False))
-            start = info["start_state"]
-            assert start.shape == states.shape[1:]
-            # the objects' free joints differ from every one of LIBERO's 50 evaluation states
-            assert np.min(np.abs(states - start).max(axis=1)) > 1e-3
-        _, _, _, info = pool.call(0, ("expert", "spatial", 0, 3, 1, None, False))
-        np.testing.assert_allclose(info["start_state"], states[3])
-    finally:
-        pool.close()
+    states = lib.init_states("spatial", 0)
+    for k in range(2):
+        rng = np.random.RandomState(TRAIN_SEED + k).get_state()
+        _, _, _, info = pool.call(0, ("expert", "spatial", 0, None, 1, rng, False))
+        start = info["start_state"]
+        assert start.shape == states.shape[1:]
+        # the objects' free joints differ from every one of LIBERO's 50 evaluation states
+        assert np.min(np.abs(states - start).max(axis=1)) > 1e-3
+    _, _, _, info = pool.call(0, ("expert", "spatial", 0, 3, 1, None, False))
+    np.testing.assert_allclose(info["start_state"], states[3])
