@@ -188,35 +188,34 @@ def layouts(suites, n: int = 10, tasks_of=None) -> dict:
             for t, task in enumerate(env.tasks):
                 if tasks_of is not None and t not in tasks_of[s]:
                     continue
-                names = [k for k in task.layout if not get_fixture(k)]
+                names = [k for k in task.layout if not _is_fixture(k)]
                 ours = {k: [] for k in names}
+                obase = sc.body(BASE[0])
                 for i in range(n):
                     d.qpos[:] = st.qpos[t, i]
                     d.mocap_pos[:], d.mocap_quat[:] = st.mocap_pos[t, i], st.mocap_quat[t, i]
                     mujoco.mj_forward(m, d)
-                    base = d.xpos[sc.body(BASE[0])].copy()
                     for k in names:
-                        ours[k].append(d.xpos[sc.body(k)] - base)
+                        ours[k].append(d.xpos[sc.body(k)] - d.xpos[obase])
                 w._env_for(s, t)
                 lm = w.env.env.sim.model._model
-                theirs = {k: [] for k in names}
+                body = lambda name: mujoco.mj_name2id(lm, mujoco.mjtObj.mjOBJ_BODY, name)  # noqa: E731
+                lbase = body(BASE[1])
+                lids = {k: b for k in names if (b := body(f"{libero_name(k)}_main")) >= 0}
+                theirs = {k: [] for k in lids}
                 for i in range(n):
                     w.env.set_init_state(w.states[i])
                     ld = w.env.env.sim.data._data
-                    base = np.asarray(ld.xpos[mujoco.mj_name2id(lm, mujoco.mjtObj.mjOBJ_BODY, BASE[1])])
-                    for k in names:
-                        b = mujoco.mj_name2id(lm, mujoco.mjtObj.mjOBJ_BODY, f"{libero_name(k)}_main")
-                        if b >= 0:
-                            theirs[k].append(np.asarray(ld.xpos[b]) - base)
+                    for k, b in lids.items():
+                        theirs[k].append(np.asarray(ld.xpos[b]) - np.asarray(ld.xpos[lbase]))
                 objs = {}
                 for k in names:
-                    if not theirs[k]:
+                    if k not in theirs:
                         objs[k] = None                 # LIBERO's scene lacks it
                         continue
                     a, b = np.asarray(ours[k])[:, :2], np.asarray(theirs[k])[:, :2]
-                    spread = lambda x: float(np.sqrt(((x - x.mean(0)) ** 2).sum(1).mean())) * 100  # noqa: E731
                     objs[k] = {"offset_cm": round(float(np.linalg.norm(a.mean(0) - b.mean(0))) * 100, 1),
-                               "spread_cm": [round(spread(a), 1), round(spread(b), 1)]}
+                               "spread_cm": [round(_rms_cm(a), 1), round(_rms_cm(b), 1)]}
                 found = [v["offset_cm"] for v in objs.values() if v]
                 rows.append({"task": t, "objects": objs, "mean_offset_cm": round(float(np.mean(found)), 1) if found else None,
                              "max_offset_cm": max(found) if found else None})
@@ -226,7 +225,12 @@ def layouts(suites, n: int = 10, tasks_of=None) -> dict:
     return out
 
 
-def get_fixture(name: str) -> bool:
+def _rms_cm(x: np.ndarray) -> float:
+    """(N, 2) positions in m -> their RMS distance from their mean, in cm."""
+    return float(np.sqrt(((x - x.mean(0)) ** 2).sum(1).mean())) * 100
+
+
+def _is_fixture(name: str) -> bool:
     from envs.objects import get as get_spec
     from envs.scene import instance_kind
 

@@ -277,8 +277,6 @@ def cmd_demos_libero(args) -> int:
         _check_positive("--workers", args.workers)
         _check_positive("--episodes-per-task", args.episodes_per_task)
         _check_positive("--resolution", args.resolution)
-        if args.name is not None and not rlds.NAME_RE.match(args.name):
-            raise ValueError(f"--name {args.name!r}: expected lowercase letters, digits and '_' (a TFDS builder name)")
         suite = L.suite_name(args.suite)
         check_mapped(suite, tasks)
         L.require_libero()
@@ -313,23 +311,23 @@ def cmd_demos(args) -> int:
     from train.data import rlds
     from train.data.spec import DataError
 
+    # what both simulators' datasets need: an output that is new (or --overwrite) and a builder name
+    if os.path.exists(args.out) and not args.overwrite:
+        print(f"cogvla demos: --out {args.out} exists; pass --overwrite to replace it", file=sys.stderr)
+        return 2
+    if args.name is not None and not rlds.NAME_RE.match(args.name):
+        print(f"cogvla demos: --name {args.name!r}: expected lowercase letters, digits and '_' (a TFDS builder name)",
+              file=sys.stderr)
+        return 2
     if args.sim == "libero":
-        if os.path.exists(args.out) and not args.overwrite:
-            print(f"cogvla demos: --out {args.out} exists; pass --overwrite to replace it", file=sys.stderr)
-            return 2
         return cmd_demos_libero(args)
 
     if args.suite not in SUITES:
         print(f"cogvla demos: --suite expects one of {list(SUITES)}; got {args.suite!r}", file=sys.stderr)
         return 2
-    if os.path.exists(args.out) and not args.overwrite:
-        print(f"cogvla demos: --out {args.out} exists; pass --overwrite to replace it", file=sys.stderr)
-        return 2
     try:
         tasks = _parse_tasks(args.tasks)
         _check_positive("--batch-size", args.batch_size)
-        if args.name is not None and not rlds.NAME_RE.match(args.name):
-            raise ValueError(f"--name {args.name!r}: expected lowercase letters, digits and '_' (a TFDS builder name)")
         iids = init_ids_for(args.episodes_per_task, args.seed, split=args.split, flag="--episodes-per-task")
         env = make_env(args.suite, physics=args.physics, resolution=args.resolution)
     except (ValueError, EnvInputError) as e:

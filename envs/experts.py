@@ -79,13 +79,19 @@ class ProgramTable:
     n_prims: np.ndarray     # (T,)
 
 
+def zero_table(T: int) -> dict:
+    """Zeroed (T, MAX_PRIMS, ...) arrays of every ``ProgramTable`` field but ``n_prims``, to fill in."""
+    K = MAX_PRIMS
+    i32 = lambda *s: np.zeros((T, K, *s), np.int32)  # noqa: E731
+    f32 = lambda *s: np.zeros((T, K, *s), np.float32)  # noqa: E731
+    return dict(kind=i32(), obj=i32(), grasp=f32(3), grasp_yaw=f32(), radius=f32(), height=f32(), root=i32(), root_h=f32(), tgt=i32(), tgt_local=f32(3),
+                offset=f32(2), lift=f32(), front=np.zeros((T, K), bool), site=i32(), fix=i32(), qadr=i32())
+
+
 def compile_programs(scene: Scene) -> ProgramTable:
     tasks = tasks_lib.suite_tasks(scene.suite)
     T, K = len(tasks), MAX_PRIMS
-    i32 = lambda *s: np.zeros((T, K, *s), np.int32)  # noqa: E731
-    f32 = lambda *s: np.zeros((T, K, *s), np.float32)  # noqa: E731
-    tab = dict(kind=i32(), obj=i32(), grasp=f32(3), grasp_yaw=f32(), radius=f32(), height=f32(), root=i32(), root_h=f32(), tgt=i32(), tgt_local=f32(3),
-               offset=f32(2), lift=f32(), front=np.zeros((T, K), bool), site=i32(), fix=i32(), qadr=i32())
+    tab = zero_table(T)
     n_prims = np.zeros((T,), np.int32)
     for t, task in enumerate(tasks):
         if len(task.program) > K:

@@ -276,26 +276,34 @@ class _Worker:
         extra = {"raw": np.stack([obs[c] for c in CAMERAS])} if (render and self.debug) else {}
         return ("obs", frames, proprio(obs), {"t": self.t, **extra})
 
-    def start(self, suite: str, task: int, init: int, max_steps: int, render: bool, rng=None,
-              wait_steps: int = NUM_WAIT_STEPS):
-        """``rng``: numpy's global RNG state before this episode's ``env.reset()`` (None: the task's
-        first episode, ``env.seed(0)``): LIBERO re-samples its fixtures' placement at every reset
-        from numpy's global RNG, so each episode's layout depends on the resets before it."""
+    def _reset(self, suite: str, task: int, init: int | None, rng, render: bool, wait_steps: int):
+        """An episode's start: ``env.reset()`` after ``rng`` (None: ``env.seed(0)``), LIBERO's init
+        state ``init`` (None: the layout the reset sampled), the wait steps (the last one rendering
+        if ``render``) -> (obs, numpy's RNG state after the reset, the sim state before the waits)."""
         self._env_for(suite, task)
         t0 = time.perf_counter()
         if rng is None:
             self.env.seed(0)                     # np.random.seed(0), as OpenVLA-OFT seeds each task's env
         else:
             np.random.set_state(rng)
-        self.env.reset()
+        obs = self.env.reset()
         rng_after = np.random.get_state()
         self._gate_cameras()
-        state = self.states[init]
-        obs = self.env.set_init_state(state)
-        init_error = float(np.max(np.abs(self.env.get_sim_state() - state)))
+        if init is not None:
+            obs = self.env.set_init_state(self.states[init])
+        start_state = np.asarray(self.env.get_sim_state(), np.float64)
         self.tm["reset"] += time.perf_counter() - t0
         for i in range(wait_steps):
             obs, _, _, _ = self._step(DUMMY_ACTION, render and i == wait_steps - 1)
+        return obs, rng_after, start_state
+
+    def start(self, suite: str, task: int, init: int, max_steps: int, render: bool, rng=None,
+              wait_steps: int = NUM_WAIT_STEPS):
+        """``rng``: numpy's global RNG state before this episode's ``env.reset()`` (None: the task's
+        first episode, ``env.seed(0)``): LIBERO re-samples its fixtures' placement at every reset
+        from numpy's global RNG, so each episode's layout depends on the resets before it."""
+        obs, rng_after, start_state = self._reset(suite, task, init, rng, render, wait_steps)
+        init_error = float(np.max(np.abs(start_state - self.states[init])))
         self.t, self.max_steps = 0, int(max_steps)
         kind, frames, st, info = self._obs(obs, render)
         self.last_state = st
@@ -336,21 +344,7 @@ class _Worker:
         action (both frames upright, the 8-D state, the 7 arm joints) and the action."""
         from eval.libero_expert import LiberoExpert
 
-        self._env_for(suite, task)
-        t0 = time.perf_counter()
-        if rng is None:
-            self.env.seed(0)
-        else:
-            np.random.set_state(rng)
-        obs = self.env.reset()
-        rng_after = np.random.get_state()
-        self._gate_cameras()
-        if init is not None:
-            obs = self.env.set_init_state(self.states[init])
-        start_state = np.asarray(self.env.get_sim_state(), np.float64)
-        self.tm["reset"] += time.perf_counter() - t0
-        for i in range(wait_steps):
-            obs, _, _, _ = self._step(DUMMY_ACTION, record and i == wait_steps - 1)
+        obs, rng_after, start_state = self._reset(suite, task, init, rng, record, wait_steps)
         ex = LiberoExpert(self.env, suite, task)
         ex.reset()
         rec = {"frames": [], "state": [], "joint_state": [], "action": []}

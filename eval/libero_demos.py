@@ -28,6 +28,7 @@ import numpy as np
 from envs.demos import Demos, noop_mask
 from envs.tasks import suite_tasks
 from eval import libero as L
+from eval.libero_expert import unmapped
 from eval.report import wilson
 
 TRAIN_SEED = 1_000_000      # numpy seeds of the training layouts: TRAIN_SEED + 1000 * task + episode
@@ -53,20 +54,25 @@ def _run(jobs, workers: int, resolution: int, record: bool, progress: bool, labe
     if pool is not None and record and pool.resolution != resolution:
         raise L.LiberoError(f"resolution {resolution}: the pool given renders at {pool.resolution}")
     with (contextlib.nullcontext(pool) if pool is not None else
-          L.LiberoPool(min(workers, max(len(jobs), 1)), resolution)) as pool:
+          L.LiberoPool(min(workers, len(jobs)), resolution)) as pool:
         busy = {}                      # worker -> (job, next episode index)
-        def feed(i):
-            job, k = busy[i]
+
+        def feed(i, job, k):
+            """Send worker i episode k of job (a new job when k is 0), or retire it when none is left."""
+            if job is None:
+                del busy[i]
+                return
             suite, task, eps = job
+            if k == 0:
+                out[(suite, task)] = []
+            busy[i] = (job, k)
             init, rng = eps[k]
             if rng is None and k > 0 and init is not None:
                 rng = out[(suite, task)][-1][2]["rng_after"]          # LIBERO's reset sequence
             pool.send(i, ("expert", suite, task, init, L.MAX_STEPS[suite], rng, record))
-        for i in range(pool.n):
-            if queue:
-                busy[i] = (queue.pop(0), 0)
-                out[(busy[i][0][0], busy[i][0][1])] = []
-                feed(i)
+
+        for i in range(min(pool.n, len(queue))):
+            feed(i, queue.pop(0), 0)
         while busy:
             for i in pool.ready(list(busy)):
                 _, success, steps, info = pool.recv(i)
@@ -77,14 +83,9 @@ def _run(jobs, workers: int, resolution: int, record: bool, progress: bool, labe
                     print(f"\r{label}: {done}/{total} episodes, {time.perf_counter() - t0:.0f} s", end="",
                           file=sys.stderr, flush=True)
                 if k + 1 < len(job[2]):
-                    busy[i] = (job, k + 1)
-                    feed(i)
-                elif queue:
-                    busy[i] = (queue.pop(0), 0)
-                    out[(busy[i][0][0], busy[i][0][1])] = []
-                    feed(i)
+                    feed(i, job, k + 1)
                 else:
-                    del busy[i]
+                    feed(i, queue.pop(0) if queue else None, 0)
     if progress:
         print(file=sys.stderr)
     return out
@@ -98,13 +99,8 @@ def expert_success_libero(suites=("spatial",), tasks=None, episodes_per_task: in
         raise L.LiberoError(f"--episodes-per-task: expected an int in 1..{L.NUM_INIT_STATES} (LIBERO has "
                             f"{L.NUM_INIT_STATES} init states per task), got {episodes_per_task!r}")
     pairs = _tasks_of(suites, tasks)
-    runnable, skipped = [], {}
-    for s, t in pairs:
-        kinds = sorted({st.kind for st in suite_tasks(s)[t].program} - set(_supported()))
-        if kinds:
-            skipped[(s, t)] = kinds
-        else:
-            runnable.append((s, t))
+    skipped = {p: kinds for p in pairs if (kinds := unmapped(suite_tasks(p[0])[p[1]].program))}
+    runnable = [p for p in pairs if p not in skipped]
     t0 = time.perf_counter()
     jobs = [(s, t, [(k, None) for k in range(episodes_per_task)]) for s, t in runnable]
     runs = _run(jobs, workers, 64, False, progress, "experts in LIBERO", pool)
@@ -130,16 +126,9 @@ def expert_success_libero(suites=("spatial",), tasks=None, episodes_per_task: in
     return result
 
 
-def _supported():
-    from eval.libero_expert import SUPPORTED
-    return SUPPORTED
-
-
 def check_mapped(suite: str, tasks=None) -> None:
     """NotImplementedError naming the tasks whose programs use primitives the LIBERO expert lacks."""
-    pairs = _tasks_of((suite,), tasks)
-    bad = {t: sorted({st.kind for st in suite_tasks(s)[t].program} - set(_supported())) for s, t in pairs}
-    bad = {t: k for t, k in bad.items() if k}
+    bad = {t: kinds for s, t in _tasks_of((suite,), tasks) if (kinds := unmapped(suite_tasks(s)[t].program))}
     if bad:
         raise NotImplementedError(f"{suite}: the LIBERO expert does not implement the primitives of tasks "
                                   f"{sorted(bad)} yet ({sorted({k for v in bad.values() for k in v})}); pass --tasks")

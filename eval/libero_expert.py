@@ -66,6 +66,11 @@ def libero_name(ours: str) -> str:
     return LIBERO_NAMES.get(ours, ours)
 
 
+def unmapped(program) -> list[str]:
+    """The primitives of a task's program (``envs.tasks.Step``s) this expert does not implement, sorted."""
+    return sorted({st.kind for st in program} - set(SUPPORTED))
+
+
 def _yaw_frame(R: np.ndarray) -> np.ndarray:
     """The upright frame that shares R's heading: R's x axis (or, for a body lying on its side,
     its y axis) projected onto the horizontal plane."""
@@ -137,6 +142,23 @@ def _is_round(spec) -> bool:
     return spec.grasp is not None and abs(hx - hy) < 1e-6 and np.hypot(*spec.grasp.pos[:2]) > 1e-6
 
 
+def scaled_grasp(spec, st, half) -> tuple[tuple[float, float, float], float]:
+    """(grasp point, grasp yaw) in the object's frame: our spec's top-down grasp for step ``st``,
+    scaled to LIBERO's box of the object (``half``: half x, half y, height), and turned by 90 degrees
+    where the two boxes' long sides disagree."""
+    hx, hy, h = spec.half_extents
+    gx, gy, gz = spec.grasp.pos
+    yaw = spec.grasp.yaw + st.grasp_turn
+    Hx, Hy, H = half
+    if (hx > hy * 1.1 and Hy > Hx * 1.1) or (hy > hx * 1.1 and Hx > Hy * 1.1):
+        gx, gy, hx, hy, yaw = -gy, gx, hy, hx, yaw + np.pi / 2
+    c, s = np.cos(st.grasp_turn), np.sin(st.grasp_turn)
+    gx, gy = gx * Hx / hx, gy * Hy / hy
+    gz = max(gz * H / h, H - X.HAND_CLEARANCE)
+    gx, gy = c * gx - s * gy, s * gx + c * gy
+    return (gx, gy, gz), yaw
+
+
 class _Site:
     """A region site as a virtual body: the site's centre, the site's upright yaw frame."""
 
@@ -174,10 +196,10 @@ class LiberoExpert:
         self.gain = float(gain)
         self.env, self.suite, self.task = env, suite, int(task)
         self.program = tasks_lib.suite_tasks(suite)[self.task].program
-        bad = [st.kind for st in self.program if st.kind not in SUPPORTED]
+        bad = unmapped(self.program)
         if bad:
             raise NotImplementedError(
-                f"{suite} task {task}: the LIBERO expert does not implement the {', '.join(sorted(set(bad)))} "
+                f"{suite} task {task}: the LIBERO expert does not implement the {', '.join(bad)} "
                 f"primitive yet (only {', '.join(SUPPORTED)}): LIBERO's drawer handles, knob and door are not mapped")
         self.m = env.env.sim.model._model
         self._mj = mujoco
@@ -210,12 +232,7 @@ class LiberoExpert:
         import jax.numpy as jnp
 
         m, d = self.m, self.env.env.sim.data._data
-        K = X.MAX_PRIMS
-        f32 = lambda *s: np.zeros((1, K, *s), np.float32)  # noqa: E731
-        i32 = lambda *s: np.zeros((1, K, *s), np.int32)  # noqa: E731
-        tab = dict(kind=i32(), obj=i32(), grasp=f32(3), grasp_yaw=f32(), radius=f32(), height=f32(), root=i32(),
-                   root_h=f32(), tgt=i32(), tgt_local=f32(3), offset=f32(2), lift=f32(), front=np.zeros((1, K), bool),
-                   site=i32(), fix=i32(), qadr=i32())
+        tab = X.zero_table(1)
         self.parts: list = []
         for k, st in enumerate(self.program):
             base = 1 + PER_PRIM * k
@@ -229,7 +246,7 @@ class LiberoExpert:
             tab["radius"][0, k] = obj.half[0]
             tab["height"][0, k] = obj.half[2]
             if spec.grasp is not None:
-                tab["grasp"][0, k], tab["grasp_yaw"][0, k] = self._grasp(spec, st, obj)
+                tab["grasp"][0, k], tab["grasp_yaw"][0, k] = scaled_grasp(spec, st, obj.half)
             root_name, _, region = st.target.partition("/")
             if region:
                 tgt = _Site(m, self._region_site(root_name, region))
@@ -263,22 +280,6 @@ class LiberoExpert:
         self.C = np.stack([np.cross(y, zc), y, zc], axis=1)    # grip site frame -> our hand frame
         self.state = (jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32),
                       jnp.zeros(3, jnp.float32))
-        self.steps = 0
-
-    def _grasp(self, spec, st, obj: _Part):
-        """Our spec's top-down grasp, scaled to LIBERO's box of the object, and turned by 90 degrees
-        where the two boxes' long sides disagree."""
-        hx, hy, h = spec.half_extents
-        gx, gy, gz = spec.grasp.pos
-        yaw = spec.grasp.yaw + st.grasp_turn
-        Hx, Hy, H = obj.half
-        if (hx > hy * 1.1 and Hy > Hx * 1.1) or (hy > hx * 1.1 and Hx > Hy * 1.1):
-            gx, gy, hx, hy, yaw = -gy, gx, hy, hx, yaw + np.pi / 2
-        c, s = np.cos(st.grasp_turn), np.sin(st.grasp_turn)
-        gx, gy = gx * Hx / hx, gy * Hy / hy
-        gz = max(gz * H / h, H - X.HAND_CLEARANCE)
-        gx, gy = c * gx - s * gy, s * gx + c * gy
-        return (gx, gy, gz), yaw
 
     def view(self) -> dict:
         import jax.numpy as jnp
@@ -301,7 +302,6 @@ class LiberoExpert:
     def act(self) -> np.ndarray:
         act, *state = _jitted_step()(self.fields, *self.state, self.view())
         self.state = tuple(state)
-        self.steps += 1
         act = np.array(act, np.float64)
         act[:6] = np.clip(act[:6] * self.gain, -1.0, 1.0)
         return act

@@ -60,11 +60,9 @@ def test_grasp_turns_where_the_long_sides_disagree():
     from envs.objects import get as get_spec
     from envs.tasks import Step
 
-    class Box:   # a LIBERO box of the cookie box, long along y where ours is long along x
-        half = np.array([0.03, 0.045, 0.035])
-
+    half = np.array([0.03, 0.045, 0.035])   # a LIBERO box of the cookie box, long along y where ours is long along x
     spec = get_spec("cookie_box")
-    (gx, gy, gz), yaw = lx.LiberoExpert._grasp(None, spec, Step("pick_place", "cookie_box_1", "plate_1"), Box)
+    (gx, gy, gz), yaw = lx.scaled_grasp(spec, Step("pick_place", "cookie_box_1", "plate_1"), half)
     # ours closes across the short side (yaw pi/2, along y); turned, across LIBERO's short side (x)
     assert abs(np.cos(yaw)) > 0.999 and abs(gx) < 1e-9 and abs(gy) < 1e-9
     assert gz == pytest.approx(max(spec.grasp.pos[2] * 0.035 / spec.half_extents[2], 0.035 - 0.028))
