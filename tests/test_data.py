@@ -334,6 +334,41 @@ def test_order_is_deterministic_and_resumes_from_saved_state(openvla_dir, tmp_pa
         _loader(ep, K=4, B=3, **kw).set_state(a.get_state())
 
 
+def _rollout(lengths, seed=0):
+    """An in-memory store as ``--in-memory`` builds one: episodes of these lengths, under one name."""
+    rng = np.random.default_rng(seed)
+    N = int(sum(lengths))
+    img = rng.integers(0, 255, size=(N, RES, RES, 3), dtype=np.uint8)
+    return memory.from_arrays("cogvla_spatial", lengths, rng.normal(size=(N, 7)), rng.normal(size=(N, 8)),
+                              np.zeros((N, 7)), ["pick"] * len(lengths), [f"e{i}" for i in range(len(lengths))], img, img)
+
+
+def test_resume_on_rerolled_in_memory_demonstrations():
+    """On a GPU, --resume rolls the in-memory demonstrations out again, and Warp's physics can end an
+    episode a step earlier than the first rollout did (an H100 run of 2026-12-23 stopped there): the
+    run goes on from its step with a fresh order and says so; data on disk that changed stay an error."""
+    from train.trainer import resume_loader
+
+    first = _loader(_rollout([12, 14, 16]), K=4, B=3, shuffle=True)
+    for _ in range(5):
+        next(first)
+    saved = first.get_state()
+    same = _loader(_rollout([12, 14, 16]), K=4, B=3, shuffle=True)
+    logs = []
+    assert resume_loader(same, saved, {"in_memory": {"suite": "spatial"}}, 5, logs.append) is None and not logs
+    np.testing.assert_array_equal(next(same).actions.values, next(first).actions.values)
+    again = _loader(_rollout([12, 13, 16]), K=4, B=3, shuffle=True)
+    note = resume_loader(again, saved, {"in_memory": {"suite": "spatial"}}, 5, logs.append)
+    assert note == {"step": 5, "episodes": 3, "steps": 41}
+    assert len(logs) == 1 and "rolled out again" in logs[0] and "from step 5" in logs[0], logs
+    assert again.step == 5 and not again.cursor.any()
+    assert np.isfinite(next(again).actions.values).all()
+    with pytest.raises(DataError, match="another mixture"):
+        resume_loader(_loader(_rollout([12, 13, 16]), K=4, B=3), saved, {"data": "/some/rlds"}, 5, logs.append)
+    with pytest.raises(ValueError, match="other_data"):
+        again.set_state(saved, other_data="ignore")
+
+
 def test_mixture_weights_and_per_dataset_statistics(openvla_dir):
     ep = rlds.open_dataset("libero_10_no_noops", data_dir=openvla_dir)
     N = 40

@@ -223,6 +223,34 @@ def preflight(run: RunConfig, out: str, resume: bool, devices=None):
     return run, run_dict, mesh, start
 
 
+def _previous_run_json(out: str) -> dict:
+    try:
+        with open(os.path.join(out, ckpt_lib.RUN_FILE)) as f:
+            doc = json.load(f)
+    except (OSError, ValueError):
+        return {}          # preflight has already refused a resume whose run.json is unreadable
+    return doc if isinstance(doc, dict) else {}
+
+
+def resume_loader(loader: Loader, loader_state: dict, data_info: dict | None, step: int, log=print) -> dict | None:
+    """Put a resumed run's loader where its checkpoint left it. In-memory demonstrations
+    (``data_info["in_memory"]``) are rolled out again on every ``--resume``; on a GPU, Warp's physics
+    is not bit-reproducible, so the second rollout can differ from the first (episodes that end a
+    step earlier or later change the dataset's fingerprint). Such a run goes on from ``step`` with
+    the run's statistics and a fresh sample order, and says so (the returned note goes into
+    run.json); any other dataset that changed under a run is an error.
+    -> None, or the note {"step", "episodes", "steps"} of a resume on re-rolled demonstrations."""
+    in_memory = bool(data_info) and "in_memory" in data_info
+    if loader.set_state(loader_state, other_data="restart" if in_memory else "error"):
+        return None
+    n_eps, n_steps = (int(sum(getattr(x, a) for x in loader.sources)) for a in ("num_episodes", "num_steps"))
+    log(f"resume: the in-memory demonstrations rolled out again differ from the run's first rollout ({n_eps} "
+        f"episodes, {n_steps} steps now; GPU physics is not bit-reproducible): training goes on from step {step} "
+        f"with the run's saved statistics and a fresh sample order, so its batches from here on are not those of "
+        f"an uninterrupted run")
+    return {"step": int(step), "episodes": n_eps, "steps": n_steps}
+
+
 def train(run: RunConfig, sources, out: str, resume: bool = False, progress: bool = True,
           data_info: dict | None = None, log=print, devices=None, params: dict | None = None) -> dict:
     """Train ``run`` on ``sources`` (an Episodes store or a [(Episodes, weight)] mixture) into ``out``;
@@ -235,8 +263,11 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     platform, kind = jax.devices()[0].platform, jax.devices()[0].device_kind
 
     tokenizer, tok_path = _tokenizer(cfg, tcfg.init)
+    # a resumed run normalizes with the statistics its checkpoints are read with, the ones saved at
+    # its start, not with those of data that were rolled out again (see resume_loader)
+    saved_stats = stats_lib.load(os.path.join(out, ckpt_lib.STATS_FILE)) if start else None
     loader = Loader(sources, LoaderConfig.for_model(cfg, tcfg.batch_size, augment=tcfg.augment), tokenizer,
-                    seed=tcfg.seed)
+                    seed=tcfg.seed, statistics=saved_stats)
 
     # ---- parameters: trainable (fp32, optimized) and frozen (compute dtype, saved once)
     optimizer, lr_schedule = make_optimizer(tcfg.optim, tcfg.steps)
@@ -258,7 +289,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     mngr = ckpt_lib.manager(out, tcfg.keep, tcfg.async_checkpoints)
     if start:
         state, loader_state = ckpt_lib.restore_step(mngr, start, shapes.abstract_state(), TrainState)
-        loader.set_state(loader_state)
+        resumed_note = resume_loader(loader, loader_state, data_info, start, log)
         if frozen:
             frozen = ckpt_lib.restore_tree(frozen_dir, shapes.abstract_frozen())
         log(f"resumed {out} at step {start}")
@@ -274,7 +305,12 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     seq_len = models.sequence_length(cfg)
     counts = {"trainable": lora_lib.count(state.trainable["params"]), "lora": lora_lib.count(state.trainable.get("lora", {})),
               "frozen": lora_lib.count(frozen)}
-    ckpt_lib.write_json_atomic(os.path.join(out, ckpt_lib.RUN_FILE), {
+    run_extra = {}
+    if start:
+        # the resumes onto re-rolled demonstrations so far, this one last
+        notes = _previous_run_json(out).get("resumed_on_new_rollouts", []) + ([resumed_note] if resumed_note else [])
+        run_extra = {"resumed_on_new_rollouts": notes} if notes else {}
+    ckpt_lib.write_json_atomic(os.path.join(out, ckpt_lib.RUN_FILE), {**run_extra,
         "config": run_dict, "data": data_info or {"datasets": loader.names}, "lora_scale": tcfg.lora.scale,
         "parameters": counts, "mesh": dict(mesh.shape), "platform": platform,
         "device": kind, "num_devices": int(mesh.devices.size),

@@ -208,17 +208,26 @@ class Loader:
         return {"seed": np.asarray(self.seed, np.int64), "step": np.asarray(self.step, np.int64),
                 "cursor": self.cursor.copy(), "fingerprint": np.asarray(self.fingerprint(), np.int64)}
 
-    def set_state(self, state: dict) -> None:
+    def set_state(self, state: dict, other_data: str = "error") -> bool:
+        """Continue from ``get_state()``'s dict. Saved for other data (the fingerprint differs):
+        ``other_data="error"`` raises; ``"restart"`` keeps the seed and the step but starts every
+        dataset's sample order afresh (its old cursor would index episodes that are not these).
+        -> whether the saved order was kept."""
         for k in ("seed", "step", "cursor", "fingerprint"):
             if k not in state:
                 raise DataError(f"loader state: missing key {k!r} (expected seed, step, cursor, fingerprint)")
-        if int(state["fingerprint"]) != self.fingerprint():
-            raise DataError("loader state: it was saved for another mixture (datasets, sizes, chunk or weights "
-                            f"differ); this loader has datasets {self.names}")
+        if other_data not in ("error", "restart"):
+            raise ValueError(f"other_data must be 'error' or 'restart'; got {other_data!r}")
         cur = np.asarray(state["cursor"], np.int64)
         if cur.shape != self.cursor.shape:
             raise DataError(f"loader state: 'cursor' has shape {cur.shape}; expected {self.cursor.shape}")
-        self.seed, self.step, self.cursor = int(state["seed"]), int(state["step"]), cur.copy()
+        same = int(state["fingerprint"]) == self.fingerprint()
+        if not same and other_data == "error":
+            raise DataError("loader state: it was saved for another mixture (datasets, sizes, chunk or weights "
+                            f"differ); this loader has datasets {self.names}")
+        self.seed, self.step = int(state["seed"]), int(state["step"])
+        self.cursor = cur.copy() if same else np.zeros_like(self.cursor)
+        return same
 
     # ----- batches -----
     def __iter__(self):
