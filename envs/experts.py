@@ -162,6 +162,21 @@ def _rot_error(R_des, R):
     return jnp.where(s > 1e-4, axis * angle, v / 2.0)
 
 
+def rot_error_np(R_des, R) -> np.ndarray:
+    """NumPy twin of ``_rot_error``, for per-step host code (a jitted call per step costs dispatch)."""
+    E = np.asarray(R_des) @ np.asarray(R).T
+    angle = np.arccos(np.clip((np.trace(E) - 1.0) / 2.0, -1.0, 1.0))
+    v = np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
+    s = np.sin(angle)
+    return v * angle / (2.0 * s) if s > 1e-4 else v / 2.0
+
+
+def down_frame_np(psi: float) -> np.ndarray:
+    """NumPy twin of ``_down_frame``."""
+    c, s = np.cos(psi), np.sin(psi)
+    return np.stack([np.array([-s, c, 0.0]), np.array([c, s, 0.0]), np.array([0.0, 0.0, -1.0])], axis=1)
+
+
 def _down_frame(psi):
     """Gripper pointing down with its finger-closing (site y) axis at world yaw psi."""
     c, s = jnp.cos(psi), jnp.sin(psi)

@@ -21,13 +21,18 @@ follow none of that, so ``LiberoExpert`` builds a small *virtual* view each step
   suite) lies at our ``TABLE_Z``, because the programs clear it by fixed heights;
 * the commanded pose is the measured one: OSC_POSE's deltas are relative to where the hand is.
 
-The joint primitives (drawers, the stove's knob, the microwave's door) need LIBERO's handle
-geometry, which this module does not map yet: ``LiberoExpert`` raises ``NotImplementedError``
-for tasks that use them, naming the primitive.
+The joint primitives act on LIBERO's own joints and geoms, which are not ours (a drawer's handle
+is a bar on two posts, the stove's knob a fin on a disc), so they run here, in NumPy, each a short
+phase list of its own (``_JointPrim``), and hand the arm back to the phase machine when they end:
+the knob's ``turn_on`` and the microwave's ``close_door`` sweep a hinge (``_Sweeper``), a drawer's
+``close`` pushes its handle (``_Slider``). A drawer's ``open`` is not mapped: the hand would have to
+grasp the bar from the front, 1.6 cm in front of the drawer and 5.7 cm below the next handle, and
+``LiberoExpert`` raises ``NotImplementedError`` for tasks that use it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import numpy as np
@@ -47,7 +52,37 @@ LIBERO_NAMES = {
     "book_1": "black_book_1",
     "frypan_1": "chefmate_8_frypan_1",
 }
-SUPPORTED = ("pick_place", "push")
+# primitives the jitted phase machine runs; those run here, on LIBERO's joints; both together
+MACHINE = ("pick_place", "push")
+JOINT_PRIMS = ("turn_on", "close_door", "close")
+SUPPORTED = MACHINE + JOINT_PRIMS
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """How the hand turns one kind of LIBERO hinge (about the world's z axis) the way its goal wants.
+
+    ``joint``: the suffix of LIBERO's joint on the fixture (``flat_stove_1`` + ``_button``);
+    ``until``: the sweep ends once the joint's angle is above this (it turns the angle up);
+    ``radius``: where the hand pushes, as a fraction of the moving body's reach from the axis;
+    ``height``: as a fraction of the moving body's height; ``clear``: how far behind the push
+    point the hand comes down, with its closing axis along the radius and, where ``across`` is
+    given, across it (the hand is 21 cm long across its fingers, 6.4 cm thick)."""
+
+    joint: str
+    until: float
+    radius: float
+    height: float
+    clear: float
+    across: float | None = None
+
+
+# our fixture joint -> its sweep. LIBERO's stove is on from 0.5 rad (default_turnon_ranges), its
+# microwave shut above -0.005 (default_close_ranges)
+SWEEPS = {
+    "knob": Sweep("button", until=0.6, radius=0.85, height=0.6, clear=0.04, across=0.055),
+    "door": Sweep("microjoint", until=-0.003, radius=0.7, height=0.6, clear=0.06),
+}
 # the supports LIBERO's scenes stand on: our main_table is whichever one the scene has
 TABLES = ("main_table", "kitchen_table", "living_room_table", "study_table", "floor")
 # OSC_POSE moves the hand a fraction of the commanded delta per control step (our servos all of
@@ -83,6 +118,10 @@ def _yaw_frame(R: np.ndarray) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+# the 8 corners of a unit box, to scale by a geom's half sizes
+_CORNERS = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
+
+
 def _subtree(m, root: int) -> list[int]:
     out = [root]
     for b in range(root + 1, m.nbody):
@@ -100,7 +139,6 @@ def collision_box(m, d, body: int, frame: np.ndarray | None = None):
     R = np.asarray(d.xmat[body]).reshape(3, 3)
     frame = _yaw_frame(R) if frame is None else frame
     o = np.asarray(d.xpos[body])
-    signs = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float)
     pts = []
     for b in _subtree(m, body):
         for g in range(int(m.body_geomadr[b]), int(m.body_geomadr[b] + m.body_geomnum[b])):
@@ -108,7 +146,7 @@ def collision_box(m, d, body: int, frame: np.ndarray | None = None):
                 continue
             c, h = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
             gR = np.asarray(d.geom_xmat[g]).reshape(3, 3)
-            pts.append(np.asarray(d.geom_xpos[g]) + (c + signs * h) @ gR.T)
+            pts.append(np.asarray(d.geom_xpos[g]) + (c + _CORNERS * h) @ gR.T)
     if not pts:
         raise LiberoExpertError(f"body {body} has no colliding geoms")
     local = (np.concatenate(pts) - o) @ frame
@@ -200,7 +238,7 @@ class LiberoExpert:
         if bad:
             raise NotImplementedError(
                 f"{suite} task {task}: the LIBERO expert does not implement the {', '.join(bad)} "
-                f"primitive yet (only {', '.join(SUPPORTED)}): LIBERO's drawer handles, knob and door are not mapped")
+                f"primitive yet (only {', '.join(SUPPORTED)}): opening a drawer would take a grasp of its handle bar from the front")
         self.m = env.env.sim.model._model
         self._mj = mujoco
         self.eef_site = self._id("site", "gripper0_grip_site")
@@ -225,6 +263,19 @@ class LiberoExpert:
                                     f"<table>_{region} (tables: {', '.join(TABLES)})")
         return hits[0]
 
+    def _drawer_front(self, root: str, region: str) -> np.ndarray:
+        """The xy shift of a place into a drawer of LIBERO's cabinets towards the drawer's open side.
+        The drawer's region site lies 6 cm in front of the cabinet's face, so a bowl placed on it
+        reaches back under the cabinet and jams the drawer when it is pushed shut (long 3, state 0)."""
+        level = region.partition("_")[0]
+        if f"{level}_drawer" not in SLIDES:
+            return np.zeros(2)
+        j = self._mj.mj_name2id(self.m, self._mj.mjtObj.mjOBJ_JOINT, f"{libero_name(root)}_{SLIDES[f'{level}_drawer'].joint}")
+        if j < 0 or self.m.jnt_type[j] != self._mj.mjtJoint.mjJNT_SLIDE:
+            return np.zeros(2)
+        u = np.asarray(self.env.env.sim.data._data.xaxis[j][:2], float)
+        return -DRAWER_FRONT * u / np.linalg.norm(u)
+
     def _body(self, ours: str) -> int:
         return self._id("body", f"{libero_name(ours)}_main")
 
@@ -236,9 +287,12 @@ class LiberoExpert:
         self.parts: list = []
         for k, st in enumerate(self.program):
             base = 1 + PER_PRIM * k
+            tab["kind"][0, k] = X.KINDS[st.kind]
+            if st.kind in JOINT_PRIMS:       # run by a _JointPrim, never by the phase machine
+                self.parts += [None] * PER_PRIM
+                continue
             spec = get_spec(instance_kind(st.obj))
             obj = _Part(m, d, self._body(st.obj), round_=_is_round(spec))
-            tab["kind"][0, k] = X.KINDS[st.kind]
             tab["obj"][0, k] = base + OBJ
             tab["offset"][0, k] = st.offset
             tab["lift"][0, k] = st.lift
@@ -252,6 +306,7 @@ class LiberoExpert:
                 tgt = _Site(m, self._region_site(root_name, region))
                 inside = X.get_region_is_container(st.target)
                 tab["tgt_local"][0, k] = (0.0, 0.0, -tgt.half[2] if inside else tgt.half[2])
+                tab["offset"][0, k] += self._drawer_front(root_name, region)
             else:
                 tgt = _Part(m, d, self._body(st.target))
                 tab["tgt_local"][0, k] = (0.0, 0.0, tgt.half[2])
@@ -280,6 +335,7 @@ class LiberoExpert:
         self.C = np.stack([np.cross(y, zc), y, zc], axis=1)    # grip site frame -> our hand frame
         self.state = (jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32),
                       jnp.zeros(3, jnp.float32))
+        self.joint = None        # the running joint primitive, if any
 
     def view(self) -> dict:
         import jax.numpy as jnp
@@ -299,7 +355,42 @@ class LiberoExpert:
                     xmat=f(np.stack(xmat)), site_xpos=f(np.zeros((1, 3))), site_xmat=f(np.eye(3)[None]),
                     qpos=f(np.zeros(1)))
 
+    def hand(self) -> tuple[np.ndarray, np.ndarray]:
+        """(TCP position, hand frame in our convention: y the finger-closing axis, z along the fingers)."""
+        d = self.env.env.sim.data._data
+        return (np.asarray(d.site_xpos[self.eef_site], float).copy(),
+                np.asarray(d.site_xmat[self.eef_site]).reshape(3, 3) @ self.C)
+
+    def servo(self, target, psi: float, speed: float, grip: float, tilt=None) -> np.ndarray:
+        """The action toward ``target`` with the hand pointing down and closing along world yaw
+        ``psi``: the phase machine's formula (steps of at most ``speed`` m and 0.15 rad), scaled by
+        the gain as ``act`` scales the machine's."""
+        tcp, R = self.hand()
+        dp = np.asarray(target, float) - tcp
+        dp *= min(1.0, speed / max(np.linalg.norm(dp), 1e-9))
+        R_des = X.down_frame_np(psi)
+        if tilt is not None:       # (horizontal direction, angle): the fingers lean that way from pointing down
+            R_des = _lean(np.asarray(tilt[0], float), float(tilt[1])) @ R_des
+        w = X.rot_error_np(R_des, R)
+        w *= min(1.0, 0.15 / max(np.linalg.norm(w), 1e-9))
+        a = np.concatenate([np.clip(np.concatenate([dp / 0.05, w / 0.5]) * self.gain, -1.0, 1.0), [grip]])
+        return a
+
     def act(self) -> np.ndarray:
+        import jax.numpy as jnp
+
+        k = int(self.state[0])
+        if k < len(self.program) and self.program[k].kind in JOINT_PRIMS:
+            if self.joint is None:
+                st = self.program[k]
+                self.joint = (_Slider if st.kind == "close" else _Sweeper)(self, st)
+            act, done = self.joint.act()
+            if done:      # the phase machine takes the next primitive, from where the hand is now
+                anchor = self.hand()[0] - np.array([0.0, 0.0, self.dz])
+                z = jnp.zeros((), jnp.int32)
+                self.state = (jnp.asarray(k + 1, jnp.int32), z, z, jnp.asarray(anchor, jnp.float32))
+                self.joint = None
+            return act
         act, *state = _jitted_step()(self.fields, *self.state, self.view())
         self.state = tuple(state)
         act = np.array(act, np.float64)
@@ -308,4 +399,204 @@ class LiberoExpert:
 
     @property
     def phase(self) -> tuple[int, int]:
+        if self.joint is not None:
+            return int(self.state[0]), self.joint.phase
         return int(self.state[0]), int(self.state[1])
+
+
+class _JointPrim:
+    """A joint primitive in LIBERO, in four phases, as ours: above the start point, down to it, the
+    stroke (until the joint's angle or travel passes ``until``, or ``STROKE_TIMEOUT`` steps), away
+    from it. A stroke that ran out of steps first starts over from above. Before it goes to the
+    start point the hand rises straight up to the approach height: after a place into the microwave
+    or a drawer it starts low, beside the fixture. Subclasses give the geometry: ``start()``, the
+    stroke's next target ``stroke(tcp)``, the hand's yaw ``psi()`` and the ``away`` offset."""
+
+    away = np.array([0.0, 0.0, 0.10])
+
+    def tilt(self):
+        return None
+
+    def __init__(self, ex: LiberoExpert, st, table: dict):
+        import mujoco
+
+        inst, _, joint = st.obj.partition("/")
+        if joint not in table:
+            raise LiberoExpertError(f"{ex.suite} task {ex.task}: no LIBERO joint is mapped for {st.obj!r} "
+                                    f"(mapped: {sorted(table)})")
+        self.spec = table[joint]
+        name = f"{libero_name(inst)}_{self.spec.joint}"
+        self.j = mujoco.mj_name2id(ex.m, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if self.j < 0:
+            raise LiberoExpertError(f"{ex.suite} task {ex.task}: LIBERO's scene has no joint {name!r}")
+        self.ex, self.d = ex, ex.env.env.sim.data._data
+        self.body, self.qadr = int(ex.m.jnt_bodyid[self.j]), int(ex.m.jnt_qposadr[self.j])
+        self.phase, self.timer, self.anchor = 0, 0, ex.hand()[0]
+
+    @property
+    def q(self) -> float:
+        return float(self.d.qpos[self.qadr])
+
+    def _box(self, frame=None):
+        return collision_box(self.ex.m, self.d, self.body, frame)
+
+    def act(self) -> tuple[np.ndarray, bool]:
+        up = np.array([0.0, 0.0, 1.0])
+        start = self.start()
+        tcp, _ = self.ex.hand()
+        if self.phase == 0:
+            target, speed, tol = start + 0.08 * up, X.FAST, 0.008
+            if tcp[2] < target[2] - 0.03 and np.linalg.norm(tcp[:2] - target[:2]) > 0.04:
+                target = np.array([tcp[0], tcp[1], target[2]])   # straight up first, then across
+        elif self.phase == 1:
+            target, speed, tol = start, X.SLOW, 0.008
+        elif self.phase == 2:
+            target, speed, tol = self.stroke(tcp), X.SLOW, 0.0
+        else:
+            target, speed, tol = self.anchor + self.away, X.FAST, 0.02
+        act = self.ex.servo(target, self.psi(), speed, X.CLOSE_G, self.tilt())
+        self.timer += 1
+        if self.phase == 2:
+            nxt = self.q > self.spec.until or self.timer >= X.STROKE_TIMEOUT
+        else:
+            nxt = float(np.linalg.norm(target - tcp)) < tol or self.timer >= X.PHASE_TIMEOUT
+        done = False
+        if nxt:
+            self.phase, self.timer, self.anchor = self.phase + 1, 0, tcp
+            if self.phase == 4:
+                done = self.q > self.spec.until
+                self.phase = 4 if done else 0
+        return act, done
+
+
+def _lean(direction: np.ndarray, angle: float) -> np.ndarray:
+    """The rotation that turns the world's -z towards the horizontal ``direction`` by ``angle``."""
+    k = np.cross(np.array([0.0, 0.0, -1.0]), direction)
+    k /= np.linalg.norm(k)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
+
+
+def _yaw_of(v) -> float:
+    return float(np.arctan2(v[1], v[0]))
+
+
+class _Sweeper(_JointPrim):
+    """``turn_on``, ``close_door``: push a hinge's moving part round its axis (``SWEEPS``).
+
+    The hand, fingers closed, comes down behind the push point (the stove knob's fin near its long
+    end, the microwave door's outer face towards its free edge) and sweeps along the circle that
+    point turns on: each target is 3 cm ahead on the circle, pulled back onto its radius. The
+    hand's yaw follows the moving part, on whichever of its two axes (along the radius, across it)
+    the hand is nearer at the start, where both are allowed: the other can need a wrist turn past
+    joint 7's limit."""
+
+    def __init__(self, ex: LiberoExpert, st):
+        super().__init__(ex, st, SWEEPS)
+        self.axis = np.asarray(self.d.xanchor[self.j], float).copy()
+        lo, hi, _ = self._box(np.asarray(self.d.xmat[self.body]).reshape(3, 3))
+        # the moving part's long end: the body axis (+-x, +-y) its geoms reach farthest along
+        reach = [hi[0], -lo[0], hi[1], -lo[1]]
+        self.end = int(np.argmax(reach))
+        self.radius = self.spec.radius * reach[self.end]
+        self.z = self.axis[2] + lo[2] + self.spec.height * (hi[2] - lo[2])
+        R = ex.hand()[1]
+        off = [abs((np.arctan2(R[1, 1], R[0, 1]) - _yaw_of(self._end_dir()) - o + np.pi / 2) % np.pi - np.pi / 2)
+               for o in (0.0, np.pi / 2)]
+        self.across = self.spec.across is not None and bool(off[1] < off[0])   # closing axis along the tangent
+        self.clear = self.spec.across if self.across else self.spec.clear
+
+    def _end_dir(self) -> np.ndarray:
+        Rb = np.asarray(self.d.xmat[self.body]).reshape(3, 3)
+        v = (Rb[:, 0], -Rb[:, 0], Rb[:, 1], -Rb[:, 1])[self.end].copy()
+        v[2] = 0.0
+        return v / np.linalg.norm(v)
+
+    def start(self) -> np.ndarray:
+        e = self._end_dir()
+        t = np.cross(np.asarray(self.d.xaxis[self.j], float), e)   # where the end moves as the angle grows
+        p = self.axis + self.radius * e - self.clear * t
+        p[2] = self.z
+        return p
+
+    def stroke(self, tcp) -> np.ndarray:
+        r = tcp[:2] - self.axis[:2]
+        rn = max(np.linalg.norm(r), 1e-9)
+        rh = np.array([r[0] / rn, r[1] / rn, 0.0])
+        target = tcp + 0.03 * np.cross(np.asarray(self.d.xaxis[self.j], float), rh) + (self.radius - rn) * rh
+        target[2] = self.z
+        return target
+
+    def psi(self) -> float:
+        return _yaw_of(self._end_dir()) + (np.pi / 2 if self.across else 0.0)
+
+
+class _Slider(_JointPrim):
+    """``close``: push a drawer shut by its handle (``SLIDES``).
+
+    LIBERO's drawer handle is a bar on two posts: the colliding geom of the drawer that reaches
+    farthest out of the cabinet. The hand, fingers closed and closing along the bar, comes down
+    ``clear`` in front of the bar's centre, at its height, and pushes along the drawer's axis
+    (3 cm ahead of the hand, held on the bar's centre line) until the joint passes ``until``; it
+    leaves backwards and up."""
+
+    def __init__(self, ex: LiberoExpert, st):
+        super().__init__(ex, st, SLIDES)
+        # the joint's positive direction: into the cabinet (LIBERO's drawers open to negative travel)
+        self.u = np.asarray(self.d.xaxis[self.j], float).copy()
+        self.u[2] = 0.0
+        self.u /= np.linalg.norm(self.u)
+        self.away = -0.05 * self.u + np.array([0.0, 0.0, 0.10])
+
+    def _bar(self) -> tuple[np.ndarray, float]:
+        """(the bar's centre, its outer face's distance out of the cabinet along -u)."""
+        m, d = self.ex.m, self.d
+        best = None
+        for b in _subtree(m, self.body):
+            for g in range(int(m.body_geomadr[b]), int(m.body_geomadr[b] + m.body_geomnum[b])):
+                if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
+                    continue
+                c, h = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
+                gR = np.asarray(d.geom_xmat[g]).reshape(3, 3)
+                pts = np.asarray(d.geom_xpos[g]) + (c + _CORNERS * h) @ gR.T
+                out = float(np.max(pts @ -self.u))
+                if best is None or out > best[1]:
+                    best = (pts.mean(0), out)
+        if best is None:
+            raise LiberoExpertError(f"{self.ex.suite} task {self.ex.task}: the drawer has no colliding geoms")
+        return best
+
+    def start(self) -> np.ndarray:
+        c, out = self._bar()
+        return c - self.u * (out - float(c @ -self.u) + self.spec.clear)
+
+    def stroke(self, tcp) -> np.ndarray:
+        c, _ = self._bar()
+        # along the axis from where the hand is; across it and in height, on the bar's centre
+        side = c - tcp
+        side -= (side @ self.u) * self.u
+        return tcp + 0.03 * self.u + side
+
+    def psi(self) -> float:
+        return _yaw_of(self.u) + np.pi / 2
+
+    def tilt(self):
+        return (self.u, self.spec.tilt)
+
+
+@dataclasses.dataclass(frozen=True)
+class Slide:
+    """How the hand pushes one of LIBERO's drawers shut: ``joint``, the suffix of LIBERO's joint
+    (``white_cabinet_1`` + ``_bottom_level``); ``until``: the push ends once the travel is above
+    this; ``clear``: the hand's centre in front of the bar's outer face (the hand is 6.4 cm thick)."""
+
+    joint: str
+    until: float
+    clear: float = 0.045
+    tilt: float = 0.0
+
+
+# m: how far a place into one of LIBERO's drawers goes towards its open side (LiberoExpert._drawer_front)
+DRAWER_FRONT = 0.03
+# LIBERO's drawers are shut above 0.0 (default_close_ranges), their travel limited to 0.01
+SLIDES = {f"{level}_drawer": Slide(f"{level}_level", until=0.001, tilt=0.5) for level in ("top", "middle", "bottom")}

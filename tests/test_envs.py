@@ -242,7 +242,9 @@ def test_robot_xml_option(tmp_path):
 def _ik_to(scene, d, pos, R_des, iters=150):
     """Damped least squares on the 7 arm joints until the eef site sits at (pos, R_des), with a
     null-space pull toward the home pose that keeps the joints off their limits. The rotation error
-    is a NumPy twin of ``experts._rot_error``: calling the JAX one per iteration costs dispatch."""
+    is ``experts.rot_error_np``: calling the JAX one per iteration costs dispatch."""
+    from envs import experts
+
     m = scene.model
     ids = scene.arm_jnt_ids
     adr, dof, lo, hi = m.jnt_qposadr[ids], m.jnt_dofadr[ids], m.jnt_range[ids, 0], m.jnt_range[ids, 1]
@@ -251,10 +253,7 @@ def _ik_to(scene, d, pos, R_des, iters=150):
     for _ in range(iters):
         mujoco.mj_kinematics(m, d)
         R = d.site_xmat[scene.eef_site].reshape(3, 3)
-        E = R_des @ R.T
-        ang = np.arccos(np.clip((np.trace(E) - 1.0) / 2.0, -1.0, 1.0))
-        v = np.array([E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1]])
-        w = v * ang / (2.0 * np.sin(ang)) if np.sin(ang) > 1e-4 else v / 2.0
+        w = experts.rot_error_np(R_des, R)
         err = np.concatenate([pos - d.site_xpos[scene.eef_site], w])
         mujoco.mj_comPos(m, d)
         mujoco.mj_jacSite(m, d, jp, jr, scene.eef_site)
@@ -293,7 +292,7 @@ def test_grasp_contacts_survive_the_mjx_broadphase_cull(suite):
             q0 = d.qpos.copy()
             for turn in (0.0, np.pi):   # the grasp is symmetric under a half turn
                 d.qpos[:] = q0
-                R_des = np.asarray(experts._down_frame(psi + turn))
+                R_des = experts.down_frame_np(psi + turn)
                 _ik_to(sc, d, g + np.array([0.0, 0.0, 0.15]), R_des)   # from above, as the expert comes
                 if _ik_to(sc, d, g, R_des) < 5e-3:
                     break

@@ -1,8 +1,9 @@
 """Our scripted experts in real LIBERO (eval/libero_expert.py, eval/libero_demos.py): the geometry
-they read from LIBERO's scene, one expert episode on a LIBERO init state, and a demonstration
-written in OpenVLA's RLDS layout and read back by our loader. The LIBERO parts are skipped, saying
-how to install it, without the optional extra ``libero``; they build one env (object task 0, spatial task 0) per
-worker and take about two minutes on 2 CPU cores."""
+they read from LIBERO's scene, one expert episode on a LIBERO init state, the joint primitives (the
+stove's knob, a drawer pushed shut), and a demonstration written in OpenVLA's RLDS layout and read
+back by our loader. The LIBERO parts are skipped, saying how to install it, without the optional
+extra ``libero``; they share one worker, which builds each env once (object 0, goal 7, long 3,
+spatial 0), and take about two minutes on 2 CPU cores."""
 
 from __future__ import annotations
 
@@ -68,6 +69,14 @@ def test_grasp_turns_where_the_long_sides_disagree():
     assert gz == pytest.approx(max(spec.grasp.pos[2] * 0.035 / spec.half_extents[2], 0.035 - 0.028))
 
 
+def test_lean_turns_the_fingers_towards_a_direction():
+    u = np.array([0.0, 1.0, 0.0])
+    L = lx._lean(u, 0.5)
+    np.testing.assert_allclose(L @ [0, 0, -1.0], [0, np.sin(0.5), -np.cos(0.5)], atol=1e-12)
+    np.testing.assert_allclose(L @ L.T, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(L @ np.cross([0, 0, -1.0], u), np.cross([0, 0, -1.0], u), atol=1e-12)   # the axis stays
+
+
 def test_names_that_libero_spells_differently():
     assert lx.libero_name("ramekin_1") == "glazed_rim_porcelain_ramekin_1"
     assert lx.libero_name("akita_black_bowl_1") == "akita_black_bowl_1"
@@ -76,10 +85,10 @@ def test_names_that_libero_spells_differently():
 def test_tasks_with_unmapped_primitives_are_reported_not_run():
     from eval.libero_demos import collect_libero_demos, expert_success_libero
 
-    r = expert_success_libero(("goal",), tasks=[0, 7], episodes_per_task=1, workers=1, progress=False)
+    r = expert_success_libero(("goal",), tasks=[0, 3], episodes_per_task=1, workers=1, progress=False)
     rows = r["suites"]["goal"]["tasks"]
-    assert [x["not_implemented"] for x in rows] == [["open"], ["turn_on"]]
-    assert r["suites"]["goal"]["success"] is None and r["suites"]["goal"]["tasks_not_implemented"] == [0, 7]
+    assert [x["not_implemented"] for x in rows] == [["open"], ["open"]]
+    assert r["suites"]["goal"]["success"] is None and r["suites"]["goal"]["tasks_not_implemented"] == [0, 3]
     with pytest.raises(NotImplementedError, match=r"tasks \[0\] yet \(\['open'\]\); pass --tasks"):
         collect_libero_demos("goal", tasks=[0], episodes_per_task=1, workers=1, progress=False)
     with pytest.raises(lib.LiberoError, match="--episodes-per-task: expected an int in 1..50"):
@@ -106,6 +115,18 @@ def test_the_expert_solves_a_libero_init_state(pool):
     assert t["successes"] == 1 and t["episodes"] == 1, t
     assert t["mean_steps"] < lib.MAX_STEPS["object"]
     assert r["suites"]["object"]["ci95"][1] == 1.0
+
+
+@pytest.mark.parametrize("suite, task, prims", [("goal", 7, ["turn_on"]), ("long", 3, ["pick_place", "close"])])
+def test_joint_primitives_in_libero(pool, suite, task, prims):
+    """The knob (a hinge swept by _Sweeper), and a bowl placed into an open drawer that _Slider then
+    pushes shut, on LIBERO's state 0: LIBERO's own check_success, within its step limit."""
+    from envs.tasks import suite_tasks
+
+    assert [st.kind for st in suite_tasks(suite)[task].program] == prims
+    _, success, steps, info = pool.call(0, ("expert", suite, task, 0, lib.MAX_STEPS[suite], None, False))
+    assert info["error"] is None and success, (steps, info["prim"], info["phase"])
+    assert info["prim"] == len(prims) - 1
 
 
 def test_a_libero_demonstration_round_trips_through_rlds(tmp_path, pool):
