@@ -263,6 +263,33 @@ class LiberoExpert:
                                     f"<table>_{region} (tables: {', '.join(TABLES)})")
         return hits[0]
 
+    def _in_drawer_turn(self, st, spec, obj: "_Part", d):
+        """``st``, with the rim grasp of a round object that starts inside a drawer turned for LIBERO's
+        drawer. Our programs turn it (``grasp_turn``) so that the hand stays clear of our drawer's
+        front panel; LIBERO's drawers open another way, and the same turn put the hand, 21 cm long
+        across its fingers, over the cabinet's top board (spatial 4: it stopped 10 cm above the
+        grasp). Here the grasp goes on the side wall whose closing axis runs along the drawer's
+        front, of the two such the one nearer the hand."""
+        if not (st.grasp_turn and obj.round and spec.grasp is not None):
+            return st
+        pos = obj.pose(d)[0]
+        for j in range(self.m.njnt):
+            if self.m.jnt_type[j] != self._mj.mjtJoint.mjJNT_SLIDE or self.m.jnt_bodyid[j] in self.fingers:
+                continue
+            b = int(self.m.jnt_bodyid[j])
+            lo, hi, F = collision_box(self.m, d, b)
+            local = (pos - np.asarray(d.xpos[b])) @ F
+            if not (np.all(local[:2] > lo[:2]) and np.all(local[:2] < hi[:2])):
+                continue
+            u = np.asarray(d.xaxis[j][:2], float)
+            base = np.arctan2(spec.grasp.pos[1], spec.grasp.pos[0])
+            tcp = np.asarray(d.site_xpos[self.eef_site][:2], float)
+            sides = [np.arctan2(u[1], u[0]) + o for o in (np.pi / 2, -np.pi / 2)]
+            r = np.hypot(spec.grasp.pos[0], spec.grasp.pos[1])
+            near = min(sides, key=lambda a: np.linalg.norm(pos[:2] + r * np.array([np.cos(a), np.sin(a)]) - tcp))
+            return dataclasses.replace(st, grasp_turn=float(near - base))
+        return st
+
     def _drawer_front(self, root: str, region: str) -> np.ndarray:
         """The xy shift of a place into a drawer of LIBERO's cabinets towards the drawer's open side.
         The drawer's region site lies 6 cm in front of the cabinet's face, so a bowl placed on it
@@ -300,7 +327,7 @@ class LiberoExpert:
             tab["radius"][0, k] = obj.half[0]
             tab["height"][0, k] = obj.half[2]
             if spec.grasp is not None:
-                tab["grasp"][0, k], tab["grasp_yaw"][0, k] = scaled_grasp(spec, st, obj.half)
+                tab["grasp"][0, k], tab["grasp_yaw"][0, k] = scaled_grasp(spec, self._in_drawer_turn(st, spec, obj, d), obj.half)
             root_name, _, region = st.target.partition("/")
             if region:
                 tgt = _Site(m, self._region_site(root_name, region))

@@ -77,6 +77,43 @@ def test_lean_turns_the_fingers_towards_a_direction():
     np.testing.assert_allclose(L @ np.cross([0, 0, -1.0], u), np.cross([0, 0, -1.0], u), atol=1e-12)   # the axis stays
 
 
+def test_a_rim_grasp_in_a_drawer_runs_along_the_drawer_front():
+    """spatial 4: our turn of the bowl's rim grasp suits our drawer; in LIBERO's, which opens along
+    +y, the grasp goes on the bowl's side wall whose closing axis runs along the drawer's front,
+    the side nearer the hand (here the -x side); a bowl outside every drawer keeps its turn."""
+    import dataclasses
+    import math
+
+    import mujoco
+
+    from envs.objects import get as get_spec
+    from envs.tasks import Step
+
+    xml = """<mujoco><worldbody>
+      <site name="grip" pos="-0.3 0.05 1.2"/>
+      <body name="f1" pos="-0.3 0.06 1.2"><geom type="box" size="0.005 0.005 0.005" contype="0" conaffinity="0"/></body>
+      <body name="f2" pos="-0.3 0.04 1.2"><geom type="box" size="0.005 0.005 0.005" contype="0" conaffinity="0"/></body>
+      <body name="drawer" pos="0.05 -0.05 0.95"><joint type="slide" axis="0 -1 0"/>
+        <geom type="box" size="0.1 0.08 0.01"/></body>
+      <body name="bowl" pos="0.06 -0.04 0.97"><freejoint/><geom type="cylinder" size="0.05 0.02"/></body>
+      <body name="bowl2" pos="0.4 0.3 0.92"><freejoint/><geom type="cylinder" size="0.05 0.02"/></body>
+    </worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    ex = object.__new__(lx.LiberoExpert)
+    ex.m, ex._mj, ex.eef_site = m, mujoco, m.site("grip").id
+    ex.fingers = (m.body("f1").id, m.body("f2").id)
+    spec = get_spec("akita_black_bowl")
+    st = Step("pick_place", "akita_black_bowl_1", "plate_1", grasp_turn=0.55 * math.pi)
+    base = math.atan2(spec.grasp.pos[1], spec.grasp.pos[0])
+    turned = ex._in_drawer_turn(st, spec, lx._Part(m, d, m.body("bowl").id, round_=True), d)
+    side = base + turned.grasp_turn
+    assert abs(math.sin(side)) < 1e-9 and math.cos(side) < 0, side      # along x, on the -x side
+    assert dataclasses.replace(turned, grasp_turn=st.grasp_turn) == st
+    assert ex._in_drawer_turn(st, spec, lx._Part(m, d, m.body("bowl2").id, round_=True), d) is st
+
+
 def test_names_that_libero_spells_differently():
     assert lx.libero_name("ramekin_1") == "glazed_rim_porcelain_ramekin_1"
     assert lx.libero_name("akita_black_bowl_1") == "akita_black_bowl_1"
