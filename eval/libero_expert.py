@@ -133,20 +133,25 @@ def _subtree(m, root: int) -> list[int]:
     return out
 
 
+def colliding_geoms(m, body: int) -> list[int]:
+    """The geoms of the body and its subtree that collide (visual-only geoms left out)."""
+    return [g for b in _subtree(m, body) for g in range(int(m.body_geomadr[b]), int(m.body_geomadr[b] + m.body_geomnum[b]))
+            if not (m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0)]
+
+
+def geom_corners(m, d, g: int) -> np.ndarray:
+    """(8, 3): the world corners of geom g's bounding box."""
+    c, h = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
+    return np.asarray(d.geom_xpos[g]) + (c + _CORNERS * h) @ np.asarray(d.geom_xmat[g]).reshape(3, 3).T
+
+
 def collision_box(m, d, body: int, frame: np.ndarray | None = None):
     """(lo, hi, frame): the box of the body's colliding geoms (its subtree's), in ``frame`` (3x3,
     default the body's upright yaw frame) about the body's origin."""
     R = np.asarray(d.xmat[body]).reshape(3, 3)
     frame = _yaw_frame(R) if frame is None else frame
     o = np.asarray(d.xpos[body])
-    pts = []
-    for b in _subtree(m, body):
-        for g in range(int(m.body_geomadr[b]), int(m.body_geomadr[b] + m.body_geomnum[b])):
-            if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
-                continue
-            c, h = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
-            gR = np.asarray(d.geom_xmat[g]).reshape(3, 3)
-            pts.append(np.asarray(d.geom_xpos[g]) + (c + _CORNERS * h) @ gR.T)
+    pts = [geom_corners(m, d, g) for g in colliding_geoms(m, body)]
     if not pts:
         raise LiberoExpertError(f"body {body} has no colliding geoms")
     local = (np.concatenate(pts) - o) @ frame
@@ -245,7 +250,8 @@ class LiberoExpert:
         self.fingers = (self._id("body", "gripper0_leftfinger"), self._id("body", "gripper0_rightfinger"))
 
     def _id(self, kind: str, name: str) -> int:
-        obj = {"body": self._mj.mjtObj.mjOBJ_BODY, "site": self._mj.mjtObj.mjOBJ_SITE}[kind]
+        obj = {"body": self._mj.mjtObj.mjOBJ_BODY, "site": self._mj.mjtObj.mjOBJ_SITE,
+               "joint": self._mj.mjtObj.mjOBJ_JOINT}[kind]
         i = self._mj.mj_name2id(self.m, obj, name)
         if i < 0:
             raise LiberoExpertError(f"{self.suite} task {self.task}: LIBERO's scene has no {kind} {name!r} "
@@ -445,17 +451,12 @@ class _JointPrim:
         return None
 
     def __init__(self, ex: LiberoExpert, st, table: dict):
-        import mujoco
-
         inst, _, joint = st.obj.partition("/")
         if joint not in table:
             raise LiberoExpertError(f"{ex.suite} task {ex.task}: no LIBERO joint is mapped for {st.obj!r} "
                                     f"(mapped: {sorted(table)})")
         self.spec = table[joint]
-        name = f"{libero_name(inst)}_{self.spec.joint}"
-        self.j = mujoco.mj_name2id(ex.m, mujoco.mjtObj.mjOBJ_JOINT, name)
-        if self.j < 0:
-            raise LiberoExpertError(f"{ex.suite} task {ex.task}: LIBERO's scene has no joint {name!r}")
+        self.j = ex._id("joint", f"{libero_name(inst)}_{self.spec.joint}")
         self.ex, self.d = ex, ex.env.env.sim.data._data
         self.body, self.qadr = int(ex.m.jnt_bodyid[self.j]), int(ex.m.jnt_qposadr[self.j])
         self.phase, self.timer, self.anchor = 0, 0, ex.hand()[0]
@@ -464,19 +465,15 @@ class _JointPrim:
     def q(self) -> float:
         return float(self.d.qpos[self.qadr])
 
-    def _box(self, frame=None):
-        return collision_box(self.ex.m, self.d, self.body, frame)
-
     def act(self) -> tuple[np.ndarray, bool]:
         up = np.array([0.0, 0.0, 1.0])
-        start = self.start()
         tcp, _ = self.ex.hand()
         if self.phase == 0:
-            target, speed, tol = start + 0.08 * up, X.FAST, 0.008
+            target, speed, tol = self.start() + 0.08 * up, X.FAST, 0.008
             if tcp[2] < target[2] - 0.03 and np.linalg.norm(tcp[:2] - target[:2]) > 0.04:
                 target = np.array([tcp[0], tcp[1], target[2]])   # straight up first, then across
         elif self.phase == 1:
-            target, speed, tol = start, X.SLOW, 0.008
+            target, speed, tol = self.start(), X.SLOW, 0.008
         elif self.phase == 2:
             target, speed, tol = self.stroke(tcp), X.SLOW, 0.0
         else:
@@ -521,7 +518,7 @@ class _Sweeper(_JointPrim):
     def __init__(self, ex: LiberoExpert, st):
         super().__init__(ex, st, SWEEPS)
         self.axis = np.asarray(self.d.xanchor[self.j], float).copy()
-        lo, hi, _ = self._box(np.asarray(self.d.xmat[self.body]).reshape(3, 3))
+        lo, hi, _ = collision_box(ex.m, self.d, self.body, np.asarray(self.d.xmat[self.body]).reshape(3, 3))
         # the moving part's long end: the body axis (+-x, +-y) its geoms reach farthest along
         reach = [hi[0], -lo[0], hi[1], -lo[1]]
         self.end = int(np.argmax(reach))
@@ -574,24 +571,16 @@ class _Slider(_JointPrim):
         self.u[2] = 0.0
         self.u /= np.linalg.norm(self.u)
         self.away = -0.05 * self.u + np.array([0.0, 0.0, 0.10])
+        # the bar: the geom that reaches farthest out; the drawer's geoms slide together, so it stays so
+        geoms = colliding_geoms(ex.m, self.body)
+        if not geoms:
+            raise LiberoExpertError(f"{ex.suite} task {ex.task}: the drawer has no colliding geoms")
+        self.bar = max(geoms, key=lambda g: float(np.max(geom_corners(ex.m, self.d, g) @ -self.u)))
 
     def _bar(self) -> tuple[np.ndarray, float]:
         """(the bar's centre, its outer face's distance out of the cabinet along -u)."""
-        m, d = self.ex.m, self.d
-        best = None
-        for b in _subtree(m, self.body):
-            for g in range(int(m.body_geomadr[b]), int(m.body_geomadr[b] + m.body_geomnum[b])):
-                if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
-                    continue
-                c, h = m.geom_aabb[g, :3], m.geom_aabb[g, 3:]
-                gR = np.asarray(d.geom_xmat[g]).reshape(3, 3)
-                pts = np.asarray(d.geom_xpos[g]) + (c + _CORNERS * h) @ gR.T
-                out = float(np.max(pts @ -self.u))
-                if best is None or out > best[1]:
-                    best = (pts.mean(0), out)
-        if best is None:
-            raise LiberoExpertError(f"{self.ex.suite} task {self.ex.task}: the drawer has no colliding geoms")
-        return best
+        pts = geom_corners(self.ex.m, self.d, self.bar)
+        return pts.mean(0), float(np.max(pts @ -self.u))
 
     def start(self) -> np.ndarray:
         c, out = self._bar()

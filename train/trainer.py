@@ -223,15 +223,6 @@ def preflight(run: RunConfig, out: str, resume: bool, devices=None):
     return run, run_dict, mesh, start
 
 
-def _previous_run_json(out: str) -> dict:
-    try:
-        with open(os.path.join(out, ckpt_lib.RUN_FILE)) as f:
-            doc = json.load(f)
-    except (OSError, ValueError):
-        return {}          # preflight has already refused a resume whose run.json is unreadable
-    return doc if isinstance(doc, dict) else {}
-
-
 def resume_loader(loader: Loader, loader_state: dict, data_info: dict | None, step: int, log=print) -> dict | None:
     """Put a resumed run's loader where its checkpoint left it. In-memory demonstrations
     (``data_info["in_memory"]``) are rolled out again on every ``--resume``; on a GPU, Warp's physics
@@ -308,7 +299,9 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     run_extra = {}
     if start:
         # the resumes onto re-rolled demonstrations so far, this one last
-        notes = _previous_run_json(out).get("resumed_on_new_rollouts", []) + ([resumed_note] if resumed_note else [])
+        # (preflight has read this run.json already, refusing a resume whose file is damaged)
+        previous = ckpt_lib.read_json(os.path.join(out, ckpt_lib.RUN_FILE), "training run")
+        notes = previous.get("resumed_on_new_rollouts", []) + ([resumed_note] if resumed_note else [])
         run_extra = {"resumed_on_new_rollouts": notes} if notes else {}
     ckpt_lib.write_json_atomic(os.path.join(out, ckpt_lib.RUN_FILE), {**run_extra,
         "config": run_dict, "data": data_info or {"datasets": loader.names}, "lora_scale": tcfg.lora.scale,
