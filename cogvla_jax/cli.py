@@ -565,7 +565,7 @@ def cmd_export(args) -> int:
 
     try:
         path = export(args.ckpt, args.out, merge_lora=args.merge_lora, step=args.step, overwrite=args.overwrite,
-                      dtype=args.dtype)
+                      dtype=args.dtype, weights=args.weights)
     except CheckpointError as e:
         print(f"cogvla export: {e}", file=sys.stderr)
         return 2
@@ -639,7 +639,8 @@ def cmd_eval(args) -> int:
             raise UsageError(f"give either --{policy} ... or --policy {args.policy}, not both")
         nenv = None if args.nenv in (None, "auto") else _int_arg("--nenv", args.nenv)
         tasks = _parse_tasks(args.tasks)
-        cfg = EvalConfig(policy=policy, ckpt=args.ckpt, server=args.server, step=args.step, dataset=args.dataset,
+        cfg = EvalConfig(policy=policy, ckpt=args.ckpt, server=args.server, step=args.step, weights=args.weights,
+                         dataset=args.dataset,
                          suites=tuple(x for x in args.suites.split(",") if x), tasks=None if tasks is None else tuple(tasks),
                          episodes_per_task=args.episodes_per_task, seed=args.seed, nenv=nenv, replan=args.replan,
                          max_steps=args.max_steps, resolution=args.resolution, physics=args.physics,
@@ -918,6 +919,8 @@ def main(argv=None) -> int:
     pex.add_argument("--out", required=True)
     pex.add_argument("--merge-lora", action="store_true", help="fold the LoRA factors into the kernels")
     pex.add_argument("--step", type=int, default=None, help="which checkpoint (default: the newest)")
+    pex.add_argument("--weights", choices=("auto", "ema", "raw"), default="auto",
+                     help="which weights: auto (the moving average where the run kept one, train.ema_decay), ema, or raw")
     pex.add_argument("--overwrite", action="store_true")
     pex.add_argument("--dtype", choices=("float32", "bfloat16"), default=None,
                      help="store the parameters in this dtype (bfloat16: half the bytes, for shipping; "
@@ -955,6 +958,8 @@ def main(argv=None) -> int:
     pev.add_argument("--policy", default=None, choices=["ckpt", "expert", "random", "server"],
                      help="a built-in policy instead of --ckpt: the scripted expert or uniform random actions")
     pev.add_argument("--step", type=int, default=None, help="a training run's checkpoint step (default: the newest)")
+    pev.add_argument("--weights", choices=("auto", "ema", "raw"), default="auto",
+                     help="which weights: auto (the moving average where the run kept one, train.ema_decay), ema, or raw")
     pev.add_argument("--dataset", default=None, help="whose statistics unnormalize actions (a multi-dataset checkpoint)")
     pev.add_argument("--suites", default="spatial,object,goal,long")
     pev.add_argument("--tasks", default=None, help="comma-separated task indices, in every suite (default: all 10)")

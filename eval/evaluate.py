@@ -36,6 +36,7 @@ class EvalConfig:
     ckpt: str | None = None                 # a training run or a parameter checkpoint (policy=ckpt)
     server: str | None = None               # a policy server's address, host:port or ws://... (policy=server)
     step: int | None = None                 # a training run's checkpoint step (default: the newest)
+    weights: str = "auto"                   # auto | ema | raw: a run's moving average of its weights, or not
     dataset: str | None = None              # which of the checkpoint's statistics unnormalize actions
     suites: tuple[str, ...] = ("spatial", "object", "goal", "long")
     tasks: tuple[int, ...] | dict | None = None   # task indices (every suite), or {suite: indices}; None: all
@@ -61,6 +62,9 @@ def preflight(cfg: EvalConfig):
     """Every argument check, and the checkpoint's config against the suites, before any build or
     compile. Returns the checkpoint's model config (None for built-in policies)."""
     _check(cfg.policy in POLICIES, "--policy", f"one of {list(POLICIES)}", cfg.policy)
+    _check(cfg.weights in ("auto", "ema", "raw"), "--weights", "auto, ema or raw", cfg.weights)
+    _check(cfg.weights == "auto" or cfg.policy == "ckpt", "--weights", "auto unless the policy is a checkpoint",
+           cfg.weights)
     _check(bool(cfg.suites), "--suites", "a comma-separated list of suites", cfg.suites)
     for s in cfg.suites:
         _check(s in tasks_lib.SUITES, "--suites", f"names from {list(tasks_lib.SUITES)}", s)
@@ -209,7 +213,7 @@ def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = N
     if policy is None and cfg.policy == "ckpt":
         from train.checkpoint import load
 
-        loaded = load(cfg.ckpt, step=cfg.step)
+        loaded = load(cfg.ckpt, step=cfg.step, weights=cfg.weights)
         ckpt_policies = checkpoint_policies(loaded, cfg)
     remote = None
     if policy is None and cfg.policy == "server":

@@ -840,6 +840,8 @@ def build_parser(prog: str = "python -m eval.libero") -> argparse.ArgumentParser
                    help="score the policy behind a policy server (cogvla serve)")
     p.add_argument("--policy", default=None, choices=list(POLICIES), help="a built-in policy instead of --ckpt")
     p.add_argument("--step", type=int, default=None, help="a training run's checkpoint step (default: the newest)")
+    p.add_argument("--weights", choices=("auto", "ema", "raw"), default="auto",
+                   help="which weights: auto (the moving average where the run kept one, train.ema_decay), ema, or raw")
     p.add_argument("--dataset", default=None, help="whose statistics unnormalize actions (a multi-dataset checkpoint)")
     p.add_argument("--suites", default="spatial,object,goal,long",
                    help="ours (spatial, object, goal, long) or LIBERO's names")
@@ -923,7 +925,7 @@ def run(args, *, command: str, log=None) -> dict:
             check_args(suites=suites, tasks=tasks, episodes_per_task=args.episodes_per_task,
                        resolution=args.resolution or DEFAULT_RESOLUTION, workers=workers, max_steps=args.max_steps,
                        replan=args.replan, chunk=a.chunk)
-            loaded = load(args.ckpt, step=args.step)
+            loaded = load(args.ckpt, step=args.step, weights=args.weights)
             table = checkpoint_policies(loaded, EvalConfig(policy="ckpt", ckpt=args.ckpt, dataset=args.dataset,
                                                            suites=suites))
             policy = lambda s: table[s]   # noqa: E731

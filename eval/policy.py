@@ -213,7 +213,8 @@ class CheckpointPolicy(Policy):
             self.needs_frames, self.needs_privileged = False, True
         self._apply = models.make_apply(cfg)
         self._prompts: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-        self.name = f"{cfg.name} ({loaded.source}{'' if loaded.step is None else f', step {loaded.step}'})"
+        self.name = (f"{cfg.name} ({loaded.source}{'' if loaded.step is None else f', step {loaded.step}'}"
+                     f"{', moving average' if loaded.weights == 'ema' else ''})")
         self.loaded = loaded
 
     @classmethod
@@ -229,7 +230,8 @@ class CheckpointPolicy(Policy):
     def describe(self) -> dict:
         ld = self.loaded
         return {"name": self.name, "chunk": self.chunk, "config": self.cfg.name, "checkpoint": ld.path,
-                "source": ld.source, "step": ld.step, "dataset": self.dataset, "center_crop": self.center_crop}
+                "source": ld.source, "step": ld.step, "weights": ld.weights, "dataset": self.dataset,
+                "center_crop": self.center_crop}
 
     def act(self, inp: PolicyInput) -> jax.Array:
         if self.state_policy:

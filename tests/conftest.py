@@ -191,3 +191,20 @@ def make_obs(cfg, batch: int = 2, seed: int = 0, instructions=None) -> Observati
 @pytest.fixture(scope="session")
 def tiny():
     return model_bundle("tiny")
+
+
+def state_store(episodes=8, length=24, seed=0):
+    """Synthetic episodes whose actions are a function of the privileged state and the instruction."""
+    from envs.env import PRIVILEGED_DIM
+    from train.data import memory
+    from train.selfcheck import synthetic_arrays
+
+    a = synthetic_arrays(episodes, length, 8, seed)
+    r = np.random.default_rng(seed)
+    priv = np.zeros((len(a["action"]), PRIVILEGED_DIM), np.float32)
+    priv[:, :8] = a["state"]
+    priv[:, 8:40] = r.normal(size=(len(priv), 32))
+    priv[:, 8:14] += a["action"][:, :6]                 # the action is readable from the state
+    return memory.from_arrays("synthetic_state", a["lengths"], a["action"], a["state"], a["joint_state"],
+                              a["instruction"], [f"synthetic/ep{e:03d}" for e in range(episodes)],
+                              a["frames"][:, 0], a["frames"][:, 1], privileged=priv)

@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from conftest import state_store
 from eval.policy import PolicyError, PolicyInput, ReplayPolicy
 
 
@@ -87,23 +88,6 @@ def test_state_rung_cli_on_chosen_tasks(tmp_path, capsys):
     assert "no --seed" in capsys.readouterr().err
 
 
-def _state_store(episodes=8, length=24, seed=0):
-    """Synthetic episodes whose actions are a function of the privileged state and the instruction."""
-    from envs.env import PRIVILEGED_DIM
-    from train.data import memory
-    from train.selfcheck import synthetic_arrays
-
-    a = synthetic_arrays(episodes, length, 8, seed)
-    r = np.random.default_rng(seed)
-    priv = np.zeros((len(a["action"]), PRIVILEGED_DIM), np.float32)
-    priv[:, :8] = a["state"]
-    priv[:, 8:40] = r.normal(size=(len(priv), 32))
-    priv[:, 8:14] += a["action"][:, :6]                 # the action is readable from the state
-    return memory.from_arrays("synthetic_state", a["lengths"], a["action"], a["state"], a["joint_state"],
-                              a["instruction"], [f"synthetic/ep{e:03d}" for e in range(episodes)],
-                              a["frames"][:, 0], a["frames"][:, 1], privileged=priv)
-
-
 def test_state_policy_trains_and_serves_with_the_loaders_normalization(tmp_path):
     from cogvla_jax.tokenizer import load_tokenizer
     from eval.policy import CheckpointPolicy
@@ -112,7 +96,7 @@ def test_state_policy_trains_and_serves_with_the_loaders_normalization(tmp_path)
     from train.data.loader import Loader, LoaderConfig
     from train.trainer import train
 
-    src = _state_store()
+    src = state_store()
     run = train_config.get("state-mlp", {"hidden": "64", "depth": "2", "train.steps": "150", "train.batch_size": "32",
                                          "train.tensorboard": "false", "train.optim.warmup_steps": "10"})
     assert run.train.augment is False and run.train.mode == "full"
@@ -152,7 +136,7 @@ def test_state_noise_perturbs_training_batches_only_where_the_state_varies():
     from train.data.loader import Loader, LoaderConfig
     from train.data.spec import DataError
 
-    src = _state_store()
+    src = state_store()
     cfg = configs.get_model("state-mlp")
     idx, zeros = np.array([0, 5, 30, 61]), np.zeros(4, np.int64)
     plain = Loader(src, LoaderConfig.for_model(cfg, 4, shuffle=False), load_tokenizer("byte")).make_batch(zeros, idx, 3)
@@ -160,7 +144,7 @@ def test_state_noise_perturbs_training_batches_only_where_the_state_varies():
                       load_tokenizer("byte"))
     a, b, c = (noisy_ld.make_batch(zeros, idx, st) for st in (3, 3, 4))
     d = np.asarray(a.observation.state) - np.asarray(plain.observation.state)
-    assert 0.05 < d[:, :40].std() < 0.15 and not d[:, 40:].any()      # entries 40.. are constant in _state_store
+    assert 0.05 < d[:, :40].std() < 0.15 and not d[:, 40:].any()      # entries 40.. are constant in state_store
     assert np.abs(np.asarray(a.observation.proprio) - np.asarray(plain.observation.proprio)).max() > 0.01
     np.testing.assert_array_equal(np.asarray(a.observation.state), np.asarray(b.observation.state))
     assert not np.allclose(np.asarray(a.observation.state), np.asarray(c.observation.state))
@@ -192,7 +176,7 @@ def test_state_policy_data_errors():
         configs.get("state-mlp")
     with pytest.raises(DataError, match="holds no privileged simulator state"):
         Loader(synthetic_episodes("plain", 2, 12, 8), LoaderConfig.for_model(cfg, 4), load_tokenizer("byte"))
-    src = _state_store(2, 12)
+    src = state_store(2, 12)
     src.images = {}
     with pytest.raises(DataError, match="holds no camera frames"):
         Loader(src, LoaderConfig(batch_size=4, chunk=8, image_size=8, max_prompt_tokens=160), load_tokenizer("byte"))

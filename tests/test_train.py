@@ -333,3 +333,70 @@ def test_checkpoint_policy_preprocesses_like_the_loader(lora_run, tiny):
     assert chunk.shape == (2, cfg.action.chunk, 7) and set(np.unique(chunk[..., 6])) <= {-1.0, 1.0}
     with pytest.raises(PolicyError, match="state must be"):
         pol(frames, src.state[idx][:, :7], instructions)
+
+
+# ----------------------------------------------------------------------------- the weights' moving average
+
+EMA_RUN = {"hidden": "32", "depth": "1", "train.batch_size": "16", "train.tensorboard": "false",
+           "train.optim.warmup_steps": "2", "train.ema_decay": "0.6", "train.ckpt_every": "1", "train.keep": "10"}
+
+
+def test_moving_average_follows_its_formula_resumes_and_exports(tmp_path, capsys):
+    """train.ema_decay: every checkpoint keeps the average beside the weights, equal to
+    ema_t = r_t ema_(t-1) + (1 - r_t) w_t from the initial weights, r_t = min(decay, (1+t)/(10+t));
+    a resumed run continues it exactly; eval/export take it by default and say so; a checkpoint
+    without one refuses --weights ema."""
+    from cogvla_jax import models
+    from conftest import state_store
+    from eval.policy import CheckpointPolicy
+
+    src = state_store(4, 16)
+    full, part = str(tmp_path / "full"), str(tmp_path / "part")
+    trainer.train(tc.get("state-mlp", {**EMA_RUN, "train.steps": "6"}), src, full, progress=False, log=lambda m: None)
+    run = tc.get("state-mlp", {**EMA_RUN, "train.steps": "6"})
+    ema = _flat(models.init_params(run.model, jax.random.PRNGKey(run.train.seed)))
+    for t in range(6):                              # t: optimizer steps taken before this one
+        w = _flat(ck.restore_tree(os.path.join(full, "checkpoints", str(t + 1), "params"))["params"])
+        r = min(0.6, (1 + t) / (10 + t))
+        ema = {k: r * ema[k] + (1 - r) * w[k] for k in w}
+        saved = _flat(ck.restore_tree(os.path.join(full, "checkpoints", str(t + 1), "ema"))["params"])
+        assert saved.keys() == ema.keys()
+        for k in ema:
+            np.testing.assert_allclose(saved[k], ema[k], rtol=1e-5, atol=1e-6, err_msg=(t, k))
+    assert max(float(np.abs(ema[k] - w[k]).max()) for k in w) > 1e-4       # the average is not the weights
+    # stopped at step 3, resumed to 6: the same average as the run that was never stopped
+    trainer.train(tc.get("state-mlp", {**EMA_RUN, "train.steps": "3"}), src, part, progress=False, log=lambda m: None)
+    trainer.train(tc.get("state-mlp", {**EMA_RUN, "train.steps": "6"}), src, part, resume=True, progress=False,
+                  log=lambda m: None)
+    a, b = ck.load(full), ck.load(part)
+    assert a.weights == b.weights == "ema" and a.step == b.step == 6
+    for k, v in _flat(a.params).items():
+        np.testing.assert_allclose(_flat(b.params)[k], v, rtol=1e-5, atol=1e-6, err_msg=k)
+    raw = ck.load(full, weights="raw")
+    assert raw.weights == "raw" and "moving average" not in CheckpointPolicy(raw).name
+    assert "moving average" in CheckpointPolicy(a).name and CheckpointPolicy(a).describe()["weights"] == "ema"
+    for k, v in _flat(raw.params).items():
+        np.testing.assert_array_equal(v, w[k], err_msg=k)
+    # export: the average by default, the raw weights on request, and checkpoint.json says which
+    for which in ("auto", "raw"):
+        out = str(tmp_path / f"export-{which}")
+        assert cli.main(["export", "--ckpt", full, "--weights", which, "--out", out]) == 0
+        ex = ck.load(out)
+        want = a if which == "auto" else raw
+        assert ex.weights == want.weights == json.load(open(os.path.join(out, "checkpoint.json")))["weights"]
+        for k, v in _flat(want.params).items():
+            np.testing.assert_array_equal(_flat(ex.params)[k], v, err_msg=k)
+    with pytest.raises(ck.CheckpointError, match="holds one set of weights, the raw weights"):
+        ck.load(str(tmp_path / "export-raw"), weights="ema")
+    plain = str(tmp_path / "plain")
+    trainer.train(tc.get("state-mlp", {**EMA_RUN, "train.steps": "1", "train.ema_decay": "0"}), src, plain,
+                  progress=False, log=lambda m: None)
+    assert ck.load(plain).weights == "raw" and not os.path.exists(os.path.join(plain, "checkpoints", "1", "ema"))
+    with pytest.raises(ck.CheckpointError, match="kept no moving average at step 1"):
+        ck.load(plain, weights="ema")
+    capsys.readouterr()
+    assert cli.main(["eval", "--policy", "expert", "--weights", "ema", "--suites", "spatial", "--out",
+                     str(tmp_path / "ev")]) == 2
+    assert "--weights: expected auto unless the policy is a checkpoint" in capsys.readouterr().err
+    with pytest.raises(ConfigError, match=r"train.ema_decay. must be a number in \[0, 1\)"):
+        tc.get("state-mlp", {"train.ema_decay": "1"})

@@ -20,7 +20,8 @@
 # Usage (after the install of tools/gpu_install.sh):
 #   source tools/gpu_install.sh && tools/gpu_learn.sh train [SECONDS [CONFIG [SUITE [EPISODES [STEPS [BATCH]]]]]]
 #   source tools/gpu_install.sh && tools/gpu_learn.sh eval [SUITE]
-#   tools/gpu_learn.sh curve [SUITE]   (every kept checkpoint: KEEP=N [CKPT_EVERY=S] on the train call)
+#   tools/gpu_learn.sh curve [SUITE]   (every kept checkpoint: KEEP=N [CKPT_EVERY=S] on the train call;
+#           WEIGHTS="ema raw" scores both of a run trained with SETS="train.ema_decay=0.999")
 #   tools/gpu_learn.sh score SUITE CKPT NAME   (any checkpoint in the tree, e.g. the shipped
 #           checkpoints/small-spatial, on the same card as a new run: a same-card baseline into
 #           $OUT/NAME-eval.json)
@@ -45,10 +46,12 @@ train|resume)
     rm -rf /tmp/learn && mkdir -p /tmp/learn
   fi
   echo "$config $suite" > /tmp/learn/what
+  # SETS="train.ema_decay=0.999 train.seed=1": more --set overrides (a resume call must repeat them)
+  sets=(); for kv in ${SETS:-}; do sets+=(--set "$kv"); done
   t0=$(date +%s.%N)
   timeout -s INT "${2:-500}" python3 -m cogvla_jax.cli train --config "$config" --in-memory "$suite" \
     --episodes-per-task "${5:-50}" --resolution 128 --steps "${6:-10000}" --batch-size "${7:-64}" --out /tmp/learn/run \
-    --set train.keep="${KEEP:-1}" --set train.ckpt_every="${CKPT_EVERY:-500}" "${resume[@]}" --json > "$OUT/train-summary.json" 2> "$OUT/train.log"
+    --set train.keep="${KEEP:-1}" --set train.ckpt_every="${CKPT_EVERY:-500}" "${sets[@]}" "${resume[@]}" --json > "$OUT/train-summary.json" 2> "$OUT/train.log"
   rc=$?; t1=$(date +%s.%N)
   tr '\r' '\n' < "$OUT/train.log" | grep -E "expert rollouts|rendering|train:" | awk 'NR%25==1' > "$OUT/train-progress.txt"
   echo "train rc=$rc total $(python3 -c "print(round($t1-$t0,1))") s (expert rollouts + rendering + training)"
@@ -87,13 +90,18 @@ curve)
   # every kept checkpoint of the run (train with KEEP=4 CKPT_EVERY=2000, say) on the 500 evaluation
   # episodes, one eval-<step>.json each: where along its schedule a run is best (about 45 s each on
   # an H100). The train stage's own files make the 8 a call may return, so this is its own call
+  # WEIGHTS="ema raw": score each checkpoint's moving average and its raw weights (train.ema_decay),
+  # into eval-<step>-<weights>.json; default "auto", into eval-<step>.json
   suite=${2:-spatial}
   for step in $(ls /tmp/learn/run/checkpoints | grep -E '^[0-9]+$' | sort -n); do
-    t0=$(date +%s)
-    python3 -m cogvla_jax.cli eval --ckpt /tmp/learn/run --step "$step" --suites "$suite" --episodes-per-task 50 \
-      --out "/tmp/learn/eval-$step" --no-videos --quiet --json > "$OUT/eval-$step.json" 2> "/tmp/learn/eval-$step.log"
-    echo "step $step: eval rc=$? $(( $(date +%s) - t0 )) s"
-    python3 -c "import json;r=json.load(open('$OUT/eval-$step.json'));print(r['success_rate'],r['ci95'],[round(t['success_rate'],2) for t in r['suites']['$suite']['tasks']])"
+    for w in ${WEIGHTS:-auto}; do
+      tag=$step; [[ $w == auto ]] || tag=$step-$w
+      t0=$(date +%s)
+      python3 -m cogvla_jax.cli eval --ckpt /tmp/learn/run --step "$step" --weights "$w" --suites "$suite" --episodes-per-task 50 \
+        --out "/tmp/learn/eval-$tag" --no-videos --quiet --json > "$OUT/eval-$tag.json" 2> "/tmp/learn/eval-$tag.log"
+      echo "step $step, weights $w: eval rc=$? $(( $(date +%s) - t0 )) s"
+      python3 -c "import json;r=json.load(open('$OUT/eval-$tag.json'));print(r['success_rate'],r['ci95'],[round(t['success_rate'],2) for t in r['suites']['$suite']['tasks']])"
+    done
   done
   ;;
 score)

@@ -8,6 +8,7 @@ A training run directory::
     frozen/                   the frozen parameters, written once at the start (absent when none)
     checkpoints/<step>/       orbax CheckpointManager (async, keeps N): items
                                 params  trainable parameters and LoRA factors (fp32)
+                                ema     their moving average (train.ema_decay > 0 only)
                                 opt     optimizer state, step, rng
                                 loader  the data iterator's state
                                 config  the resolved RunConfig
@@ -74,11 +75,12 @@ def manager(run_dir: str, keep: int, async_save: bool = True) -> ocp.CheckpointM
 def save_step(mngr: ocp.CheckpointManager, step: int, state, loader_state: dict, run_dict: dict) -> None:
     """Queue the checkpoint of ``step`` (async: returns once the arrays are copied off the device)."""
     loader_json = {k: np.asarray(v).tolist() for k, v in loader_state.items()}
+    ema = {} if state.ema is None else {"ema": ocp.args.StandardSave(state.ema)}
     mngr.save(step, args=ocp.args.Composite(
         params=ocp.args.StandardSave(state.trainable),
         opt=ocp.args.StandardSave({"opt_state": state.opt_state, "step": state.step, "rng": state.rng}),
         loader=ocp.args.JsonSave(loader_json),
-        config=ocp.args.JsonSave(run_dict)))
+        config=ocp.args.JsonSave(run_dict), **ema))
 
 
 def _damaged(path: str, what: str, e: Exception) -> CheckpointError:
@@ -125,16 +127,24 @@ def _unretrieved_restore_task(record: logging.LogRecord) -> bool:
 def restore_step(mngr: ocp.CheckpointManager, step: int, abstract_state, state_cls):
     """-> (TrainState with the abstract state's shardings, loader state dict)."""
     _drop_closed_loop_callbacks()
+    where = os.path.join(str(mngr.directory), str(step))
+    ema = {}
+    if getattr(abstract_state, "ema", None) is not None:
+        if not os.path.isdir(os.path.join(where, "ema")):
+            raise CheckpointError(f"{where}: the run has train.ema_decay > 0 but this checkpoint holds no ema/ "
+                                  f"(its moving average); an incomplete checkpoint")
+        ema = {"ema": ocp.args.StandardRestore(abstract_state.ema)}
     try:
         r = mngr.restore(step, args=ocp.args.Composite(
             params=ocp.args.StandardRestore(abstract_state.trainable),
             opt=ocp.args.StandardRestore({"opt_state": abstract_state.opt_state, "step": abstract_state.step,
                                           "rng": abstract_state.rng}),
-            loader=ocp.args.JsonRestore()))
+            loader=ocp.args.JsonRestore(), **ema))
     except Exception as e:  # noqa: BLE001 - every damaged-file error of orbax's stack, named in one line
-        raise _damaged(os.path.join(str(mngr.directory), str(step)), f"the checkpoint of step {step}", e) from None
+        raise _damaged(where, f"the checkpoint of step {step}", e) from None
     o = r["opt"]
-    state = state_cls(step=o["step"], trainable=r["params"], opt_state=o["opt_state"], rng=o["rng"])
+    state = state_cls(step=o["step"], trainable=r["params"], opt_state=o["opt_state"], rng=o["rng"],
+                      ema=r["ema"] if ema else None)
     loader = {k: np.asarray(v, np.int64) for k, v in r["loader"].items()}
     return state, loader
 
@@ -193,6 +203,7 @@ class Loaded:
     path: str
     augment_crop: bool = False   # trained with random-crop augmentation: evaluate with the center crop
     data: dict | None = None     # run.json's description of the training data (resolution of in-memory demos)
+    weights: str = "raw"         # "ema": the run's moving average of its weights; "raw": the optimizer's own
 
     @property
     def lora_scale(self) -> float | None:
@@ -223,13 +234,21 @@ def _checkpoint_dir(path: str, flag: str = "--ckpt") -> str:
     return path
 
 
-def load(path: str, step: int | None = None, merge_lora: bool = True, flag: str = "--ckpt") -> Loaded:
+# which weights of a checkpoint: auto is the moving average where the run kept one (train.ema_decay)
+WEIGHTS = ("auto", "ema", "raw")
+
+
+def load(path: str, step: int | None = None, merge_lora: bool = True, flag: str = "--ckpt",
+         weights: str = "auto") -> Loaded:
     """Load a training run directory (its newest checkpoint, or ``step``) or a parameter checkpoint
-    (``flag``: how the command line names it, for the errors)."""
+    (``flag``: how the command line names it, for the errors). ``weights``: ``auto`` (the moving
+    average where the checkpoint has one, else the weights), ``ema`` or ``raw``."""
+    if weights not in WEIGHTS:
+        raise CheckpointError(f"--weights must be one of {WEIGHTS}; got {weights!r}")
     path = _checkpoint_dir(path, flag)
     if os.path.exists(os.path.join(path, RUN_FILE)):
-        return _load_run(path, step, merge_lora)
-    return _load_params(path, merge_lora)
+        return _load_run(path, step, merge_lora, weights)
+    return _load_params(path, merge_lora, weights)
 
 
 def _stats(path: str) -> dict:
@@ -271,7 +290,7 @@ def _params_meta(path: str):
         raise CheckpointError(f"parameter checkpoint {path}: no valid model config ({e})") from None
 
 
-def _load_run(path: str, step: int | None, merge_lora: bool) -> Loaded:
+def _load_run(path: str, step: int | None, merge_lora: bool, weights: str = "auto") -> Loaded:
     meta, run = _run_meta(path)
     steps = steps_in(path)
     if not steps:
@@ -281,7 +300,12 @@ def _load_run(path: str, step: int | None, merge_lora: bool) -> Loaded:
     elif step not in steps:
         raise CheckpointError(f"training run {path}: no checkpoint at step {step}; it has {steps}")
     cfg = run.model
-    trainable = restore_tree(os.path.join(path, "checkpoints", str(step), "params"))
+    has_ema = os.path.isdir(os.path.join(path, "checkpoints", str(step), "ema"))
+    if weights == "ema" and not has_ema:
+        raise CheckpointError(f"--weights ema: training run {path} kept no moving average at step {step} "
+                              f"(train.ema_decay={run.train.ema_decay}); use --weights raw or auto")
+    chosen = "ema" if has_ema and weights != "raw" else "raw"
+    trainable = restore_tree(os.path.join(path, "checkpoints", str(step), "params" if chosen == "raw" else "ema"))
     frozen_dir = os.path.join(path, "frozen")
     if not os.path.isdir(frozen_dir) and (meta.get("parameters") or {}).get("frozen"):
         raise CheckpointError(f"training run {path}: frozen/ is missing, but {RUN_FILE} records "
@@ -294,13 +318,18 @@ def _load_run(path: str, step: int | None, merge_lora: bool) -> Loaded:
         params, lora = lora_lib.merge(params, lora, lora_cfg.scale), None
     return Loaded(config=cfg, params=params, lora=lora, lora_config=lora_cfg, statistics=_stats(path),
                   tokenizer_path=_tokenizer(path, cfg), step=step, source="run", path=path,
-                  augment_crop=bool(run.train.augment), data=meta.get("data"))
+                  augment_crop=bool(run.train.augment), data=meta.get("data"), weights=chosen)
 
 
-def _load_params(path: str, merge_lora: bool) -> Loaded:
+def _load_params(path: str, merge_lora: bool, weights: str = "auto") -> Loaded:
     from train.config import LoRAConfig
 
     meta, cfg = _params_meta(path)
+    stored = meta.get("weights", "raw")     # checkpoints from before the moving average hold raw weights
+    if weights != "auto" and weights != stored:
+        raise CheckpointError(f"--weights {weights}: parameter checkpoint {path} holds one set of weights, the "
+                              f"{'moving average' if stored == 'ema' else 'raw weights'} ({stored!r}); export the "
+                              f"training run again with --weights {weights}, or pass --weights auto")
     # a checkpoint converted from a pretrained model (cogvla convert --from openvla) may have no
     # statistics: it is a starting point for training, which computes its own
     statistics = {} if meta.get("statistics") is False else _stats(path)
@@ -317,7 +346,7 @@ def _load_params(path: str, merge_lora: bool) -> Loaded:
             params, lora = lora_lib.merge(params, lora, lora_cfg.scale), None
     return Loaded(config=cfg, params=params, lora=lora, lora_config=lora_cfg, statistics=statistics,
                   tokenizer_path=_tokenizer(path, cfg), step=meta.get("step"), source="params", path=path,
-                  augment_crop=bool(meta.get("augment_crop", False)), data=meta.get("data"))
+                  augment_crop=bool(meta.get("augment_crop", False)), data=meta.get("data"), weights=stored)
 
 
 def check_params(params, cfg: CogVLAConfig, where: str) -> None:
@@ -342,7 +371,8 @@ def check_params(params, cfg: CogVLAConfig, where: str) -> None:
 def write_params_checkpoint(out: str, cfg: CogVLAConfig, params, statistics: dict, *, lora=None,
                             lora_cfg=None, tokenizer_path: str | None = None, step: int | None = None,
                             source: str = "", augment_crop: bool = False, data: dict | None = None,
-                            overwrite: bool = False, extra_json: dict[str, dict] | None = None) -> str:
+                            overwrite: bool = False, extra_json: dict[str, dict] | None = None,
+                            weights: str = "raw") -> str:
     """Write a parameter checkpoint at ``out``: built in a temporary directory beside it, then renamed.
     Empty ``statistics`` (a pretrained model's import) is recorded as such instead of a file;
     ``extra_json`` ({file name: object}) adds JSON files (the converter's mapping report)."""
@@ -366,7 +396,7 @@ def write_params_checkpoint(out: str, cfg: CogVLAConfig, params, statistics: dic
             "format": PARAMS_FORMAT, "version": 1, "model": to_dict(cfg),
             "lora": None if lora is None else {"rank": lora_cfg.rank, "alpha": lora_cfg.alpha},
             "step": step, "source": source, "augment_crop": augment_crop, "data": data,
-            "statistics": bool(statistics)})
+            "statistics": bool(statistics), "weights": weights})
         if os.path.exists(out):
             shutil.rmtree(out)
         os.replace(tmp, out)
@@ -389,19 +419,21 @@ def cast_floats(tree, dtype: str):
 
 
 def export(ckpt: str, out: str, merge_lora: bool, step: int | None = None, overwrite: bool = False,
-           dtype: str | None = None) -> str:
+           dtype: str | None = None, weights: str = "auto") -> str:
     """``cogvla export``: a training run's checkpoint as a parameter checkpoint. ``dtype``
     ("bfloat16"): store the parameters rounded to it (half the bytes, for shipping); loading casts
-    them back to the config's param_dtype."""
+    them back to the config's param_dtype. ``weights``: which weights (``load``); checkpoint.json
+    records the choice."""
     if dtype is not None and dtype not in STORE_DTYPES:
         raise CheckpointError(f"--dtype must be one of {STORE_DTYPES}; got {dtype!r}")
     if os.path.exists(out) and not overwrite:     # before loading anything
         raise CheckpointError(f"--out {os.path.abspath(out)} exists; pass --overwrite to replace it")
-    ld = load(ckpt, step=step, merge_lora=merge_lora)
+    ld = load(ckpt, step=step, merge_lora=merge_lora, weights=weights)
     params, lora = ld.params, ld.lora
     if dtype is not None:
         params = cast_floats(params, dtype)
         lora = None if lora is None else cast_floats(lora, dtype)
     return write_params_checkpoint(out, ld.config, params, ld.statistics, lora=lora, lora_cfg=ld.lora_config,
                                    tokenizer_path=ld.tokenizer_path, step=ld.step, source=ld.path,
-                                   augment_crop=ld.augment_crop, data=ld.data, overwrite=overwrite)
+                                   augment_crop=ld.augment_crop, data=ld.data, overwrite=overwrite,
+                                   weights=ld.weights)

@@ -107,6 +107,10 @@ class TrainConfig:
     lora: LoRAConfig = field(default_factory=LoRAConfig)
     mesh: MeshConfig = field(default_factory=MeshConfig)
     augment: bool = True  # OpenVLA's image augmentations in the loader
+    # an exponential moving average of the trainable weights, updated every step (0: none). A run
+    # with one checkpoints it beside the weights, and evaluation and export use it by default
+    # (--weights raw: the optimizer's own). The decay warms up as min(ema_decay, (1+t)/(10+t)).
+    ema_decay: float = 0.0
     log_every: int = 1
     ckpt_every: int = 1000
     keep: int = 3  # checkpoints kept (the newest)
@@ -118,6 +122,9 @@ class TrainConfig:
         _require(self.precision in PRECISIONS, "train.precision", f"one of {PRECISIONS}", self.precision)
         _pos(self, "train.", "steps", "batch_size", "log_every", "ckpt_every", "keep")
         _require(isinstance(self.seed, int) and not isinstance(self.seed, bool), "train.seed", "an int", self.seed)
+        _require(isinstance(self.ema_decay, (int, float)) and not isinstance(self.ema_decay, bool)
+                 and 0.0 <= self.ema_decay < 1.0, "train.ema_decay", "a number in [0, 1) (0: no moving average)",
+                 self.ema_decay)
         _require(self.init is None or (isinstance(self.init, str) and self.init), "train.init", "None or a path", self.init)
         _require(self.batch_size % self.optim.accum_steps == 0, "train.batch_size",
                  f"a multiple of train.optim.accum_steps={self.optim.accum_steps}", self.batch_size)

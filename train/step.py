@@ -1,12 +1,13 @@
 """The train state and the jitted, sharded train step.
 
-    state = TrainState(step, trainable={"params": ..., "lora": ...}, opt_state, rng)
+    state = TrainState(step, trainable={"params": ..., "lora": ...}, opt_state, rng, ema)
     state, metrics = step_fn(state, frozen, batch)      # donates ``state``
 
 ``trainable`` holds the fp32 parameters the optimizer updates (and LoRA factors); ``frozen`` holds
 the rest, in the compute dtype, passed in but never differentiated or updated. The step computes
 the L1 loss on normalized actions, averages gradients over ``accum_steps`` micro-batches (a
-``lax.scan``), clips, applies AdamW and returns the metrics as device arrays (no host sync).
+``lax.scan``), clips, applies AdamW, moves the weights' moving average (``train.ema_decay``, when
+set) and returns the metrics as device arrays (no host sync).
 """
 
 from __future__ import annotations
@@ -32,6 +33,19 @@ class TrainState:
     trainable: dict          # {"params": nested, "lora": nested (LoRA mode)}, fp32
     opt_state: Any
     rng: jax.Array           # advanced every step (for stochastic layers; the model has none today)
+    ema: Any = None          # the moving average of ``trainable`` (same tree, fp32); None: train.ema_decay=0
+
+
+def ema_rate(decay: float, step):
+    """The moving average's decay at optimizer step ``step`` (0-based): ``decay``, warmed up as
+    (1+t)/(10+t) so that the first steps' random weights fade out of the average quickly."""
+    t = jnp.asarray(step, jnp.float32)
+    return jnp.minimum(jnp.float32(decay), (1.0 + t) / (10.0 + t))
+
+
+def ema_update(ema, trainable, rate):
+    """ema * rate + trainable * (1 - rate), leaf by leaf, in fp32."""
+    return jax.tree_util.tree_map(lambda e, p: e * rate + p.astype(e.dtype) * (1.0 - rate), ema, trainable)
 
 
 def variables(trainable: dict, frozen: dict, lora_scale: float) -> dict:
@@ -108,7 +122,10 @@ def make_train_step(cfg, tcfg: TrainConfig, optimizer, lr_schedule):
         metrics = {"loss": loss, "l1_per_dim": per_dim, "grad_norm": optax.tree.norm(grads),
                    "lr": lr_schedule(state.step), **inter}
         rng, _ = jax.random.split(state.rng)
-        return TrainState(step=state.step + 1, trainable=trainable, opt_state=opt_state, rng=rng), metrics
+        ema = state.ema
+        if tcfg.ema_decay > 0:
+            ema = ema_update(ema, trainable, ema_rate(tcfg.ema_decay, state.step))
+        return TrainState(step=state.step + 1, trainable=trainable, opt_state=opt_state, rng=rng, ema=ema), metrics
 
     return step
 
@@ -120,7 +137,8 @@ def state_shardings(state_shapes: TrainState, optimizer, mesh, min_size: int) ->
     rep = mesh_lib.replicated(mesh)
     opt_sh = optax.tree_map_params(optimizer, lambda _, s: s, state_shapes.opt_state, p_sh,
                                    transform_non_params=lambda _: rep)
-    return TrainState(step=rep, trainable=p_sh, opt_state=opt_sh, rng=rep)
+    return TrainState(step=rep, trainable=p_sh, opt_state=opt_sh, rng=rep,
+                      ema=None if state_shapes.ema is None else p_sh)
 
 
 def jit_train_step(step, state_sh: TrainState, frozen_sh, mesh):

@@ -179,7 +179,8 @@ class Shapes:
     def of(cls, trainable, frozen, optimizer, mesh, tcfg, frozen_dtype) -> "Shapes":
         t_shapes = jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, jnp.float32), trainable)
         st = jax.eval_shape(lambda t: TrainState(step=jnp.zeros((), jnp.int32), trainable=t, opt_state=optimizer.init(t),
-                                                 rng=jax.random.PRNGKey(0)), t_shapes)
+                                                 rng=jax.random.PRNGKey(0), ema=t if tcfg.ema_decay > 0 else None),
+                            t_shapes)
         f_shapes = jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, frozen_dtype), frozen)
         return cls(state=st, state_sh=state_shardings(st, optimizer, mesh, tcfg.mesh.fsdp_min_size), frozen=f_shapes,
                    frozen_sh=mesh_lib.param_shardings(f_shapes, mesh, tcfg.mesh.fsdp_min_size))
@@ -202,8 +203,11 @@ class Shapes:
         frozen = jax.device_put(jax.tree_util.tree_map(lambda x, s: jnp.asarray(x, s.dtype), frozen, self.frozen),
                                 self.frozen_sh)
         opt_state = jax.jit(optimizer.init, out_shardings=self.state_sh.opt_state)(trainable)
+        # the moving average starts at the initial weights (a copy: the step donates both trees)
+        ema = None if self.state.ema is None else jax.jit(
+            lambda t: jax.tree_util.tree_map(jnp.copy, t), out_shardings=self.state_sh.ema)(trainable)
         state = TrainState(step=jax.device_put(jnp.zeros((), jnp.int32), self.state_sh.step), trainable=trainable,
-                           opt_state=opt_state, rng=jax.device_put(jax.random.PRNGKey(seed), self.state_sh.rng))
+                           opt_state=opt_state, rng=jax.device_put(jax.random.PRNGKey(seed), self.state_sh.rng), ema=ema)
         return state, frozen
 
 
