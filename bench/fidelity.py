@@ -85,7 +85,7 @@ def libero(suite: str) -> dict:
 
     lib.require_libero()
     os.environ.setdefault("MUJOCO_GL", "egl")
-    with lib._quiet_stdout():
+    with lib.quiet_stdout():
         from libero.libero import benchmark, get_libero_path
         from libero.libero.envs import OffScreenRenderEnv
 
@@ -133,7 +133,7 @@ def tasks(suites) -> dict:
     from eval import libero as lib
 
     lib.require_libero()
-    with lib._quiet_stdout():
+    with lib.quiet_stdout():
         from libero.libero import benchmark, get_libero_path
         from libero.libero.envs.bddl_utils import robosuite_parse_problem
 
@@ -176,7 +176,7 @@ def layouts(suites, n: int = 10, tasks_of=None) -> dict:
 
     lib.require_libero()
     os.environ.setdefault("MUJOCO_GL", "egl")
-    w = lib._Worker(32)
+    w = lib.Worker(32)
     out = {}
     try:
         for s in suites:
@@ -279,8 +279,8 @@ def main(argv=None) -> int:
     if args.out:
         import shlex
 
-        from bench import commit
-        from cogvla_jax.atomic import write_json
+        from runtime.atomic import write_json
+        from runtime.provenance import commit
 
         cmd = "python -m bench.fidelity " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
         write_json(args.out, {"bench": "fidelity", "command": cmd, "commit": commit(), "cameras_task": 0, "suites": rows, "tasks": table,

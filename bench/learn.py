@@ -189,7 +189,7 @@ def main(argv=None) -> int:
     except LearnInputError as e:
         print(f"bench.learn: {e}", file=sys.stderr)
         return 2
-    from cogvla_jax.atomic import write_json
+    from runtime.atomic import write_json
 
     out = a.out or default_out("learn", res["card"])
     doc = merge(out, res)

@@ -150,7 +150,8 @@ def main(argv=None) -> int:
     except (ValueError, lib.LiberoError) as e:
         print(f"bench.libero: {e}", file=sys.stderr)
         return 2
-    from bench import commit, device_name, emit
+    from bench import emit
+    from runtime.provenance import commit, device_name
 
     load0 = _load()
     rows = [micro(r, suite, a.task) for r in res_list]

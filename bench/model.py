@@ -35,7 +35,8 @@ import time
 import jax
 import numpy as np
 
-from bench import commit as _commit, device_name as _device_name, emit
+from bench import bench_params, emit
+from runtime.provenance import commit as _commit, device_name as _device_name
 
 DEFAULT_VARIANTS = "cogvla-7b,dense-openvla-7b,cogvla-7b-no-stage1,cogvla-7b-no-stage2"
 
@@ -143,33 +144,6 @@ def _program_memory_gb(compiled) -> float | None:
 def _peak_bytes() -> int | None:
     stats = jax.devices()[0].memory_stats() or {}
     return stats.get("peak_bytes_in_use")
-
-
-def bench_params(cfg, seed: int = 0, shapes=None):
-    """Random parameters of the model's exact tree, drawn fast: N(0, 0.02) for matrices and
-    embeddings, 1 + N(0, 0.02) for norm weights, N(0, 0.02) for biases (never zeros, which can time
-    faster than real data). One small compiled sampler per distinct shape, against the model
-    initializers' per-parameter compiles (``init_params``), which take tens of seconds at 7B.
-    ``shapes``: ``param_shapes(cfg)`` where the caller has it."""
-    import functools
-
-    import jax.numpy as jnp
-
-    from cogvla_jax.model import param_shapes
-
-    @functools.partial(jax.jit, static_argnums=(1, 2, 3))
-    def draw(key, shape, dtype, offset):
-        return (offset + 0.02 * jax.random.normal(key, shape, jnp.float32)).astype(dtype)
-
-    shapes = param_shapes(cfg) if shapes is None else shapes
-    flat, tree = jax.tree_util.tree_flatten_with_path(shapes)
-    key = jax.random.PRNGKey(seed)
-    out = []
-    for i, (path, s) in enumerate(flat):
-        name = str(getattr(path[-1], "key", path[-1]))
-        norm = len(s.shape) == 1 and name in ("scale", "weight")
-        out.append(draw(jax.random.fold_in(key, i), tuple(s.shape), s.dtype, 1.0 if norm else 0.0))
-    return jax.tree_util.tree_unflatten(tree, out)
 
 
 def _timed(fn, iters: int) -> np.ndarray:
@@ -290,7 +264,7 @@ def _trace_train(step, state, frozen, batch, batch_size, cfg, tag, out_dir, call
     prof.save_gz(os.path.join(out_dir, f"{tag}.trace.json.gz"), trace)
     prof.save_gz(os.path.join(out_dir, f"{tag}.opnames.json.gz"), names)
     index = os.path.join(out_dir, "profile.json")
-    from cogvla_jax.atomic import write_json
+    from runtime.atomic import write_json
     from train.checkpoint import read_json
 
     runs = [r for r in (read_json(index, "--train-trace")["runs"] if os.path.exists(index) else []) if r.get("tag") != tag]
@@ -445,13 +419,13 @@ def run(variants, batches, iters, train_batch, train_iters, overrides, budget_s,
 
 
 def _source_digest() -> str:
-    """sha1 of the Python sources that decide what runs (cogvla_jax, configs, train, bench): unlike the
+    """sha1 of the Python sources that decide what runs (runtime, cogvla_jax, configs, train, bench): unlike the
     git HEAD, right on a copy of a working tree whose .git is stale."""
     import hashlib
 
     h = hashlib.sha1()
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    for top in ("cogvla_jax", "configs", "train", "bench"):
+    for top in ("runtime", "cogvla_jax", "configs", "train", "bench"):
         for dirpath, dirs, files in sorted(os.walk(os.path.join(root, top))):
             dirs.sort()
             for f in sorted(files):
@@ -506,7 +480,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=None)
     a = p.parse_args(argv)
     if a.fill_flops:
-        from cogvla_jax.atomic import write_json
+        from runtime.atomic import write_json
         from train.checkpoint import read_json
 
         from train.checkpoint import CheckpointError
@@ -521,7 +495,7 @@ def main(argv=None) -> int:
         print(table(res))
         return 0
     if a.merge:
-        from cogvla_jax.atomic import write_json
+        from runtime.atomic import write_json
         from train.checkpoint import read_json
 
         if not a.out:
@@ -563,7 +537,7 @@ def main(argv=None) -> int:
             plans.append({**train_plan(name, a.train_batch, overrides), "overrides": overrides})
             print(json.dumps(plans[-1]) if a.json else "  ".join(f"{k}={v}" for k, v in plans[-1].items()), flush=True)
         if a.out:
-            from cogvla_jax.atomic import write_json
+            from runtime.atomic import write_json
 
             write_json(a.out, {"jax": jax.__version__, "source_sha1": _source_digest(), "rows": plans})
         return 0
@@ -577,11 +551,11 @@ def main(argv=None) -> int:
 
     options = {k: parse_option(v) for k, v in (x.split("=", 1) for x in a.xla)}
     if a.compile_cache:   # a rerun after a cut-off, or a second process with the same programs, loads them
-        from cogvla_jax.cli import use_compile_cache
+        from runtime.compile_cache import use_compile_cache
 
         use_compile_cache(a.compile_cache)
     from bench import default_out
-    from cogvla_jax.atomic import write_json
+    from runtime.atomic import write_json
 
     out = a.out or default_out("model", _device_name())
     res = run([v for v in a.variants.split(",") if v], batches, a.iters, a.train_batch, a.train_iters, overrides,

@@ -280,7 +280,7 @@ def profile_run(spec: str, batch: int, iters: int, trace_calls: int, out_dir: st
     from cogvla_jax.lfp import schedule_for
     from cogvla_jax.model import CogVLA, random_observation
 
-    from bench import device_name
+    from runtime.provenance import device_name
 
     from cogvla_jax import common
 
@@ -299,7 +299,7 @@ def profile_run(spec: str, batch: int, iters: int, trace_calls: int, out_dir: st
     tree = jax.tree_util.tree_map(lambda a: (a.shape, str(a.dtype)), shapes)
     if _PARAMS.get("tree") != tree:
         _PARAMS.clear()
-        from bench.model import bench_params
+        from bench import bench_params
 
         params = bench_params(cfg, shapes=shapes)
         jax.block_until_ready(params)
@@ -379,7 +379,7 @@ def main(argv=None) -> int:
             r.update(summarize(trace, read_names(a.from_dir, r["tag"]), r["trace_calls"], set(r["pruning_layers"]),
                                phases="by_phase_ms" in r))
             log(table(r))
-        from cogvla_jax.atomic import write_json
+        from runtime.atomic import write_json
 
         write_json(os.path.join(a.from_dir, "profile.json"), prev)
         return 0
@@ -391,7 +391,7 @@ def main(argv=None) -> int:
             allowed = {"pad": ("dup", "zero", "off"), "odd": ("train", "always")}.get(key)
             if allowed and val not in allowed:
                 p.error(f"--runs: {key} must be one of {'|'.join(allowed)}; got {val!r} in {spec!r}")
-    from cogvla_jax.atomic import write_json
+    from runtime.atomic import write_json
 
     runs, failed = [], 0
     for spec in a.runs:

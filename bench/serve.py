@@ -34,13 +34,13 @@ def _median_ms(xs):
 
 def run(queries: int = 200, size: int = 28) -> dict:
     from eval.policy import CheckpointPolicy, PolicyInput
-    from eval.selfcheck import CKPT_RES, _tiny_run
-    from eval.serve import RemotePolicy
+    from eval.remote import RemotePolicy
+    from eval.selfcheck import CKPT_RES, tiny_run
 
     if size != CKPT_RES:
         raise ValueError(f"--size: the tiny checkpoint here is built at {CKPT_RES} pixels; got {size}")
     root = tempfile.mkdtemp(prefix="cogvla-bench-serve-")
-    run_dir = _tiny_run(root)
+    run_dir = tiny_run(root)
     policy = CheckpointPolicy.from_dir(run_dir)
     rng = np.random.default_rng(0)
     frames = rng.integers(0, 255, (1, 2, size, size, 3), dtype=np.uint8)
@@ -48,7 +48,7 @@ def run(queries: int = 200, size: int = 28) -> dict:
     prompt = ["put the black bowl on the plate"]
     local = lambda: np.asarray(policy(frames, state, prompt))   # noqa: E731
     # the server in its own process, as deployed (in one process the two would share the GIL)
-    proc = subprocess.Popen([sys.executable, "-m", "cogvla_jax.cli", "serve", "--ckpt", run_dir, "--port", "0",
+    proc = subprocess.Popen([sys.executable, "-m", "cli", "serve", "--ckpt", run_dir, "--port", "0",
                              "--max-batch", "1"], stderr=subprocess.PIPE, text=True)
     try:
         port = None
@@ -97,7 +97,7 @@ def run(queries: int = 200, size: int = 28) -> dict:
         bare.close()
     finally:
         srv.stop()
-    from bench import commit, device_name
+    from runtime.provenance import commit, device_name
 
     over = _median_ms(t_remote) - _median_ms(t_local)
     return {"bench": "serve", "device": device_name(), "commit": commit(), "queries": queries,
@@ -120,7 +120,7 @@ def main(argv=None) -> int:
         return 2
     res = run(a.queries, a.size)
     from bench import default_out
-    from cogvla_jax.atomic import write_json
+    from runtime.atomic import write_json
 
     out = a.out or default_out("serve", res["device"])
     write_json(out, res)

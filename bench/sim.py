@@ -23,7 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from bench import commit, device_name as _device_name, emit
+from bench import emit
+from runtime.provenance import commit, device_name as _device_name
 
 
 def run(suite: str, nenvs: list[int], steps: int, render_every: int, resolution: int, physics: str,

@@ -1,8 +1,8 @@
 """cogvla-jax: CogVLA (EFA-Routing, LFP-Routing, CAtten, parallel decoding) in JAX/Flax."""
 
-from . import xla_flags
+from runtime import xla_flags
 
-xla_flags.apply()  # before anything starts a JAX backend (see xla_flags.py)
+xla_flags.apply()  # before anything starts a JAX backend (see runtime/xla_flags.py)
 
 from .config import CogVLAConfig, ConfigError, override
 from .model import CogVLA, init_params, l1_loss, make_apply, make_loss, param_shapes, seq_layout

@@ -29,12 +29,13 @@ class ConfigError(ValueError):
     """A config field holds a value of the wrong form; the message names the field."""
 
 
-def _require(cond: bool, field_name: str, expected: str, got: Any) -> None:
+def require(cond: bool, field_name: str, expected: str, got: Any) -> None:
+    """ConfigError naming the field unless ``cond`` (public: train/config.py checks its fields with it too)."""
     if not cond:
         raise ConfigError(f"config field '{field_name}' must be {expected}; got {got!r}")
 
 
-def _finite(obj: Any, prefix: str) -> None:
+def require_finite(obj: Any, prefix: str) -> None:
     """No NaN or inf in any float field, a tuple's included: a config read back from JSON (run.json,
     checkpoint.json) comes through ``from_dict``, not through ``_coerce``'s check of ``--set``."""
     for f in dataclasses.fields(obj):
@@ -46,13 +47,13 @@ def _finite(obj: Any, prefix: str) -> None:
 def _positive_float(obj: Any, prefix: str, *names: str) -> None:
     for n in names:
         v = getattr(obj, n)
-        _require(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0, f"{prefix}{n}", "a positive number", v)
+        require(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0, f"{prefix}{n}", "a positive number", v)
 
 
 def _positive_int(obj: Any, prefix: str, *names: str) -> None:
     for n in names:
         v = getattr(obj, n)
-        _require(isinstance(v, int) and not isinstance(v, bool) and v > 0, f"{prefix}{n}", "a positive int", v)
+        require(isinstance(v, int) and not isinstance(v, bool) and v > 0, f"{prefix}{n}", "a positive int", v)
 
 
 @dataclass(frozen=True)
@@ -77,14 +78,14 @@ class VisionTowerConfig:
 
     def __post_init__(self):
         p = f"{self.name}."
-        _finite(self, p)
+        require_finite(self, p)
         _positive_int(self, p, "width", "depth", "num_heads", "mlp_dim", "patch_size")
         _positive_float(self, p, "ln_eps")
-        _require(self.width % self.num_heads == 0, p + "num_heads", f"a divisor of width={self.width}", self.num_heads)
-        _require(isinstance(self.num_reg_tokens, int) and self.num_reg_tokens >= 0, p + "num_reg_tokens", "an int >= 0", self.num_reg_tokens)
-        _require(-self.depth <= self.feature_block < 0, p + "feature_block", f"a negative block index in [-{self.depth}, -1]", self.feature_block)
-        _require(len(self.mean) == 3 and len(self.std) == 3, p + "mean/std", "3-tuples", (self.mean, self.std))
-        _require(all(s > 0 for s in self.std), p + "std", "positive numbers", self.std)
+        require(self.width % self.num_heads == 0, p + "num_heads", f"a divisor of width={self.width}", self.num_heads)
+        require(isinstance(self.num_reg_tokens, int) and self.num_reg_tokens >= 0, p + "num_reg_tokens", "an int >= 0", self.num_reg_tokens)
+        require(-self.depth <= self.feature_block < 0, p + "feature_block", f"a negative block index in [-{self.depth}, -1]", self.feature_block)
+        require(len(self.mean) == 3 and len(self.std) == 3, p + "mean/std", "3-tuples", (self.mean, self.std))
+        require(all(s > 0 for s in self.std), p + "std", "positive numbers", self.std)
 
     @property
     def num_prefix_tokens(self) -> int:
@@ -113,14 +114,14 @@ class LLMConfig:
     max_prompt_tokens: int = 64
 
     def __post_init__(self):
-        _finite(self, "llm.")
+        require_finite(self, "llm.")
         _positive_int(self, "llm.", "width", "depth", "num_heads", "mlp_dim", "vocab_size", "max_prompt_tokens")
         _positive_float(self, "llm.", "rope_theta", "rms_eps")
         for n in ("bos_id", "eos_id"):
             v = getattr(self, n)
-            _require(isinstance(v, int) and 0 <= v < self.vocab_size, f"llm.{n}", f"a token id in [0, {self.vocab_size})", v)
-        _require(self.width % self.num_heads == 0, "llm.num_heads", f"a divisor of llm.width={self.width}", self.num_heads)
-        _require((self.width // self.num_heads) % 2 == 0, "llm.num_heads", "such that the head dim is even (RoPE)", self.num_heads)
+            require(isinstance(v, int) and 0 <= v < self.vocab_size, f"llm.{n}", f"a token id in [0, {self.vocab_size})", v)
+        require(self.width % self.num_heads == 0, "llm.num_heads", f"a divisor of llm.width={self.width}", self.num_heads)
+        require((self.width // self.num_heads) % 2 == 0, "llm.num_heads", "such that the head dim is even (RoPE)", self.num_heads)
 
     @property
     def head_dim(self) -> int:
@@ -143,10 +144,10 @@ class EFAConfig:
     t_tokens: str = "prompt"
 
     def __post_init__(self):
-        _finite(self, "efa.")
+        require_finite(self, "efa.")
         _positive_int(self, "efa.", "num_agg_tokens", "gate_hidden")
-        _require(self.t_tokens in T_TOKENS, "efa.t_tokens", f"one of {T_TOKENS}", self.t_tokens)
-        _require(self.projector_hidden is None or (isinstance(self.projector_hidden, int) and self.projector_hidden > 0),
+        require(self.t_tokens in T_TOKENS, "efa.t_tokens", f"one of {T_TOKENS}", self.t_tokens)
+        require(self.projector_hidden is None or (isinstance(self.projector_hidden, int) and self.projector_hidden > 0),
                  "efa.projector_hidden", "None or a positive int", self.projector_hidden)
 
 
@@ -169,10 +170,10 @@ class LFPConfig:
     film_into_layer: bool = True
 
     def __post_init__(self):
-        _finite(self, "lfp.")
+        require_finite(self, "lfp.")
         _positive_int(self, "lfp.", "film_hidden")
-        _require(self.film_pool in FILM_POOLS, "lfp.film_pool", f"one of {FILM_POOLS}", self.film_pool)
-        _require(0.0 < self.floor <= self.prune_threshold <= 1.0, "lfp.floor/lfp.prune_threshold",
+        require(self.film_pool in FILM_POOLS, "lfp.film_pool", f"one of {FILM_POOLS}", self.film_pool)
+        require(0.0 < self.floor <= self.prune_threshold <= 1.0, "lfp.floor/lfp.prune_threshold",
                  "0 < floor <= prune_threshold <= 1", (self.floor, self.prune_threshold))
 
 
@@ -191,10 +192,10 @@ class ActionConfig:
     proprio_dim: int = 8
 
     def __post_init__(self):
-        _finite(self, "action.")
+        require_finite(self, "action.")
         _positive_int(self, "action.", "chunk", "dim", "head_blocks", "proprio_dim")
-        _require(self.readout_offset in (0, -1), "action.readout_offset", "0 or -1", self.readout_offset)
-        _require(self.head_hidden is None or (isinstance(self.head_hidden, int) and self.head_hidden > 0),
+        require(self.readout_offset in (0, -1), "action.readout_offset", "0 or -1", self.readout_offset)
+        require(self.head_hidden is None or (isinstance(self.head_hidden, int) and self.head_hidden > 0),
                  "action.head_hidden", "None or a positive int", self.head_hidden)
 
     @property
@@ -225,30 +226,30 @@ class CogVLAConfig:
     attention_impl: str = "auto"
 
     def __post_init__(self):
-        _finite(self, "")
+        require_finite(self, "")
         _positive_int(self, "", "num_images", "image_size")
-        _require(self.attention in ATTENTION_MODES, "attention", f"one of {ATTENTION_MODES}", self.attention)
-        _require(self.dtype in DTYPES, "dtype", f"one of {DTYPES}", self.dtype)
-        _require(self.param_dtype in DTYPES, "param_dtype", f"one of {DTYPES}", self.param_dtype)
-        _require(self.attention_impl in ATTENTION_IMPLS, "attention_impl", f"one of {ATTENTION_IMPLS}", self.attention_impl)
-        _require(self.tokenizer in TOKENIZERS, "tokenizer", f"one of {TOKENIZERS}", self.tokenizer)
+        require(self.attention in ATTENTION_MODES, "attention", f"one of {ATTENTION_MODES}", self.attention)
+        require(self.dtype in DTYPES, "dtype", f"one of {DTYPES}", self.dtype)
+        require(self.param_dtype in DTYPES, "param_dtype", f"one of {DTYPES}", self.param_dtype)
+        require(self.attention_impl in ATTENTION_IMPLS, "attention_impl", f"one of {ATTENTION_IMPLS}", self.attention_impl)
+        require(self.tokenizer in TOKENIZERS, "tokenizer", f"one of {TOKENIZERS}", self.tokenizer)
         for tower in (self.dino, self.siglip):
-            _require(self.image_size % tower.patch_size == 0, "image_size",
+            require(self.image_size % tower.patch_size == 0, "image_size",
                      f"a multiple of {tower.name}.patch_size={tower.patch_size}", self.image_size)
-        _require(self.dino.patch_size == self.siglip.patch_size, "siglip.patch_size",
+        require(self.dino.patch_size == self.siglip.patch_size, "siglip.patch_size",
                  f"equal to dino.patch_size={self.dino.patch_size} (patch features are fused per patch)", self.siglip.patch_size)
         if self.lfp.use_lfp:
             # r_l = 0.5 cos(pi l / (L-1)) + eta is smallest at the last layer, eta - 0.5; above
             # prune_threshold + 0.5 no layer prunes, and the routers would be built for nothing
             # (solve_eta searches a wider range on LFPConfig alone, so the check lives here)
-            _require(self.lfp.eta <= self.lfp.prune_threshold + 0.5, "lfp.eta",
+            require(self.lfp.eta <= self.lfp.prune_threshold + 0.5, "lfp.eta",
                      f"<= lfp.prune_threshold + 0.5 = {self.lfp.prune_threshold + 0.5:g} with lfp.use_lfp=true "
                      "(larger makes no layer prune; set lfp.use_lfp=false for no pruning)", self.lfp.eta)
         if self.dense_baseline:
             clashes = [n for n, bad in (("efa.use_agg_tokens", self.efa.use_agg_tokens), ("efa.encoder_film", self.efa.encoder_film),
                                         ("efa.use_gate", self.efa.use_gate), ("lfp.use_lfp", self.lfp.use_lfp),
                                         ("attention!='bidirectional'", self.attention != "bidirectional")) if bad]
-            _require(not clashes, "dense_baseline", "used with the dense settings (see configs.dense_variant); these clash: "
+            require(not clashes, "dense_baseline", "used with the dense settings (see configs.dense_variant); these clash: "
                      + ", ".join(clashes), True)
 
     # ---- derived shapes (static Python ints) ----

@@ -26,7 +26,7 @@ import numpy as np
 from flax import struct
 
 from .common import dtype_of
-from .config import DTYPES, ActionConfig, _finite, _positive_int, _require
+from .config import DTYPES, ActionConfig, _positive_int, require, require_finite
 from .tokenizer import ByteTokenizer
 from .types import InputError
 
@@ -62,16 +62,16 @@ class StateMLPConfig:
     param_dtype: str = "float32"
 
     def __post_init__(self):
-        _finite(self, "")
-        _require(self.family == FAMILY, "family", repr(FAMILY), self.family)
-        _require(self.state_norm in STATE_NORMS, "state_norm", f"one of {STATE_NORMS}", self.state_norm)
-        _require(self.state_inputs in STATE_INPUTS, "state_inputs", f"one of {STATE_INPUTS}", self.state_inputs)
-        _require(isinstance(self.state_noise, (int, float)) and not isinstance(self.state_noise, bool)
+        require_finite(self, "")
+        require(self.family == FAMILY, "family", repr(FAMILY), self.family)
+        require(self.state_norm in STATE_NORMS, "state_norm", f"one of {STATE_NORMS}", self.state_norm)
+        require(self.state_inputs in STATE_INPUTS, "state_inputs", f"one of {STATE_INPUTS}", self.state_inputs)
+        require(isinstance(self.state_noise, (int, float)) and not isinstance(self.state_noise, bool)
                  and 0.0 <= self.state_noise <= 1.0, "state_noise", "a number in [0, 1]", self.state_noise)
         _positive_int(self, "", "state_dim", "hidden", "depth", "token_dim", "vocab_size", "max_prompt_tokens")
-        _require(self.tokenizer == "byte", "tokenizer", "'byte' (the state policy embeds bytes)", self.tokenizer)
-        _require(self.dtype in DTYPES, "dtype", f"one of {DTYPES}", self.dtype)
-        _require(self.param_dtype in DTYPES, "param_dtype", f"one of {DTYPES}", self.param_dtype)
+        require(self.tokenizer == "byte", "tokenizer", "'byte' (the state policy embeds bytes)", self.tokenizer)
+        require(self.dtype in DTYPES, "dtype", f"one of {DTYPES}", self.dtype)
+        require(self.param_dtype in DTYPES, "param_dtype", f"one of {DTYPES}", self.param_dtype)
 
 
 @struct.dataclass

@@ -1,4 +1,5 @@
-"""MJX LIBERO-style suites: scenes, tasks, predicates, controller, rendering, experts.
+"""MJX LIBERO-style suites: scenes, tasks, predicates, controller, rendering, experts; ``cli``, the
+``cogvla tasks`` and ``cogvla render`` subcommands.
 
-Not built yet (the envs issue). Importing a submodule that does not exist fails loudly.
+Importing a submodule that does not exist fails loudly.
 """

@@ -28,9 +28,8 @@ from mujoco import mjx
 
 from envs import controller, experts, initstates, physics_c, predicates
 from envs import tasks as tasks_lib
-from envs.scene import GRIPPER_OPEN, HOME_QPOS, Scene, build_scene
+from envs.scene import CAMERAS, GRIPPER_OPEN, HOME_QPOS, Scene, build_scene
 
-CAMERAS = ("agentview", "wrist")
 CONTROL_HZ = 20
 MAX_QVEL = 1e3
 WAIT_ACTION = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0)   # LIBERO's settle action: still, gripper open

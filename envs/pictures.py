@@ -7,7 +7,7 @@ import zlib
 
 import numpy as np
 
-from cogvla_jax.atomic import write_bytes
+from runtime.atomic import write_bytes
 
 
 def png_bytes(img: np.ndarray) -> bytes:

@@ -19,6 +19,8 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
+from envs.scene import CAMERAS
+
 GEOM_GROUPS = (0, 1, 2)
 
 
@@ -29,7 +31,6 @@ def make_renderer(env, batch: int):
 
 
 def _warp_renderer(env, batch: int):
-    from envs.env import CAMERAS
     m = env.model
     res = env.cfg.resolution
     cam_ids = [m.camera(c).id for c in CAMERAS]
@@ -71,7 +72,6 @@ def _warp_renderer(env, batch: int):
 def _mujoco_renderer(env, batch: int):
     os.environ.setdefault("MUJOCO_GL", "egl")
     import mujoco
-    from envs.env import CAMERAS
     m, res = env.model, env.cfg.resolution
     renderer = mujoco.Renderer(m, height=res, width=res)
     opt = mujoco.MjvOption()

@@ -49,6 +49,7 @@ GRIPPER_OPEN = 0.04                # per-finger joint value, fully open
 AGENTVIEW_POS = (0.78, 0.0, TABLE_Z + 0.72)
 AGENTVIEW_TARGET = (-0.08, 0.0, TABLE_Z)
 AGENTVIEW_FOVY = 45.0
+CAMERAS = ("agentview", "wrist")  # the scene's cameras, in the order env.render stacks their frames
 PARK_X0 = 1.6                      # parked objects sit on the table plane behind the agentview camera
 
 STATIC = (1, 4)

@@ -170,7 +170,7 @@ def main(argv=None) -> int:
         res["render"] = check_render()
     text = json.dumps(res, indent=2)
     if a.out:
-        from cogvla_jax.atomic import write_text
+        from runtime.atomic import write_text
         write_text(a.out, text)
     print(text if a.json else "\n".join(f"{k}: {v}" for k, v in res.items()))
     return 0

@@ -123,7 +123,7 @@ def run_demo(cfg: DemoConfig, overrides: dict | None = None, log=print, progress
                      for t in res["suites"][cfg.suite]["tasks"]],
            "eval_wall_s": res["wall_s"], "files": {**res["files"], "loss": loss_png, "run": run_dir,
                                                     "videos": [os.path.join(eval_dir, v) for v in res["videos"]]}}
-    from cogvla_jax.atomic import write_json
+    from runtime.atomic import write_json
 
     if cfg.shipped:
         out["shipped"] = _shipped(cfg, log, progress, command)
@@ -165,7 +165,7 @@ def _shipped(cfg: DemoConfig, log, progress: bool, command: str) -> dict | None:
 
 
 def main_args(args) -> int:
-    """The CLI body (cogvla_jax/cli.py parses the arguments)."""
+    """The CLI body (eval/cli.py parses the arguments)."""
     from cogvla_jax.config import ConfigError
     from envs.env import EnvInputError
     from eval.evaluate import EvalError
@@ -176,18 +176,18 @@ def main_args(args) -> int:
     base = PRESETS[args.preset]
     fields = {f.name for f in dataclasses.fields(DemoConfig)}
     kw = {k: v for k, v in vars(args).items() if k in fields and v is not None}
-    from cogvla_jax.cli import _parse_tasks, _stdout_to_stderr
+    from runtime.console import parse_tasks, stdout_to_stderr
 
     try:
         if "tasks" in kw:
-            kw["tasks"] = None if kw["tasks"] == "all" else tuple(_parse_tasks(kw["tasks"]))
+            kw["tasks"] = None if kw["tasks"] == "all" else tuple(parse_tasks(kw["tasks"]))
         if kw.get("shipped") == "none":
             kw["shipped"] = None
         elif "shipped" in kw and not os.path.isdir(kw["shipped"]):     # named, so not skipped quietly
             raise ValueError(f"--shipped {kw['shipped']}: no such directory (a checkpoint to score after the "
                              f"tiny loop; --shipped none skips that step)")
         cfg = dataclasses.replace(base, **kw)
-        with _stdout_to_stderr():    # MuJoCo Warp's native prints stay off the report
+        with stdout_to_stderr():    # MuJoCo Warp's native prints stay off the report
             out = run_demo(cfg, log=lambda m: print(m, file=sys.stderr, flush=True), progress=not args.quiet,
                            command="cogvla " + " ".join(args.argv))
     except (ValueError, ConfigError, EnvInputError, EvalError, CheckpointError, DataError, RunDirError) as e:

@@ -86,7 +86,7 @@ def preflight(cfg: EvalConfig):
     chunk = {"expert": 1, "random": cfg.random_chunk}.get(cfg.policy)
     if cfg.policy == "server":
         from eval.policy import PolicyError
-        from eval.serve import RemotePolicy
+        from eval.remote import RemotePolicy
 
         _check(bool(cfg.server), "--server", "a policy server's host:port (cogvla serve)", cfg.server)
         try:
@@ -217,7 +217,7 @@ def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = N
         ckpt_policies = checkpoint_policies(loaded, cfg)
     remote = None
     if policy is None and cfg.policy == "server":
-        from eval.serve import RemotePolicy
+        from eval.remote import RemotePolicy
 
         remote = RemotePolicy(cfg.server)
     res_px = resolution_for(cfg, loaded, remote and remote.metadata.get("observation", {}).get("preferred_image_size"))

@@ -68,10 +68,10 @@ def run_grid(cfg: GridConfig, sources_fn, data_info: dict, *, log=print, progres
     """``sources_fn()`` returns (training sources, their description for run.json); it is called once,
     and only if some variant still trains. ``data_info`` names the data before that (for the table
     and the evaluation suite)."""
-    from cogvla_jax.atomic import write_json
     from cogvla_jax.info import report
     from eval.evaluate import EvalConfig, evaluate
     from eval.evaluate import preflight_as as eval_preflight
+    from runtime.atomic import write_json
     from train import config as train_config
     from train.trainer import preflight as train_preflight
     from train.trainer import train
@@ -122,7 +122,7 @@ def run_grid(cfg: GridConfig, sources_fn, data_info: dict, *, log=print, progres
     out = {"command": command, "base": cfg.base, "steps": cfg.steps, "seed": cfg.seed, "data": data_info,
            "device": res["device"], "rows": rows}
     write_json(os.path.join(cfg.out, "grid.json"), out)
-    from cogvla_jax.atomic import write_text
+    from runtime.atomic import write_text
 
     write_text(os.path.join(cfg.out, "grid.md"), markdown(out))
     plot(out, os.path.join(cfg.out, "grid.png"))

@@ -126,7 +126,7 @@ def suite_name(s: str) -> str:
 
 
 @contextlib.contextmanager
-def _quiet_stdout():
+def quiet_stdout():
     """LIBERO prints its task order to stdout ("[info] Applying task order index 0 ..."): drop it."""
     import io
 
@@ -137,7 +137,7 @@ def _quiet_stdout():
 def task_table(suites) -> dict:
     """{suite: [(name, language instruction)] * 10}: LIBERO's task order (task_order_index 0)."""
     require_libero()
-    with _quiet_stdout():
+    with quiet_stdout():
         from libero.libero import benchmark
 
         bd = benchmark.get_benchmark_dict()
@@ -151,7 +151,7 @@ def task_table(suites) -> dict:
 def init_states(suite: str, task: int) -> np.ndarray:
     """LIBERO's fixed init states of one task, (50, D) float64 MuJoCo states."""
     require_libero()
-    with _quiet_stdout():
+    with quiet_stdout():
         from libero.libero import benchmark
 
         return np.asarray(benchmark.get_benchmark_dict()[LIBERO_SUITES[suite]]().get_task_init_states(task))
@@ -194,7 +194,7 @@ def proprio(obs) -> np.ndarray:
 
 # ---------------------------------------------------------------------- the worker process
 
-class _Worker:
+class Worker:
     """One LIBERO env at a time: built for a (suite, task), kept for that task's next episode."""
 
     def __init__(self, resolution: int, render_every_step: bool = False, debug: bool = False, jpeg: bool = False):
@@ -202,7 +202,7 @@ class _Worker:
 
         log = logging.getLogger("robosuite_logs")
         log.disabled = True        # robosuite warns at import that it has no private macro file
-        with _quiet_stdout():
+        with quiet_stdout():
             from libero.libero import benchmark, get_libero_path
             from libero.libero.envs import OffScreenRenderEnv
         log.disabled = False
@@ -223,7 +223,7 @@ class _Worker:
             return
         self.close()
         t0 = time.perf_counter()
-        with _quiet_stdout():
+        with quiet_stdout():
             b = self.benchmark.get_benchmark_dict()[LIBERO_SUITES[suite]]()
             tk = b.get_task(task)
             bddl = os.path.join(self.get_libero_path("bddl_files"), tk.problem_folder, tk.bddl_file)
@@ -391,7 +391,7 @@ class _Worker:
 
 
 def _worker_entry(fd: int, options: str) -> None:
-    """A worker process's main: ``fd`` is its end of the socket pair, ``options`` _Worker's kwargs (JSON)."""
+    """A worker process's main: ``fd`` is its end of the socket pair, ``options`` Worker's kwargs (JSON)."""
     import json
     from multiprocessing.connection import Connection
 
@@ -406,7 +406,7 @@ def _worker_main(conn, options: dict) -> None:
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     try:
-        w = _Worker(**options)
+        w = Worker(**options)
     except BaseException as e:
         conn.send(("error", f"cannot start LIBERO: {type(e).__name__}: {e}", traceback.format_exc()))
         return
@@ -610,8 +610,9 @@ def evaluate_libero(policy, *, suites=("spatial",), tasks=None, episodes_per_tas
     import jax
 
     from eval.policy import PolicyError, PolicyInput
+    from eval.remote import RemotePolicy
     from eval.report import latency_stats, rate, suite_results, write_gif, write_report
-    from eval.serve import RemotePolicy, buckets
+    from eval.serve import buckets
     from train.metrics import Progress
 
     log = log or (lambda m: None)
@@ -930,7 +931,7 @@ def run(args, *, command: str, log=None) -> dict:
                                                            suites=suites))
             policy = lambda s: table[s]   # noqa: E731
         elif kind == "server":
-            from eval.serve import RemotePolicy
+            from eval.remote import RemotePolicy
 
             remote = RemotePolicy(args.server, timeout=600)
             policy = remote

@@ -5,7 +5,7 @@ as demonstrations (issue 23, part 3).
     demos = collect_libero_demos("spatial", episodes_per_task=20, resolution=128, workers=2)
     train.data.rlds.write_demos(demos, "/data/libero_spatial_cogvla")    # OpenVLA's RLDS layout
 
-Each episode runs inside a LIBERO worker process (``eval.libero._Worker.expert``), beside the
+Each episode runs inside a LIBERO worker process (``eval.libero.Worker.expert``), beside the
 sim the expert reads. Episode k of a task on LIBERO's init states follows LIBERO's protocol as
 ``cogvla eval --sim libero`` does: state k, after the k-th ``env.reset()`` since ``env.seed(0)``
 (the fixtures' placement depends on it), then 10 wait steps and the suite's max steps.

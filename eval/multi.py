@@ -58,8 +58,8 @@ def gpu_ids() -> list[str] | None:
 def evaluate_sharded(cfg: EvalConfig, devices: int, *, command: str | None = None, log=None,
                      python: str = sys.executable) -> dict:
     """Run the shards at once, one per device, wait for all, and write the merged report."""
-    from cogvla_jax.atomic import write_json
     from eval.report import write_report
+    from runtime.atomic import write_json
 
     log = log or (lambda m: None)
     preflight(cfg)
@@ -151,9 +151,11 @@ class _Episodes:
 
 def _worker(spec_path: str) -> int:
     """One shard: the evaluation of its config, in this process, on its one visible device."""
-    from cogvla_jax.cli import use_compile_cache
     from eval.evaluate import evaluate
+    from runtime import xla_flags
+    from runtime.compile_cache import use_compile_cache
 
+    xla_flags.apply()       # before this process starts a backend, as the import of cogvla_jax did here
     use_compile_cache()
     with open(spec_path) as f:
         spec = json.load(f)

@@ -1,6 +1,6 @@
 """Evaluation reports: results.json, results.md (the paper's Table 1 layout), a bar chart of
 success per task, and one GIF per task (agentview beside wrist, the instruction as caption).
-Every file is written atomically (``cogvla_jax.atomic``)."""
+Every file is written atomically (``runtime.atomic``)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import textwrap
 
 import numpy as np
 
-from cogvla_jax.atomic import atomic_path, write_json, write_text
+from runtime.atomic import atomic_path, write_json, write_text
 
 SUITE_ORDER = ("spatial", "object", "goal", "long")
 # Published LIBERO success rates (%), from the paper's Table 1, for reference beside ours.

@@ -122,7 +122,7 @@ def _loop_step(env):
     return step
 
 
-def _tiny_run(root: str) -> str:
+def tiny_run(root: str) -> str:
     """Two full-training steps of tiny (28-pixel frames) on synthetic episodes: a run directory."""
     from train import config as train_config
     from train.selfcheck import synthetic_episodes
@@ -234,7 +234,7 @@ def main(argv=None) -> int:
     res["random_again2"] = _eval(root, "random_again2", policy="random", seed=0, max_steps=40, videos=False)
     res["random_seed1"] = _eval(root, "random_seed1", policy="random", seed=1, max_steps=40, videos=False)
     t1 = time.perf_counter()
-    ckpt = _tiny_run(root)
+    ckpt = tiny_run(root)
     res["train_wall_s"] = round(time.perf_counter() - t1, 1)
     res["checkpoint"] = _eval(root, "checkpoint", policy="ckpt", ckpt=ckpt, max_steps=24)
     res["served"] = check_served(root, ckpt)
@@ -242,7 +242,7 @@ def main(argv=None) -> int:
     res["shipped"] = check_shipped(root)
     res["converted"] = check_converted(root)
     res["wall_s"] = round(time.perf_counter() - t0, 1)
-    from cogvla_jax.atomic import write_json
+    from runtime.atomic import write_json
 
     write_json(a.out, res)
     print(json.dumps({"wall_s": res["wall_s"], **{s: r["solved"] for s, r in res["suites"].items()}}))

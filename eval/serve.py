@@ -1,5 +1,5 @@
-"""``cogvla serve``: a policy server over websockets and msgpack, after openpi's protocol, and
-``RemotePolicy``, the client that lets ``cogvla eval`` score a policy behind one.
+"""``cogvla serve``: a policy server over websockets and msgpack, after openpi's protocol. Its
+client, ``RemotePolicy``, which lets ``cogvla eval`` score a policy behind one, is eval/remote.py.
 
     cogvla serve --ckpt checkpoints/small-spatial [--port 8000] [--host 127.0.0.1] [--max-batch 8]
 
@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from eval.policy import Policy, PolicyError, PolicyInput
+from eval.policy import PolicyError
 from eval.wire import IMAGE_KEYS, KEYS, PROMPT_KEY, STATE_DIM, STATE_KEY, ObservationSpec, WireError, packb, \
     unpackb, validate
 
@@ -232,56 +232,6 @@ class PolicyServer:
         pct = lambda xs, p: sorted(xs)[min(len(xs) - 1, int(p * len(xs)))]   # noqa: E731
         return {"replies": len(q), "errors": self.errors, "queue_ms_median": statistics.median(q),
                 "infer_ms_median": statistics.median(i), "infer_ms_p90": pct(i, 0.9), "batch_mean": statistics.mean(b)}
-
-
-# ---------------------------------------------------------------------- the client side
-
-class RemotePolicy(Policy):
-    """A policy behind a ``cogvla serve`` (or any server of the same protocol): every environment's
-    observation is sent before any reply is read, so that the server batches them."""
-
-    needs_frames = True
-
-    def __init__(self, uri: str, timeout: float = 600.0):
-        from websockets.sync.client import connect
-
-        if not uri.startswith(("ws://", "wss://")):
-            uri = f"ws://{uri}"
-        try:
-            self._ws = connect(uri, compression=None, max_size=None, open_timeout=timeout, legacy=True)
-        except (OSError, TimeoutError) as e:
-            raise PolicyError(f"--server {uri}: cannot connect ({e})") from None
-        self.timeout = timeout
-        self.metadata = unpackb(self._ws.recv(timeout=timeout))
-        if not isinstance(self.metadata, dict) or "chunk" not in self.metadata:
-            raise PolicyError(f"--server {uri}: its first message is not a policy server's metadata")
-        self.chunk = int(self.metadata["chunk"])
-        self.last_timing = None     # the last reply's server_timing
-        self.uri = uri
-        self.name = f"remote {self.metadata.get('policy', {}).get('name', 'policy')} ({uri})"
-
-    def describe(self) -> dict:
-        return {"name": self.name, "chunk": self.chunk, "server": self.uri, "server_metadata": self.metadata}
-
-    def act(self, inp: PolicyInput):
-        import jax.numpy as jnp
-
-        frames, state = np.asarray(inp.frames), np.asarray(inp.state, np.float32)
-        for b in range(frames.shape[0]):
-            self._ws.send(packb({IMAGE_KEYS[0]: frames[b, 0], IMAGE_KEYS[1]: frames[b, 1], STATE_KEY: state[b],
-                                 PROMPT_KEY: inp.instructions[b]}))
-        out = []
-        for _ in range(frames.shape[0]):
-            r = self._ws.recv(timeout=self.timeout)
-            if isinstance(r, str):
-                raise PolicyError(f"--server {self.uri}: {r}")
-            reply = unpackb(r)
-            self.last_timing = reply.get("server_timing")
-            out.append(np.asarray(reply["actions"], np.float32))
-        return jnp.asarray(np.stack(out))
-
-    def close(self) -> None:
-        self._ws.close()
 
 
 def checkpoint_server(ckpt: str, *, dataset: str | None = None, **kw) -> PolicyServer:

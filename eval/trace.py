@@ -173,7 +173,7 @@ def run(args) -> int:
         return 2
     print(format_table(r, args.rows))
     if args.out:
-        from cogvla_jax.atomic import write_text
+        from runtime.atomic import write_text
 
         write_text(args.out, json.dumps(r, indent=1))
     return 0

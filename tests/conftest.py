@@ -48,7 +48,7 @@ _ORIG_XLA_FLAGS = os.environ.get("XLA_FLAGS", "").replace("--xla_backend_optimiz
 BACKGROUND = {
     # the converter against torch/timm/transformers/peft (a Python 3.11 reference venv); started first,
     # since the eval check evaluates one of its converted checkpoints (COGVLA_PARITY_JSON)
-    "parity": (("test_convert.py",), "cogvla_jax.convert.parity", []),
+    "parity": (("test_convert.py",), "train.convert.parity", []),
     "eval": (("test_sim_rollouts.py", "test_eval.py", "test_shipped.py"), "eval.selfcheck", []),
     "data": (("test_data.py",), "train.data.selfcheck", []),
     "train": (("test_train.py",), "train.selfcheck", []),
@@ -107,7 +107,7 @@ def _required_result(name: str):
 
 @pytest.fixture(scope="session")
 def parity_report():
-    """cogvla_jax/convert/parity.py's JSON (tests/test_convert.py)."""
+    """train/convert/parity.py's JSON (tests/test_convert.py)."""
     return _required_result("parity")
 
 

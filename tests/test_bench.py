@@ -49,7 +49,7 @@ def test_budget_skips_what_would_start_late(tmp_path):
 
 def test_flop_count_fills_saved_rows_and_counts_alone(tmp_path, capsys):
     import configs
-    from cogvla_jax.atomic import write_json
+    from runtime.atomic import write_json
 
     per_call = bench_model.count_flops(configs.get("tiny"), 2)
     assert per_call > 0 and bench_model.count_flops(configs.get("tiny"), 1) == pytest.approx(per_call / 2, rel=1e-3)
@@ -69,7 +69,7 @@ def test_flop_count_fills_saved_rows_and_counts_alone(tmp_path, capsys):
 
 
 def test_merge_joins_one_cards_runs_and_keeps_each_runs_provenance(tmp_path, capsys):
-    from cogvla_jax.atomic import write_json
+    from runtime.atomic import write_json
 
     a, b, out = tmp_path / "a.json", tmp_path / "b.json", tmp_path / "merged.json"
     write_json(str(a), {"device": "GPU X", "source_sha1": "s1", "overrides": {}, "rows": [
@@ -113,7 +113,7 @@ def test_train_plan_sizes_the_step_without_device_arrays(capsys):
 def test_compile_cache_stores_a_compiled_program_and_a_second_compile_finds_it(tmp_path):
     from jax._src import compilation_cache
 
-    from cogvla_jax.cli import use_compile_cache
+    from runtime.compile_cache import use_compile_cache
 
     before = (jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs)
     try:

@@ -29,7 +29,7 @@ import traceback
 import numpy as np
 import pytest
 
-from cogvla_jax import cli
+import cli
 
 # ----------------------------------------------------------------------------- the one-line rule
 
@@ -821,6 +821,6 @@ def test_bad_input_in_a_fresh_process(argv, needle, files, tmp_path):
     case = Case(argv, files, tmp_path)
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     env = {**os.environ, "PYTHONPATH": root, "JAX_PLATFORMS": os.environ.get("JAX_PLATFORMS", "cpu")}
-    p = subprocess.run([sys.executable, "-m", "cogvla_jax.cli", *case.argv], cwd=case.dir, env=env,
+    p = subprocess.run([sys.executable, "-m", "cli", *case.argv], cwd=case.dir, env=env,
                        capture_output=True, text=True, timeout=600)
     case.check(p.returncode, p.stderr, needle)

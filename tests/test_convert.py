@@ -13,10 +13,10 @@ import pytest
 from flax import traverse_util
 
 import configs
-from cogvla_jax.convert import ConvertError, convert, keymap
-from cogvla_jax.convert.source import SourceError, normalize
-from cogvla_jax.convert.torchfile import TorchFileError, load as load_pt
 from cogvla_jax.model import init_params, param_shapes
+from train.convert import ConvertError, convert, keymap
+from train.convert.source import SourceError, normalize
+from train.convert.torchfile import TorchFileError, load as load_pt
 
 TOL = 1e-4  # the issue's bound on the relative error in fp32
 SMALL = {"image_size": "28"}
@@ -257,7 +257,7 @@ def test_sizes_come_from_the_source_and_a_mismatch_is_refused(dense, tmp_path):
 def test_damaged_safetensors_are_one_line_errors(dense, tmp_path, capsys):
     """A corrupt model.safetensors crashed `cogvla convert` with SafetensorError (issue 26): a
     damaged header, an emptied file and a body cut short are each one line and rc 2."""
-    from cogvla_jax import cli
+    import cli
     cfg, flat = dense
     sets = sum((["--set", f"{k}={v}"] for k, v in SMALL.items()), [])
     for name, damage in (("header", lambda b: b"\xff" * 64), ("empty", lambda b: b""), ("cut", lambda b: b[: len(b) // 2])):

@@ -140,7 +140,7 @@ def test_openvla_dataset_loads_by_directory_despite_its_builder_name(openvla_dir
 
 
 def test_data_inspect_reads_the_openvla_dataset(openvla_dir, capsys):
-    from cogvla_jax import cli
+    import cli
     assert cli.main(["data", "inspect", "libero_10_no_noops", "--data-dir", openvla_dir, "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     assert (r["name"], r["builder"], r["episodes"], r["steps"]) == ("libero_10_no_noops", "liber_o10", 3, sum(LENGTHS))
@@ -155,7 +155,7 @@ def test_data_inspect_names_a_damaged_dataset_info(openvla_dir, tmp_path, capsys
     user had is left as it was."""
     import shutil
 
-    from cogvla_jax import cli
+    import cli
     copy = tmp_path / "libero_10_no_noops"
     shutil.copytree(os.path.join(openvla_dir, "libero_10_no_noops"), copy)
     info = copy / "1.0.0" / "dataset_info.json"
@@ -174,9 +174,9 @@ def test_train_records_where_dataset_names_resolved(openvla_dir):
     import argparse
 
     import configs
-    from cogvla_jax import cli
+    from train.cli import train_sources
     args = argparse.Namespace(data="libero_10_no_noops", data_dir=openvla_dir, in_memory=None)
-    _, info = cli._train_sources(args, configs.get("tiny"))
+    _, info = train_sources(args, configs.get("tiny"))
     assert info["data_dir"] == os.path.abspath(openvla_dir)
     assert [d["name"] for d in info["data"]] == ["libero_10_no_noops"] and info["data"][0]["episodes"] == 3
 

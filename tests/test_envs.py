@@ -58,7 +58,7 @@ def test_instructions_are_libero_verbatim():
 
 
 def test_tasks_json_cli(capsys):
-    from cogvla_jax.cli import main
+    from cli import main
     assert main(["tasks", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert len(rows) == 40 and {r["suite"] for r in rows} == set(tasks.SUITES)
@@ -70,7 +70,7 @@ def test_tasks_json_cli(capsys):
 
 
 def test_tasks_and_render_cli_reject_a_bad_suite_or_task(capsys, tmp_path):
-    from cogvla_jax.cli import main
+    from cli import main
     assert main(["tasks", "--suite", "nope"]) == 2
     assert "--suite expects one of" in capsys.readouterr().err
     png = tmp_path / "f.png"
@@ -81,7 +81,7 @@ def test_tasks_and_render_cli_reject_a_bad_suite_or_task(capsys, tmp_path):
 
 
 def test_experts_cli_rejects_bad_tasks(capsys):
-    from cogvla_jax.cli import main
+    from cli import main
     assert main(["experts", "--suite", "spatial", "--tasks", "0,x"]) == 2
     assert "--tasks expects comma-separated task indices" in capsys.readouterr().err
     assert main(["experts", "--suite", "all", "--tasks", "1"]) == 2

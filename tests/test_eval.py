@@ -10,7 +10,7 @@ import os
 import numpy as np
 import pytest
 
-from cogvla_jax.cli import main as cli
+from cli import main as cli
 from eval.evaluate import EvalConfig, EvalError, preflight
 from eval.report import PUBLISHED, markdown, wilson
 

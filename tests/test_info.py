@@ -2,8 +2,8 @@ import json
 
 import pytest
 
+import cli
 import configs
-from cogvla_jax import cli
 from cogvla_jax.flops import flops_per_sample
 from cogvla_jax.info import ADDITIONS, report, xla_flops
 from cogvla_jax.model import param_shapes

@@ -51,7 +51,7 @@ def test_replay_policy_errors():
 def test_replay_rung_cli(tmp_path, capsys):
     """`cogvla ladder replay`: the demonstrations of two spatial tasks (the drawer pick among them),
     from training states, replayed through the evaluation loop, all succeed."""
-    from cogvla_jax import cli
+    import cli
 
     out = tmp_path / "replay.json"
     rc = cli.main(["ladder", "replay", "--suite", "spatial", "--tasks", "0,4", "--episodes-per-task", "2",
@@ -71,7 +71,7 @@ def test_replay_rung_cli(tmp_path, capsys):
 def test_state_rung_cli_on_chosen_tasks(tmp_path, capsys):
     """`cogvla ladder state --tasks`: demonstrations, training and scoring of those tasks only,
     end to end through the CLI (a 3-step, 32-wide MLP: the plumbing, not the rate)."""
-    from cogvla_jax import cli
+    import cli
 
     out, run = tmp_path / "state.json", tmp_path / "run"
     rc = cli.main(["ladder", "state", "--suite", "spatial", "--tasks", "2", "--episodes-per-task", "1",
@@ -244,7 +244,7 @@ def test_one_model_for_several_suites_trains_and_evaluates_each_with_its_own_sta
     suite; cogvla eval unnormalizes each suite with its own (state-mlp: no rendering, fast)."""
     import json
 
-    from cogvla_jax import cli
+    import cli
     from eval.evaluate import EvalConfig, EvalError, checkpoint_policies
     from train.checkpoint import load
 

@@ -243,7 +243,8 @@ def _reference(frames, state, prompts):
 
 @needs_libero
 def test_a_policy_behind_cogvla_serve_scores_as_the_same_policy_in_process(pool, tmp_path):
-    from eval.serve import PolicyServer, RemotePolicy
+    from eval.remote import RemotePolicy
+    from eval.serve import PolicyServer
 
     seen = []
 

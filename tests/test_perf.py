@@ -10,8 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from cogvla_jax import common, xla_flags
+from cogvla_jax import common
 from cogvla_jax.vision import PatchProj
+from runtime import xla_flags
 
 
 @pytest.mark.parametrize("size", [28, 31])

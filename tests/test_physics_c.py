@@ -158,7 +158,7 @@ def test_cogvla_experts_on_mujoco_writes_its_table(tmp_path, capsys):
     """`cogvla experts --physics mujoco --out F`: the expert's table with its provenance."""
     import json
 
-    from cogvla_jax import cli
+    import cli
 
     out = tmp_path / "experts.json"
     assert cli.main(["experts", "--suite", "spatial", "--tasks", "0", "--episodes-per-task", "1",

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from eval.policy import PolicyError, PolicyInput
-from eval.serve import PolicyServer, RemotePolicy, buckets
+from eval.remote import RemotePolicy
+from eval.serve import PolicyServer, buckets
 from eval.wire import WireError, packb, unpackb
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -219,7 +220,7 @@ def test_remote_policy_reports_an_unreachable_server_and_the_server_checks_its_a
 
 
 def test_eval_cli_checks_its_server_arguments(capsys, tmp_path):
-    from cogvla_jax.cli import main as cli
+    from cli import main as cli
 
     assert cli(["eval", "--ckpt", "x", "--server", "127.0.0.1:1", "--out", str(tmp_path / "a")]) == 2
     assert "not both" in capsys.readouterr().err

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from flax import traverse_util
 
-from cogvla_jax import cli
+import cli
 from cogvla_jax.config import ConfigError
 from cogvla_jax.model import CogVLA
 from conftest import background_result, make_obs

@@ -7,7 +7,7 @@ nvidia-smi -L
 for s in "${@:-spatial object goal long}"; do
   for suite in $s; do
     t0=$(date +%s)
-    python3 -m cogvla_jax.cli experts --suite "$suite" --episodes-per-task 50 --json > "$OUT/experts-$suite.json" 2> "$OUT/experts-$suite.log"
+    python3 -m cli experts --suite "$suite" --episodes-per-task 50 --json > "$OUT/experts-$suite.json" 2> "$OUT/experts-$suite.log"
     echo "$suite rc=$? $(( $(date +%s) - t0 )) s"; python3 -c "import json;r=json.load(open('$OUT/experts-$suite.json'));print(r['success'],r['wall_s'],[round(t['success'],2) for t in r['tasks']]);[print('  task',t['index'],'failed',[(f['init'],f['prim'],f['phase'],f.get('goals_at_end')) for f in t['failed']]) for t in r['tasks'] if t['failed']]" 2>/dev/null || tail -5 "$OUT/experts-$suite.log"
   done
 done

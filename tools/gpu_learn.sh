@@ -49,7 +49,7 @@ train|resume)
   # SETS="train.ema_decay=0.999 train.seed=1": more --set overrides (a resume call must repeat them)
   sets=(); for kv in ${SETS:-}; do sets+=(--set "$kv"); done
   t0=$(date +%s.%N)
-  timeout -s INT "${2:-500}" python3 -m cogvla_jax.cli train --config "$config" --in-memory "$suite" \
+  timeout -s INT "${2:-500}" python3 -m cli train --config "$config" --in-memory "$suite" \
     --episodes-per-task "${5:-50}" --resolution 128 --steps "${6:-10000}" --batch-size "${7:-64}" --out /tmp/learn/run \
     --set train.keep="${KEEP:-1}" --set train.ckpt_every="${CKPT_EVERY:-500}" "${sets[@]}" "${resume[@]}" --json > "$OUT/train-summary.json" 2> "$OUT/train.log"
   rc=$?; t1=$(date +%s.%N)
@@ -77,13 +77,13 @@ train|resume)
 eval)
   suite=${2:-spatial}
   t0=$(date +%s)
-  python3 -m cogvla_jax.cli eval --ckpt /tmp/learn/run --suites "$suite" --episodes-per-task 50 --out /tmp/learn/eval \
+  python3 -m cli eval --ckpt /tmp/learn/run --suites "$suite" --episodes-per-task 50 --out /tmp/learn/eval \
     --no-videos --quiet --json > "$OUT/eval.json" 2> /tmp/learn/eval.log
   echo "eval rc=$? $(( $(date +%s) - t0 )) s"; grep -v "^Module" /tmp/learn/eval.log | tail -3
   grep -v "^Module" /tmp/learn/eval.log | tail -40 > "$OUT/eval-log-tail.txt"; cp /tmp/learn/eval/results.md "$OUT/" 2>/dev/null
   python3 -c "import json;r=json.load(open('$OUT/eval.json'));print(r['success_rate'],r['ci95'],r['wall_s'],r['policy'],[round(t['success_rate'],2) for t in r['suites']['$suite']['tasks']])"
   # the newest checkpoint as a parameter checkpoint, in pieces under the 16 MiB a returned file may have
-  rm -rf /tmp/learn/export && python3 -m cogvla_jax.cli export --ckpt /tmp/learn/run --dtype bfloat16 --out /tmp/learn/export > /dev/null \
+  rm -rf /tmp/learn/export && python3 -m cli export --ckpt /tmp/learn/run --dtype bfloat16 --out /tmp/learn/export > /dev/null \
     && tar cf - -C /tmp/learn export | split -b 15M - "$OUT/ckpt.tar.part-" && ls -la "$OUT"
   ;;
 curve)
@@ -97,7 +97,7 @@ curve)
     for w in ${WEIGHTS:-auto}; do
       tag=$step; [[ $w == auto ]] || tag=$step-$w
       t0=$(date +%s)
-      python3 -m cogvla_jax.cli eval --ckpt /tmp/learn/run --step "$step" --weights "$w" --suites "$suite" --episodes-per-task 50 \
+      python3 -m cli eval --ckpt /tmp/learn/run --step "$step" --weights "$w" --suites "$suite" --episodes-per-task 50 \
         --out "/tmp/learn/eval-$tag" --no-videos --quiet --json > "$OUT/eval-$tag.json" 2> "/tmp/learn/eval-$tag.log"
       echo "step $step, weights $w: eval rc=$? $(( $(date +%s) - t0 )) s"
       python3 -c "import json;r=json.load(open('$OUT/eval-$tag.json'));print(r['success_rate'],r['ci95'],[round(t['success_rate'],2) for t in r['suites']['$suite']['tasks']])"
@@ -107,7 +107,7 @@ curve)
 score)
   suite=${2:?gpu_learn.sh score SUITE CKPT NAME} ckpt=${3:?gpu_learn.sh score SUITE CKPT NAME} name=${4:?gpu_learn.sh score SUITE CKPT NAME}
   t0=$(date +%s)
-  python3 -m cogvla_jax.cli eval --ckpt "$ckpt" --suites "$suite" --episodes-per-task 50 --out "/tmp/learn/score-$name" \
+  python3 -m cli eval --ckpt "$ckpt" --suites "$suite" --episodes-per-task 50 --out "/tmp/learn/score-$name" \
     --no-videos --quiet --json > "$OUT/$name-eval.json" 2> "/tmp/learn/score-$name.log"
   echo "score $name rc=$? $(( $(date +%s) - t0 )) s"; grep -v "^Module" "/tmp/learn/score-$name.log" | tail -3
   python3 -c "import json;r=json.load(open('$OUT/$name-eval.json'));print(r['success_rate'],r['ci95'],r['wall_s'],[round(t['success_rate'],2) for t in r['suites']['$suite']['tasks']])"

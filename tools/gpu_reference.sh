@@ -16,20 +16,20 @@ case ${1:-train} in
 train)
   rm -rf /tmp/ref && mkdir -p /tmp/ref
   t0=$(date +%s.%N)
-  timeout -s INT "${2:-520}" python3 -m cogvla_jax.cli train --config tiny --in-memory spatial --episodes-per-task "${3:-20}" \
+  timeout -s INT "${2:-520}" python3 -m cli train --config tiny --in-memory spatial --episodes-per-task "${3:-20}" \
     --resolution 128 --steps "${4:-3000}" --batch-size 64 --out /tmp/ref/run --set train.keep=1 --set train.ckpt_every=250 \
     --json > "$OUT/train-summary.json" 2> "$OUT/train.log"
   rc=$?; t1=$(date +%s.%N)
   tr '\r' '\n' < "$OUT/train.log" | grep -E "expert rollouts|rendering|train:" | awk 'NR%25==1' > "$OUT/train-progress.txt"
   echo "train rc=$rc total $(python3 -c "print(round($t1-$t0,1))") s (expert rollouts + rendering + training)"
   grep -v "^Module" "$OUT/train.log" | tail -4
-  python3 -m cogvla_jax.cli plot-train /tmp/ref/run --out "$OUT/loss.png" 2>&1 | tail -1
+  python3 -m cli plot-train /tmp/ref/run --out "$OUT/loss.png" 2>&1 | tail -1
   cp /tmp/ref/run/metrics.jsonl /tmp/ref/run/run.json "$OUT/" 2>/dev/null; ls /tmp/ref/run/checkpoints
   python3 -c "import json;s=json.load(open('$OUT/train-summary.json'));print({k:s[k] for k in ('wall_s','compile_s','first_loss','final_loss','device')}, 'rollouts+render ~', round($t1-$t0-s['wall_s'],1),'s')"
   ;;
 eval)
   t0=$(date +%s)
-  python3 -m cogvla_jax.cli eval --ckpt /tmp/ref/run --suites spatial --episodes-per-task 50 --out "$OUT/eval" \
+  python3 -m cli eval --ckpt /tmp/ref/run --suites spatial --episodes-per-task 50 --out "$OUT/eval" \
     --quiet --json > "$OUT/eval.json" 2> "$OUT/eval.log"
   echo "eval rc=$? $(( $(date +%s) - t0 )) s"; grep -v "^Module" "$OUT/eval.log" | tail -3
   python3 -c "import json;r=json.load(open('$OUT/eval.json'));print(r['success_rate'],r['ci95'],r['wall_s'],r['policy_latency'],[round(t['success_rate'],2) for t in r['suites']['spatial']['tasks']])"
@@ -38,7 +38,7 @@ eval)
     left=$(( end - $(date +%s) ))
     (( left > 45 )) || break
     t0=$(date +%s)
-    timeout "$left" python3 -m cogvla_jax.cli eval --policy expert --suites $suite --episodes-per-task 50 \
+    timeout "$left" python3 -m cli eval --policy expert --suites $suite --episodes-per-task 50 \
       --out "$OUT/experts-$suite" --quiet --json --no-videos > "$OUT/experts-$suite.json" 2> "$OUT/experts-$suite.log"
     echo "experts $suite rc=$? $(( $(date +%s) - t0 )) s"
     python3 -c "import json;r=json.load(open('$OUT/experts-$suite.json'));v=r['suites']['$suite'];print(v['success_rate'],r['wall_s'],[round(t['success_rate'],2) for t in v['tasks']])" 2>/dev/null || grep -v "^Module" "$OUT/experts-$suite.log" | tail -3

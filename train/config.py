@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from cogvla_jax.config import CogVLAConfig, ConfigError, _finite, _require, from_dict, override, to_dict
+from cogvla_jax.config import CogVLAConfig, ConfigError, from_dict, override, require, require_finite, to_dict
 
 MODES = ("lora", "full")
 PRECISIONS = ("auto", "bf16", "fp32")
@@ -24,13 +24,13 @@ PRECISIONS = ("auto", "bf16", "fp32")
 def _pos(obj, prefix, *names):
     for n in names:
         v = getattr(obj, n)
-        _require(isinstance(v, int) and not isinstance(v, bool) and v > 0, prefix + n, "a positive int", v)
+        require(isinstance(v, int) and not isinstance(v, bool) and v > 0, prefix + n, "a positive int", v)
 
 
 def _nonneg(obj, prefix, *names):
     for n in names:
         v = getattr(obj, n)
-        _require(isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0, prefix + n, "a number >= 0", v)
+        require(isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0, prefix + n, "a number >= 0", v)
 
 
 @dataclass(frozen=True)
@@ -50,15 +50,15 @@ class OptimConfig:
 
     def __post_init__(self):
         p = "train.optim."
-        _finite(self, p)
-        _require(isinstance(self.lr, (int, float)) and self.lr > 0, p + "lr", "a positive number", self.lr)
+        require_finite(self, p)
+        require(isinstance(self.lr, (int, float)) and self.lr > 0, p + "lr", "a positive number", self.lr)
         _nonneg(self, p, "end_lr", "weight_decay", "max_grad_norm", "eps")
-        _require(isinstance(self.warmup_steps, int) and self.warmup_steps >= 0, p + "warmup_steps", "an int >= 0", self.warmup_steps)
-        _require(self.decay_steps is None or (isinstance(self.decay_steps, int) and self.decay_steps > 0),
+        require(isinstance(self.warmup_steps, int) and self.warmup_steps >= 0, p + "warmup_steps", "an int >= 0", self.warmup_steps)
+        require(self.decay_steps is None or (isinstance(self.decay_steps, int) and self.decay_steps > 0),
                  p + "decay_steps", "None or a positive int", self.decay_steps)
         for n in ("b1", "b2"):
             v = getattr(self, n)
-            _require(isinstance(v, float) and 0.0 <= v < 1.0, p + n, "a float in [0, 1)", v)
+            require(isinstance(v, float) and 0.0 <= v < 1.0, p + n, "a float in [0, 1)", v)
         _pos(self, p, "accum_steps")
 
 
@@ -68,9 +68,9 @@ class LoRAConfig:
     alpha: float = 16.0
 
     def __post_init__(self):
-        _finite(self, "train.lora.")
+        require_finite(self, "train.lora.")
         _pos(self, "train.lora.", "rank")
-        _require(isinstance(self.alpha, (int, float)) and self.alpha > 0, "train.lora.alpha", "a positive number", self.alpha)
+        require(isinstance(self.alpha, (int, float)) and self.alpha > 0, "train.lora.alpha", "a positive number", self.alpha)
 
     @property
     def scale(self) -> float:
@@ -89,9 +89,9 @@ class MeshConfig:
     def __post_init__(self):
         for n in ("data", "fsdp"):
             v = getattr(self, n)
-            _require(isinstance(v, int) and not isinstance(v, bool) and (v > 0 or v == -1), f"train.mesh.{n}",
+            require(isinstance(v, int) and not isinstance(v, bool) and (v > 0 or v == -1), f"train.mesh.{n}",
                      "a positive int or -1 (all devices left over)", v)
-        _require(not (self.data == -1 and self.fsdp == -1), "train.mesh", "at most one axis of -1", (self.data, self.fsdp))
+        require(not (self.data == -1 and self.fsdp == -1), "train.mesh", "at most one axis of -1", (self.data, self.fsdp))
         _pos(self, "train.mesh.", "fsdp_min_size")
 
 
@@ -118,15 +118,15 @@ class TrainConfig:
     tensorboard: bool = True
 
     def __post_init__(self):
-        _require(self.mode in MODES, "train.mode", f"one of {MODES}", self.mode)
-        _require(self.precision in PRECISIONS, "train.precision", f"one of {PRECISIONS}", self.precision)
+        require(self.mode in MODES, "train.mode", f"one of {MODES}", self.mode)
+        require(self.precision in PRECISIONS, "train.precision", f"one of {PRECISIONS}", self.precision)
         _pos(self, "train.", "steps", "batch_size", "log_every", "ckpt_every", "keep")
-        _require(isinstance(self.seed, int) and not isinstance(self.seed, bool), "train.seed", "an int", self.seed)
-        _require(isinstance(self.ema_decay, (int, float)) and not isinstance(self.ema_decay, bool)
+        require(isinstance(self.seed, int) and not isinstance(self.seed, bool), "train.seed", "an int", self.seed)
+        require(isinstance(self.ema_decay, (int, float)) and not isinstance(self.ema_decay, bool)
                  and 0.0 <= self.ema_decay < 1.0, "train.ema_decay", "a number in [0, 1) (0: no moving average)",
                  self.ema_decay)
-        _require(self.init is None or (isinstance(self.init, str) and self.init), "train.init", "None or a path", self.init)
-        _require(self.batch_size % self.optim.accum_steps == 0, "train.batch_size",
+        require(self.init is None or (isinstance(self.init, str) and self.init), "train.init", "None or a path", self.init)
+        require(self.batch_size % self.optim.accum_steps == 0, "train.batch_size",
                  f"a multiple of train.optim.accum_steps={self.optim.accum_steps}", self.batch_size)
 
 

@@ -11,7 +11,7 @@ import os
 
 import numpy as np
 
-from cogvla_jax.atomic import atomic_path
+from runtime.atomic import atomic_path
 
 DIMS = ("x", "y", "z", "roll", "pitch", "yaw", "gripper")
 

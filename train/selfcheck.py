@@ -175,7 +175,7 @@ def resume(workdir: str, ckpt_every: int = 4, total: int = 10) -> dict:
     env.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(workdir, "xla-cache"))
     env["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0"
     env["JAX_PLATFORMS"] = "cpu"
-    common = [sys.executable, "-m", "cogvla_jax.cli", "train", "--config", "tiny", "--data", data, "--quiet",
+    common = [sys.executable, "-m", "cli", "train", "--config", "tiny", "--data", data, "--quiet",
               "--batch-size", "4", "--set", f"train.ckpt_every={ckpt_every}", "--set", "train.optim.decay_steps=100",
               "--set", "train.optim.warmup_steps=2", "--set", "train.mode=lora", "--set", "train.lora.rank=4",
               *sum((["--set", f"{k}={v}"] for k, v in SMALL.items()), [])]

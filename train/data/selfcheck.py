@@ -5,7 +5,8 @@
 It writes the same demonstrations twice, once through ``envs.demos`` + ``rlds.write_demos`` and once
 through ``cogvla demos`` (the two datasets must be identical), reads them back, runs ``cogvla data
 inspect``, and builds batches of the same (episode, step) samples from the disk dataset and from
-the in-memory source made of the same rollouts. The test
+the in-memory source made of the same rollouts. The commands run as a user runs them, in their own
+processes (``python -m cli``: the entry point sits above this package). The test
 suite runs it in a subprocess with XLA's default optimisation (MJX steps ~60x slower at the level
 the model tests use) and checks the JSON (tests/test_data.py).
 """
@@ -13,10 +14,9 @@ the model tests use) and checks the JSON (tests/test_data.py).
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -25,7 +25,6 @@ import numpy as np
 
 
 def run(workdir: str, suite: str = "spatial", task: int = 0, episodes: int = 2, resolution: int = 32) -> dict:
-    from cogvla_jax import cli
     from cogvla_jax.tokenizer import ByteTokenizer
     from envs.demos import collect_demos, init_ids_for
     from envs.env import make_env
@@ -35,20 +34,22 @@ def run(workdir: str, suite: str = "spatial", task: int = 0, episodes: int = 2, 
     out: dict = {"suite": suite, "task": task, "episodes": episodes, "resolution": resolution}
     t0 = time.perf_counter()
     d1, d2 = os.path.join(workdir, "run1"), os.path.join(workdir, "run2")
-    # run 1 through the library (its Demos also feed the in-memory source), run 2 through the CLI;
-    # both compile the same rollout once (same env, same batch)
+    # run 1 through the library (its Demos also feed the in-memory source), run 2 through the CLI
     env = make_env(suite, physics="auto", resolution=resolution)
     iids = init_ids_for(episodes, 0, split="train")
     demos = collect_demos(env, np.full(len(iids), task, np.int32), iids, progress=False)
     rlds.write_demos(demos, d1)
     base = ["demos", "--suite", suite, "--tasks", str(task), "--episodes-per-task", str(episodes),
             "--resolution", str(resolution), "--physics", "auto", "--quiet"]
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        out["rc"] = cli.main(base + ["--out", d2])
-        out["rc_exists"] = cli.main(base + ["--out", d1])           # refuses to overwrite
-        out["rc_inspect"] = cli.main(["data", "inspect", d2])
-    out["stdout"] = buf.getvalue()
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+    def cogvla(*argv: str) -> subprocess.CompletedProcess:     # its stderr goes to this check's log
+        return subprocess.run([sys.executable, "-m", "cli", *argv], cwd=root, stdout=subprocess.PIPE, text=True)
+
+    runs = [cogvla(*base, "--out", d2), cogvla(*base, "--out", d1),      # the second refuses to overwrite
+            cogvla("data", "inspect", d2)]
+    out["rc"], out["rc_exists"], out["rc_inspect"] = (r.returncode for r in runs)
+    out["stdout"] = "".join(r.stdout for r in runs)
     out["wall_demos_s"] = round(time.perf_counter() - t0, 1)
     e1, e2 = rlds.open_dataset(d1), rlds.open_dataset(d2)
     out["files"] = sorted(os.listdir(os.path.join(d2, "1.0.0")))

@@ -21,8 +21,8 @@ from typing import Mapping
 
 import numpy as np
 
-from cogvla_jax.atomic import write_json
 from cogvla_jax.errors import one_line
+from runtime.atomic import write_json
 from train.data.spec import ACTION_DIM, STATE_DIM, DataError
 
 STAT_KEYS = ("mean", "std", "max", "min", "q01", "q99")

@@ -1,6 +1,6 @@
 """The converter's parity check against the real PyTorch libraries (tests/test_convert.py reads it).
 
-    python -m cogvla_jax.convert.parity --out parity.json [--keep DIR]
+    python -m train.convert.parity --out parity.json [--keep DIR]
 
 1. A Python 3.11 reference environment (``.venv-parity``, pinned in tests/parity/requirements.txt:
    torch, timm, transformers, peft, safetensors) is created once and reused while the pins hold.
@@ -8,7 +8,7 @@
    tiny HF LlamaForCausalLM, OFT's heads, a PEFT adapter, all saved in OpenVLA's, OFT's and
    CogVLA's layouts, with reference outputs (towers at the feature block, Llama hidden states and
    logits, heads, with and without LoRA).
-3. Here, in the project's environment: every layout is converted with ``cogvla_jax.convert`` and
+3. Here, in the project's environment: every layout is converted with ``train.convert`` and
    our modules are run on the same inputs. The JSON holds each relative error
    (max |ours - theirs| / max |theirs|), the conversion counts and the converted checkpoints' paths.
 """
@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from cogvla_jax.atomic import write_json
+from runtime.atomic import write_json
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 REQUIREMENTS = os.path.join(ROOT, "tests", "parity", "requirements.txt")
@@ -132,7 +132,7 @@ def run(out_json: str, keep: str | None = None, log=print) -> dict:
 
     jax.config.update("jax_default_matmul_precision", "highest")
     import configs
-    from cogvla_jax.convert import convert
+    from train.convert import convert
     from cogvla_jax.efa import FusedProjector
     from cogvla_jax.heads import ActionHead, ProprioProjector
     from train import checkpoint as ckpt_lib
@@ -154,7 +154,7 @@ def run(out_json: str, keep: str | None = None, log=print) -> dict:
     res["manifest"] = json.load(open(os.path.join(fx, "manifest.json"))).get("versions")
     ref = dict(np.load(os.path.join(fx, "reference.npz")))
     # the language head, which the converter leaves out, read for the logits comparison alone
-    from cogvla_jax.convert.source import read_safetensors, safetensors_files
+    from train.convert.source import read_safetensors, safetensors_files
     base_dir = os.path.join(fx, "openvla")
     base_tensors = {}
     for f in safetensors_files(base_dir):

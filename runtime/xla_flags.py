@@ -1,7 +1,8 @@
 """XLA flags this project sets by default, each measured (bench/NOTES.md), applied when
-``cogvla_jax`` is imported: they are added to ``XLA_FLAGS`` unless that already names the flag,
-and only take effect if no JAX backend has started yet (import cogvla_jax before running anything
-on the device). ``COGVLA_XLA_DEFAULTS=0`` turns them off.
+``cogvla_jax`` or the ``cogvla`` entry point (cli/) is imported: they are added to ``XLA_FLAGS``
+unless that already names the flag, and only take effect if no JAX backend has started yet
+(import cogvla_jax before running anything on the device). ``COGVLA_XLA_DEFAULTS=0`` turns them
+off. Kept in the bottom layer (runtime/) so that the model and the entry point apply one list.
 
   --xla_gpu_dot_merger_threshold_mb=0
       XLA's dot merger joins products that share an operand into one, concatenating the other
