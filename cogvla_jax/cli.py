@@ -642,7 +642,8 @@ def cmd_eval(args) -> int:
         cfg = EvalConfig(policy=policy, ckpt=args.ckpt, server=args.server, step=args.step, weights=args.weights,
                          dataset=args.dataset,
                          suites=tuple(x for x in args.suites.split(",") if x), tasks=None if tasks is None else tuple(tasks),
-                         episodes_per_task=args.episodes_per_task, seed=args.seed, nenv=nenv, replan=args.replan,
+                         episodes_per_task=args.episodes_per_task, seed=args.seed, split=args.split, nenv=nenv,
+                         replan=args.replan,
                          max_steps=args.max_steps, resolution=args.resolution, physics=args.physics,
                          videos=not args.no_videos, out=args.out, overwrite=args.overwrite)
     except (UsageError, ValueError) as e:
@@ -966,6 +967,9 @@ def main(argv=None) -> int:
     pev.add_argument("--episodes-per-task", type=int, default=50)
     pev.add_argument("--nenv", default="auto", help="episodes per lockstep batch (auto: a suite at once on a GPU, 64 on a CPU)")
     pev.add_argument("--seed", type=int, default=0, help="initial states (0: the first N) and the random policy's draws")
+    pev.add_argument("--split", default="eval", choices=["eval", "train"],
+                     help="eval: the held-out initial states (the protocol); train: the demonstrations' own, a "
+                          "memorization check beside the held-out rate, never a score")
     pev.add_argument("--replan", type=int, default=None, help="actions run per query (default: the whole chunk)")
     pev.add_argument("--max-steps", type=int, default=None, help="override the suites' max steps (smoke runs only; not LIBERO's protocol)")
     pev.add_argument("--resolution", type=int, default=None, help="render size (default: the training data's)")

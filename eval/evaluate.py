@@ -42,6 +42,9 @@ class EvalConfig:
     tasks: tuple[int, ...] | dict | None = None   # task indices (every suite), or {suite: indices}; None: all
     episodes_per_task: int = tasks_lib.NUM_INIT_STATES
     seed: int = 0
+    # which initial states: "eval" (held out from every demonstration: the protocol) or "train" (the
+    # demonstrations' own: a memorization check against the held-out rate, never a policy's score)
+    split: str = "eval"
     nenv: int | None = None                 # episodes per lockstep batch; None: auto
     replan: int | None = None               # actions run per query; None: the policy's chunk
     max_steps: int | None = None            # None: the suite's (LIBERO's); shorter only for smoke runs
@@ -63,6 +66,7 @@ def preflight(cfg: EvalConfig):
     compile. Returns the checkpoint's model config (None for built-in policies)."""
     _check(cfg.policy in POLICIES, "--policy", f"one of {list(POLICIES)}", cfg.policy)
     _check(cfg.weights in ("auto", "ema", "raw"), "--weights", "auto, ema or raw", cfg.weights)
+    _check(cfg.split in ("eval", "train"), "--split", "eval or train", cfg.split)
     _check(cfg.weights == "auto" or cfg.policy == "ckpt", "--weights", "auto unless the policy is a checkpoint",
            cfg.weights)
     _check(bool(cfg.suites), "--suites", "a comma-separated list of suites", cfg.suites)
@@ -73,8 +77,9 @@ def preflight(cfg: EvalConfig):
         t = tasks_for(cfg, s)
         _check(len(t) > 0 and all(isinstance(i, (int, np.integer)) and 0 <= i < 10 for i in t), "--tasks",
                "task indices in 0..9 (every suite has 10)", cfg.tasks)
-    _check(1 <= cfg.episodes_per_task <= tasks_lib.NUM_INIT_STATES, "--episodes-per-task",
-           f"1..{tasks_lib.NUM_INIT_STATES} (initial states per task)", cfg.episodes_per_task)
+    n_states = tasks_lib.NUM_TRAIN_STATES if cfg.split == "train" else tasks_lib.NUM_INIT_STATES
+    _check(1 <= cfg.episodes_per_task <= n_states, "--episodes-per-task",
+           f"1..{n_states} ({cfg.split} initial states per task)", cfg.episodes_per_task)
     _check(cfg.nenv is None or cfg.nenv >= 1, "--nenv", "a positive int or 'auto'", cfg.nenv)
     _check(cfg.max_steps is None or cfg.max_steps >= 1, "--max-steps", "a positive int", cfg.max_steps)
     _check(cfg.resolution is None or cfg.resolution >= 8, "--resolution", "an int >= 8", cfg.resolution)
@@ -221,7 +226,10 @@ def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = N
 
         remote = RemotePolicy(cfg.server)
     res_px = resolution_for(cfg, loaded, remote and remote.metadata.get("observation", {}).get("preferred_image_size"))
-    init_ids = init_ids_for(cfg.episodes_per_task, cfg.seed)
+    init_ids = init_ids_for(cfg.episodes_per_task, cfg.seed, split=cfg.split, flag="--episodes-per-task")
+    if cfg.split == "train":
+        log("cogvla eval: --split train scores the initial states that demonstrations start from (the first N "
+            "of each task's training stream): a memorization check to set beside the held-out rate, not a score")
     setup = time.perf_counter() - t_all
     total = sum(len(tasks_for(cfg, s)) for s in cfg.suites) * len(init_ids)
     bar = Progress(total, 0, progress, desc="episodes", unit="ep")
@@ -251,7 +259,8 @@ def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = N
             log(f"cogvla eval: {suite}: {len(tid)} episodes, {nenv} at a time, {env.physics} physics, "
                 f"{res_px}px, policy {pol.name}")
             ep = run_episodes(env, pol, tid, iid, replan=cfg.replan or pol.chunk, batch_size=nenv,
-                              max_steps=cfg.max_steps, seed=cfg.seed, videos=cfg.videos, on_done=bar.update)
+                              max_steps=cfg.max_steps, seed=cfg.seed, videos=cfg.videos, on_done=bar.update,
+                              split=cfg.split)
             for k in ("sim", "render", "policy"):
                 wall[k] += ep.timing[k]
             latency += ep.timing["latency"]
@@ -280,7 +289,8 @@ def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = N
         "command": command or "eval.evaluate.evaluate(...)",
         "policy": described, "device": str(jax.devices()[0].device_kind), "platform": jax.devices()[0].platform,
         "physics": physics, "render": env.render_backend, "resolution": res_px, "episodes": len(episodes),
-        "protocol": {"seed": cfg.seed, "episodes_per_task": cfg.episodes_per_task, "init_ids": init_ids.tolist(),
+        "protocol": {"seed": cfg.seed, "split": cfg.split, "episodes_per_task": cfg.episodes_per_task,
+                     "init_ids": init_ids.tolist(),
                      "tasks": {s: tasks_for(cfg, s) for s in cfg.suites}, "wait_steps": tasks_lib.NUM_WAIT_STEPS,
                      "replan": cfg.replan or described["chunk"],
                      "max_steps": {s: cfg.max_steps or tasks_lib.MAX_STEPS[s] for s in cfg.suites},

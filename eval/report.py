@@ -82,6 +82,10 @@ def markdown(res: dict) -> str:
     for label, row in PUBLISHED.items():
         lines.append(f"| {label} | " + " | ".join(f"{row[s]:.1f}" for s in SUITE_ORDER)
                      + f" | {np.mean(list(row.values())):.1f} |")
+    if res["protocol"].get("split") == "train":
+        lines += ["", "**Not a score.** These episodes start from the training split's initial states, the ones "
+                  "the demonstrations started from (`--split train`): a memorization check, to set beside the "
+                  "rate on the held-out states."]
     if res.get("sim") == "libero":
         lines += ["", "This run is in real LIBERO (robosuite scenes, LIBERO's init states and success checks) "
                   "with OpenVLA-OFT's protocol (docs/fidelity.md); published rows are the paper's Table 1.", ""]

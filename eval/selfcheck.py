@@ -220,6 +220,8 @@ def main(argv=None) -> int:
     for suite in [s for s in a.suites.split(",") if s]:
         res["suites"][suite] = check_suite(root, suite)
     res["experts"] = check_experts()
+    # --split train: the same episodes from the training stream's initial states (a memorization check)
+    res["expert_train_split"] = _eval(root, "expert-train-split", policy="expert", split="train", videos=False)
     res["equivalence"] = {}
     for ref in ("warp", "jax"):
         e = res["equivalence"][ref] = env_checks.check_equivalence("spatial", reference=ref)

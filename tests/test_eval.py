@@ -57,6 +57,7 @@ def _params_dir(tmp_path, config: str) -> str:
     (["--policy", "expert", "--replan", "2"], "--replan: expected 1..1"),
     (["--policy", "random", "--tasks", "0,12"], "--tasks expects indices in 0..9"),
     (["--policy", "random", "--nenv", "many"], "--nenv expects an int or 'auto'"),
+    (["--policy", "expert", "--split", "train", "--episodes-per-task", "101"], "expected 1..100 (train initial states"),
     (["--ckpt", "/nonexistent/run"], "no such directory"),
 ])
 def test_cli_errors_before_compiling(no_build, capsys, tmp_path, args, needle):
@@ -114,6 +115,21 @@ def test_expert_policy_reaches_expert_success(eval_report):
     assert res["suites"]["spatial"]["tasks"][0]["instruction"].startswith("pick up the black bowl")
     assert len(res["videos"]) == 2
     _files_parse(res)
+
+
+@pytestmark_bg
+def test_split_train_starts_from_the_demonstrations_states_and_says_it_is_no_score(eval_report):
+    """--split train: the expert's episodes from the training stream's first initial state, not the
+    held-out one (the final states differ), recorded in the protocol, and the report says it is a
+    memorization check."""
+    res, held_out = eval_report["expert_train_split"], eval_report["suites"]["spatial"]["report"]
+    assert res["protocol"]["split"] == "train" and held_out["protocol"]["split"] == "eval"
+    assert res["success_rate"] == 1.0, res["per_episode"]
+    a, b = ([e["final_state"] for e in r["per_episode"]] for r in (res, held_out))
+    assert [e["init"] for e in res["per_episode"]] == [e["init"] for e in held_out["per_episode"]] == [0, 0]
+    assert all(np.abs(np.subtract(x, y)).max() > 1e-3 for x, y in zip(a, b))
+    with open(res["files"]["md"]) as f:
+        assert "**Not a score.**" in f.read()
 
 
 def _shape_diff(a, b, path="") -> list[str]:
