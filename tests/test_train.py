@@ -400,3 +400,33 @@ def test_moving_average_follows_its_formula_resumes_and_exports(tmp_path, capsys
     assert "--weights: expected auto unless the policy is a checkpoint" in capsys.readouterr().err
     with pytest.raises(ConfigError, match=r"train.ema_decay. must be a number in \[0, 1\)"):
         tc.get("state-mlp", {"train.ema_decay": "1"})
+
+
+def test_offline_demo_loss_is_the_training_loss_per_chunk_start(lora_run):
+    """eval.offline.demo_loss: the mean over every chunk start the trainer samples equals the
+    training loss function on those samples, and per-task means weight by steps."""
+    from cogvla_jax.tokenizer import load_tokenizer
+    from eval.offline import OfflineError, demo_loss, parse_states
+    from train.data.loader import Loader, LoaderConfig
+    from train.step import make_loss
+
+    run, out, _ = lora_run
+    ld = ck.load(out)
+    store = synthetic_episodes("synthetic", 3, 12, 56)
+    task_of_episode = np.array([0, 1, 1])
+    r = demo_loss(ld, store, task_of_episode, batch_size=4)
+    loader = Loader(store, LoaderConfig.for_model(ld.config, 4, augment=False, shuffle=False), load_tokenizer("byte"),
+                    statistics=ld.statistics)
+    starts = np.asarray(loader.starts[0])
+    assert r["steps"] == len(starts) and r["episodes"] == 3
+    b = loader.make_batch(np.zeros(len(starts), np.int64), starts, 0)
+    loss, _ = make_loss(ld.config, 1.0)({"params": ld.params}, {}, b.observation, b.actions.values)
+    assert r["l1"] == pytest.approx(float(loss), rel=2e-4)
+    ep = store.episode_of_step()[starts]
+    n1 = int((ep > 0).sum())
+    assert r["tasks"][1]["steps"] == n1 and r["tasks"][0]["steps"] == len(starts) - n1
+    assert (r["tasks"][0]["l1"] * (len(starts) - n1) + r["tasks"][1]["l1"] * n1) / len(starts) == pytest.approx(r["l1"], rel=1e-5)
+    assert parse_states("50:60", 100) == (50, 60)
+    for bad in ("5", "a:b", "60:50", "0:101"):
+        with pytest.raises(OfflineError, match="--states"):
+            parse_states(bad, 100)
