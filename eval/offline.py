@@ -91,7 +91,10 @@ def run(ckpt: str, suite: str, groups: list[tuple[int, int]], split: str = "trai
         log(f"states {a}..{b - 1} of {split}: L1 {r['l1']:.4f} over {r['steps']} steps of {r['episodes']} episodes; "
             f"per task " + ", ".join(f"{t}: {v['l1']:.4f}" for t, v in r["tasks"].items()))
         out["groups"].append(r)
-    out["wall_s"] = round(time.perf_counter() - t0, 1)
+    import jax
+
+    out.update(device=jax.devices()[0].device_kind, platform=jax.devices()[0].platform,
+               wall_s=round(time.perf_counter() - t0, 1))
     return out
 
 
@@ -119,6 +122,7 @@ def main(argv=None) -> int:
         return 2
     r = run(a.ckpt, a.suite, groups, a.split, tasks, a.step, a.weights, a.physics,
             log=lambda m: print(m, file=sys.stderr))
+    r["command"] = "python -m eval.offline " + " ".join(sys.argv[1:] if argv is None else argv)
     if a.out:
         from cogvla_jax.atomic import write_json
 
