@@ -124,7 +124,7 @@ def main(argv=None) -> int:
             log=lambda m: print(m, file=sys.stderr))
     r["command"] = "python -m eval.offline " + " ".join(sys.argv[1:] if argv is None else argv)
     if a.out:
-        from cogvla_jax.atomic import write_json
+        from runtime.atomic import write_json
 
         write_json(a.out, r)
     print(json.dumps({k: v for k, v in r.items() if k != "groups"} | {"l1": [g["l1"] for g in r["groups"]]}))
