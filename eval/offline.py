@@ -6,9 +6,10 @@ half of telling memorization from a closed-loop failure.
 
 Each ``--states A:B`` group rolls the suite's experts out from initial states A..B-1 of ``--split``
 (the training stream by default: a run trained on its first N states saw 0..N-1 and not N..), and
-scores every chunk start (those the trainer samples) of the successful episodes with the training loss (the L1 on normalized
-actions, the whole chunk), preprocessed as the policy sees frames at evaluation: no augmentation,
-the center crop where the run trained with the random crop. A policy that memorizes shows a lower
+scores every chunk start that the trainer samples (every N-th with ``--every N``) of the
+successful episodes with the training loss (the L1 on normalized actions, the whole chunk),
+preprocessed as the policy sees frames at evaluation: no augmentation, the center crop where the
+run trained with the random crop. A policy that memorizes shows a lower
 loss on the states it was trained from than on the others; a policy whose loss is the same on
 both but that fails in closed loop fails there, not in what it learned. The loss is reported per
 group, per task and per action dimension.
@@ -39,9 +40,9 @@ def parse_states(text: str, n_states: int) -> tuple[int, int]:
     return a, b
 
 
-def demo_loss(loaded, store, task_of_episode: np.ndarray, batch_size: int = 64) -> dict:
-    """The mean L1 on normalized actions over every chunk start of ``store`` (an Episodes store),
-    overall, per task and per action dimension, with the checkpoint's statistics."""
+def demo_loss(loaded, store, task_of_episode: np.ndarray, batch_size: int = 64, every: int = 1) -> dict:
+    """The mean L1 on normalized actions over every ``every``-th chunk start of ``store`` (an
+    Episodes store), overall, per task and per action dimension, with the checkpoint's statistics."""
     import jax
     import jax.numpy as jnp
 
@@ -54,7 +55,7 @@ def demo_loss(loaded, store, task_of_episode: np.ndarray, batch_size: int = 64) 
     loader = Loader(store, lcfg, load_tokenizer(cfg.tokenizer, loaded.path), statistics=loaded.statistics)
     apply = models.make_apply(cfg)
     err_fn = jax.jit(lambda p, obs, a: jnp.abs(apply(p, obs).astype(jnp.float32) - a.astype(jnp.float32)).mean(axis=1))
-    starts = np.asarray(loader.starts[0])          # the chunk starts the trainer samples from
+    starts = np.asarray(loader.starts[0])[::every]     # the chunk starts the trainer samples from
     n = len(starts)
     errs = np.empty((n, cfg.action.dim), np.float32)
     for s in range(0, n, batch_size):
@@ -69,7 +70,7 @@ def demo_loss(loaded, store, task_of_episode: np.ndarray, batch_size: int = 64) 
 
 
 def run(ckpt: str, suite: str, groups: list[tuple[int, int]], split: str = "train", tasks=None, step=None,
-        weights: str = "auto", physics: str = "auto", batch_size: int = 64, log=print) -> dict:
+        weights: str = "auto", physics: str = "auto", batch_size: int = 64, every: int = 1, log=print) -> dict:
     from envs.demos import collect_demos
     from envs.env import episode_grid, make_env
     from train.checkpoint import load
@@ -81,12 +82,12 @@ def run(ckpt: str, suite: str, groups: list[tuple[int, int]], split: str = "trai
     env = make_env(suite, physics=physics, resolution=res)
     task_ids = list(range(len(env.tasks))) if tasks is None else list(tasks)
     out = {"ckpt": loaded.path, "step": loaded.step, "weights": loaded.weights, "suite": suite, "split": split,
-           "physics": env.physics, "resolution": res, "trained_on": loaded.data, "groups": []}
+           "physics": env.physics, "resolution": res, "every": every, "trained_on": loaded.data, "groups": []}
     for a, b in groups:
         tid, iid = episode_grid(task_ids, np.arange(a, b, dtype=np.int32))
         demos = collect_demos(env, tid, iid, split=split, progress=False)
         store = memory.from_demos(demos, name=f"cogvla_{suite}", device=False)
-        r = demo_loss(loaded, store, demos.task_id, batch_size)
+        r = demo_loss(loaded, store, demos.task_id, batch_size, every)
         r.update(states=[a, b], expert_kept=int(demos.num_episodes), expert_tried=int(len(tid)))
         log(f"states {a}..{b - 1} of {split}: L1 {r['l1']:.4f} over {r['steps']} steps of {r['episodes']} episodes; "
             f"per task " + ", ".join(f"{t}: {v['l1']:.4f}" for t, v in r["tasks"].items()))
@@ -110,17 +111,20 @@ def main(argv=None) -> int:
     p.add_argument("--step", type=int, default=None)
     p.add_argument("--weights", default="auto", choices=["auto", "ema", "raw"])
     p.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"])
+    p.add_argument("--every", type=int, default=1, help="score every N-th chunk start (neighbours are alike; a CPU is slow)")
     p.add_argument("--out", default=None, help="write the JSON here (atomically)")
     a = p.parse_args(argv)
     try:
         groups = [parse_states(s, num_states(a.split)) for s in a.states]
         tasks = None if a.tasks is None else [int(x) for x in a.tasks.split(",") if x]
+        if a.every < 1:
+            raise OfflineError(f"--every expects a positive int, got {a.every}")
         if tasks is not None and not all(0 <= t < 10 for t in tasks):
             raise OfflineError(f"--tasks expects indices in 0..9, got {a.tasks!r}")
     except (OfflineError, ValueError) as e:
         print(f"python -m eval.offline: {e}", file=sys.stderr)
         return 2
-    r = run(a.ckpt, a.suite, groups, a.split, tasks, a.step, a.weights, a.physics,
+    r = run(a.ckpt, a.suite, groups, a.split, tasks, a.step, a.weights, a.physics, every=a.every,
             log=lambda m: print(m, file=sys.stderr))
     r["command"] = "python -m eval.offline " + " ".join(sys.argv[1:] if argv is None else argv)
     if a.out:
