@@ -31,6 +31,17 @@ def _libero_only_defaults(args, flags) -> None:
         raise ValueError(f"{', '.join(given)}: MJX-only; --sim libero runs LIBERO's robosuite sim in --workers processes")
 
 
+def _suites(arg: str, cmd: str):
+    """--suite NAME|all -> the suites, or None after printing the usage error."""
+    from envs.tasks import SUITES
+
+    suites = SUITES if arg == "all" else (arg,)
+    if any(x not in SUITES for x in suites):
+        print(f"cogvla {cmd}: --suite expects one of {list(SUITES)} or 'all'; got {arg!r}", file=sys.stderr)
+        return None
+    return suites
+
+
 def cmd_experts_libero(args) -> int:
     from eval import libero as L
     from eval.libero_demos import expert_success_libero
@@ -84,14 +95,12 @@ def cmd_experts_libero(args) -> int:
 
 def cmd_experts(args) -> int:
     from envs.expert_eval import expert_success
-    from envs.tasks import SUITES
 
     if args.sim == "libero":
         return cmd_experts_libero(args)
 
-    suites = SUITES if args.suite == "all" else (args.suite,)
-    if any(s not in SUITES for s in suites):
-        print(f"cogvla experts: --suite expects one of {list(SUITES)} or 'all'; got {args.suite!r}", file=sys.stderr)
+    suites = _suites(args.suite, "experts")
+    if suites is None:
         return 2
     try:
         tasks = parse_tasks(args.tasks)
@@ -221,7 +230,6 @@ def cmd_demos(args) -> int:
 
 def cmd_ladder(args) -> int:
     from cogvla_jax.config import ConfigError
-    from envs.tasks import SUITES
     from eval import ladder
     from eval.evaluate import command_line
     from runtime.provenance import commit
@@ -233,9 +241,8 @@ def cmd_ladder(args) -> int:
         print(f"cogvla ladder: the rungs are 'replay' and 'state' (the vision rung is `cogvla train --config small`, "
               f"then `cogvla eval`); got {args.rung!r}", file=sys.stderr)
         return 2
-    suites = SUITES if args.suite == "all" else (args.suite,)
-    if any(s not in SUITES for s in suites):
-        print(f"cogvla ladder: --suite expects one of {list(SUITES)} or 'all'; got {args.suite!r}", file=sys.stderr)
+    suites = _suites(args.suite, "ladder")
+    if suites is None:
         return 2
     try:
         tasks = parse_tasks(args.tasks)
