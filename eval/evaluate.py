@@ -66,7 +66,7 @@ def preflight(cfg: EvalConfig):
     compile. Returns the checkpoint's model config (None for built-in policies)."""
     _check(cfg.policy in POLICIES, "--policy", f"one of {list(POLICIES)}", cfg.policy)
     _check(cfg.weights in ("auto", "ema", "raw"), "--weights", "auto, ema or raw", cfg.weights)
-    _check(cfg.split in ("eval", "train"), "--split", "eval or train", cfg.split)
+    _check(cfg.split in tasks_lib.SPLITS, "--split", " or ".join(tasks_lib.SPLITS), cfg.split)
     _check(cfg.weights == "auto" or cfg.policy == "ckpt", "--weights", "auto unless the policy is a checkpoint",
            cfg.weights)
     _check(bool(cfg.suites), "--suites", "a comma-separated list of suites", cfg.suites)
@@ -77,7 +77,9 @@ def preflight(cfg: EvalConfig):
         t = tasks_for(cfg, s)
         _check(len(t) > 0 and all(isinstance(i, (int, np.integer)) and 0 <= i < 10 for i in t), "--tasks",
                "task indices in 0..9 (every suite has 10)", cfg.tasks)
-    n_states = tasks_lib.NUM_TRAIN_STATES if cfg.split == "train" else tasks_lib.NUM_INIT_STATES
+    from envs.initstates import num_states
+
+    n_states = num_states(cfg.split)
     _check(1 <= cfg.episodes_per_task <= n_states, "--episodes-per-task",
            f"1..{n_states} ({cfg.split} initial states per task)", cfg.episodes_per_task)
     _check(cfg.nenv is None or cfg.nenv >= 1, "--nenv", "a positive int or 'auto'", cfg.nenv)
