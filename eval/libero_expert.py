@@ -88,6 +88,11 @@ TABLES = ("main_table", "kitchen_table", "living_room_table", "study_table", "fl
 # OSC_POSE moves the hand a fraction of the commanded delta per control step (our servos all of
 # it): the arm and wrist actions are scaled by this, then clipped to [-1, 1]
 GAIN = 2.0
+# pick_place's close phase and its wait (envs.experts: pp_wait); the fingers still close while their
+# distance shrinks by more than this a step (m)
+CLOSE_PHASE, CLOSE_WAIT, CLOSING_EPS = 2, 8, 0.001
+# a round object whose axis leans further than this from upright gets its rim grasp moved (_Rim)
+TIP_ANGLE = np.radians(20.0)
 # virtual bodies per primitive: the object, the target, the target's fixture
 OBJ, TGT, ROOT = 0, 1, 2
 PER_PRIM = 3
@@ -318,6 +323,7 @@ class LiberoExpert:
         m, d = self.m, self.env.env.sim.data._data
         tab = X.zero_table(1)
         self.parts: list = []
+        self.rims: dict[int, _Rim] = {}    # prim -> the rim grasp of its round object
         for k, st in enumerate(self.program):
             base = 1 + PER_PRIM * k
             tab["kind"][0, k] = X.KINDS[st.kind]
@@ -334,6 +340,8 @@ class LiberoExpert:
             tab["height"][0, k] = obj.half[2]
             if spec.grasp is not None:
                 tab["grasp"][0, k], tab["grasp_yaw"][0, k] = scaled_grasp(spec, self._in_drawer_turn(st, spec, obj, d), obj.half)
+                if obj.round:
+                    self.rims[k] = _Rim(d, obj, tab["grasp"][0, k])
             root_name, _, region = st.target.partition("/")
             if region:
                 tgt = _Site(m, self._region_site(root_name, region))
@@ -369,6 +377,7 @@ class LiberoExpert:
         self.state = (jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32),
                       jnp.zeros(3, jnp.float32))
         self.joint = None        # the running joint primitive, if any
+        self._gap = None         # the fingers' distance at the last step
 
     def view(self) -> dict:
         import jax.numpy as jnp
@@ -424,17 +433,75 @@ class LiberoExpert:
                 self.state = (jnp.asarray(k + 1, jnp.int32), z, z, jnp.asarray(anchor, jnp.float32))
                 self.joint = None
             return act
+        # robosuite's gripper closes at about 0.7 cm a step, so the close phase's 8 steps (enough
+        # for our servos) end with the fingers still 2 cm apart on a bowl's rim, and the lift then
+        # pulls the wall out of a grip not yet made (spatial 5 and 7). Hold the close phase while
+        # the fingers still move, as long as the phase's own timeout allows
+        d = self.env.env.sim.data._data
+        gap = float(np.linalg.norm(np.asarray(d.xpos[self.fingers[0]]) - np.asarray(d.xpos[self.fingers[1]])))
+        closing = self._gap is not None and self._gap - gap > CLOSING_EPS
+        self._gap = gap
+        if (closing and self.program[k].kind == "pick_place" and int(self.state[1]) == CLOSE_PHASE
+                and int(self.state[2]) < X.PHASE_TIMEOUT - 1):
+            self.state = (self.state[0], self.state[1], jnp.minimum(self.state[2], CLOSE_WAIT - 1), self.state[3])
+        if k in self.rims:
+            self._retarget_rim(k, d)
         act, *state = _jitted_step()(self.fields, *self.state, self.view())
         self.state = tuple(state)
         act = np.array(act, np.float64)
         act[:6] = np.clip(act[:6] * self.gain, -1.0, 1.0)
         return act
 
+    def _retarget_rim(self, k: int, d) -> None:
+        """Move prim ``k``'s rim grasp to where the rim is now, once its round object has tipped.
+
+        On spatial 5 the bowl, resting on the ramekin in LIBERO's init states, tips over by about
+        50 degrees within five steps of the start (with no action; mujoco 3.17). A rim grasp on the
+        frame's -x side then points at the rim's lowest part, where the wall lies nearly flat, and the
+        descending hand knocks the bowl off the ramekin. Here the grasp goes to the rim where it
+        crosses the tilt's axis, where the wall still stands upright across the fingers' closing
+        direction, of the two such points the one nearer the hand; the side is chosen before the
+        fingers close and then kept, in the bowl's own frame."""
+        rim, ph = self.rims[k], int(self.state[1])
+        R = np.asarray(d.xmat[rim.body]).reshape(3, 3)
+        axis = R @ rim.up
+        if rim.side is None:
+            if ph > 1 or axis[2] > np.cos(TIP_ANGLE):
+                return
+            t = axis[:2] / max(np.linalg.norm(axis[:2]), 1e-9)
+            bottom = np.asarray(d.xpos[rim.body]) + R @ rim.bottom
+            tcp = np.asarray(d.site_xpos[self.eef_site])
+            sides = [np.array([-t[1], t[0], 0.0]), np.array([t[1], -t[0], 0.0])]
+            near = min(sides, key=lambda v: np.linalg.norm((bottom + rim.radius * v)[:2] - tcp[:2]))
+            rim.side = R.T @ near
+        bottom = np.asarray(d.xpos[rim.body]) + R @ rim.bottom
+        side = R @ rim.side
+        point = bottom + rim.radius * side + rim.height * axis
+        pos = self.parts[PER_PRIM * k + OBJ].pose(d)[0]     # the virtual body's origin (a world frame)
+        self.fields["grasp"] = self.fields["grasp"].at[0, k].set(np.asarray(point - pos, np.float32))
+        self.fields["grasp_yaw"] = self.fields["grasp_yaw"].at[0, k].set(np.float32(np.arctan2(side[1], side[0])))
+
     @property
     def phase(self) -> tuple[int, int]:
         if self.joint is not None:
             return int(self.state[0]), self.joint.phase
         return int(self.state[0]), int(self.state[1])
+
+
+class _Rim:
+    """A round object's rim grasp in the object's own frame, measured at the episode's start: the
+    bottom centre and the up axis in the body's frame, the grasp's distance from the axis and its
+    height above the bottom; ``side`` (the body frame's direction to the grasp) once it has tipped."""
+
+    def __init__(self, d, part: "_Part", grasp):
+        R = np.asarray(d.xmat[part.body]).reshape(3, 3)
+        pos, _ = part.pose(d)
+        self.body = part.body
+        self.up = R.T @ np.array([0.0, 0.0, 1.0])
+        self.bottom = R.T @ (pos - np.asarray(d.xpos[part.body]))
+        self.radius = float(np.hypot(grasp[0], grasp[1]))
+        self.height = float(grasp[2])
+        self.side = None
 
 
 class _JointPrim:

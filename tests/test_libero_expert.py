@@ -132,6 +132,55 @@ def test_tasks_with_unmapped_primitives_are_reported_not_run():
         expert_success_libero(("spatial",), episodes_per_task=51)
 
 
+def test_a_tipped_bowl_is_grasped_where_its_rim_crosses_the_tilt_axis():
+    """spatial 5: LIBERO's bowl on the ramekin tips by about 50 degrees at the start. The rim grasp
+    measured upright (on the -x side) then moves, once the bowl leans past TIP_ANGLE, to the rim
+    point on the tilt's axis nearer the hand, closing along that axis; it then stays on that side of
+    the bowl as the bowl moves. An upright bowl keeps its grasp untouched."""
+    import jax.numpy as jnp
+    import mujoco
+
+    xml = """<mujoco><worldbody>
+      <site name="grip" pos="-0.3 0.3 1.2"/>
+      <body name="bowl" pos="-0.25 0.2 0.92"><freejoint/><geom type="cylinder" size="0.05 0.025" pos="0 0 0.025"/></body>
+    </worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    b = m.body("bowl").id
+    ex = object.__new__(lx.LiberoExpert)
+    ex.m, ex._mj, ex.eef_site = m, mujoco, m.site("grip").id
+    part = lx._Part(m, d, b, round_=True)
+    np.testing.assert_allclose(part.pose(d)[0], [-0.25, 0.2, 0.92], atol=1e-9)
+    grasp = np.array([-0.045, 0.0, 0.04], np.float32)
+    ex.parts = [part, None, None]
+    ex.rims = {0: lx._Rim(d, part, grasp)}
+    ex.fields = {"grasp": jnp.asarray(grasp[None, None]), "grasp_yaw": jnp.zeros((1, 1), jnp.float32)}
+    ex.state = (jnp.int32(0), jnp.int32(1), jnp.int32(0), jnp.zeros(3))
+    ex._retarget_rim(0, d)                                  # upright: untouched
+    np.testing.assert_array_equal(np.asarray(ex.fields["grasp"])[0, 0], grasp)
+    assert ex.rims[0].side is None
+    # tip it by 50 degrees about the world y axis, the top towards -x (so the -x rim goes down)
+    th = np.radians(50.0)
+    d.qpos[3:7] = [np.cos(th / 2), 0.0, -np.sin(th / 2), 0.0]
+    mujoco.mj_forward(m, d)
+    R = np.asarray(d.xmat[b]).reshape(3, 3)
+    assert R[0, 2] < -0.7                                   # the bowl's axis leans towards -x
+    ex._retarget_rim(0, d)
+    point = part.pose(d)[0] + np.asarray(ex.fields["grasp"])[0, 0]
+    # on the rim circle at the grasp's radius and height, on the tilt axis (world y), on the side
+    # of the hand (+y)
+    np.testing.assert_allclose(point - d.xpos[b], [0.0, 0.045, 0.0] + 0.04 * R[:, 2], atol=1e-6)
+    assert abs(abs(np.sin(float(ex.fields["grasp_yaw"][0, 0]))) - 1.0) < 1e-6     # closing along y
+    # the side is kept in the bowl's frame: the bowl slides, the grasp goes with it
+    d.qpos[:3] += [0.05, -0.02, 0.0]
+    mujoco.mj_forward(m, d)
+    ex.state = (jnp.int32(0), jnp.int32(3), jnp.int32(0), jnp.zeros(3))
+    ex._retarget_rim(0, d)
+    point2 = part.pose(d)[0] + np.asarray(ex.fields["grasp"])[0, 0]
+    np.testing.assert_allclose(point2 - point, [0.05, -0.02, 0.0], atol=1e-6)
+
+
 # ---------------------------------------------------------------------- with LIBERO
 
 @pytest.fixture(scope="module")
