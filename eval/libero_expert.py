@@ -25,7 +25,9 @@ The joint primitives act on LIBERO's own joints and geoms, which are not ours (a
 is a bar on two posts, the stove's knob a fin on a disc), so they run here, in NumPy, each a short
 phase list of its own (``_JointPrim``), and hand the arm back to the phase machine when they end:
 the knob's ``turn_on`` and the microwave's ``close_door`` sweep a hinge (``_Sweeper``), a drawer's
-``close`` pushes its handle (``_Slider``). A drawer's ``open`` is not mapped: the hand would have to
+``close`` pushes its handle (``_Slider``). The push runs here too (``_Pusher``): the machine's push
+from behind the object meets LIBERO's cabinet behind goal 5's plate, so the fingers push the plate's
+front rim from inside. A drawer's ``open`` is not mapped: the hand would have to
 grasp the bar from the front, 1.6 cm in front of the drawer and 5.7 cm below the next handle, and
 ``LiberoExpert`` raises ``NotImplementedError`` for tasks that use it.
 """
@@ -52,10 +54,12 @@ LIBERO_NAMES = {
     "book_1": "black_book_1",
     "frypan_1": "chefmate_8_frypan_1",
 }
-# primitives the jitted phase machine runs; those run here, on LIBERO's joints; both together
+# primitives the jitted phase machine runs; those run here, on LIBERO's joints; all of them. The
+# push reads its table like the machine's primitives but runs here too (_Pusher)
 MACHINE = ("pick_place", "push")
 JOINT_PRIMS = ("turn_on", "close_door", "close")
 SUPPORTED = MACHINE + JOINT_PRIMS
+HOST_PRIMS = JOINT_PRIMS + ("push",)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -422,10 +426,11 @@ class LiberoExpert:
         import jax.numpy as jnp
 
         k = int(self.state[0])
-        if k < len(self.program) and self.program[k].kind in JOINT_PRIMS:
+        if k < len(self.program) and self.program[k].kind in HOST_PRIMS:
             if self.joint is None:
                 st = self.program[k]
-                self.joint = (_Slider if st.kind == "close" else _Sweeper)(self, st)
+                self.joint = (_Pusher(self, k) if st.kind == "push" else
+                              _Slider(self, st) if st.kind == "close" else _Sweeper(self, st))
             act, done = self.joint.act()
             if done:      # the phase machine takes the next primitive, from where the hand is now
                 anchor = self.hand()[0] - np.array([0.0, 0.0, self.dz])
@@ -556,6 +561,95 @@ class _JointPrim:
             self.phase, self.timer, self.anchor = self.phase + 1, 0, tcp
             if self.phase == 4:
                 done = self.q > self.spec.until
+                self.phase = 4 if done else 0
+        return act, done
+
+
+class _Pusher:
+    """``push`` in LIBERO: slide a flat object (goal 5's plate) to a region by pushing it from inside.
+
+    The phase machine pushes from behind the object, ``radius + 3 cm`` back along the line to the
+    target. In LIBERO's goal 5 that point lies against the wooden cabinet, which stands right behind
+    the plate, and the hand stops on the cabinet 16 cm above the table. Here the closed fingers come
+    down *inside* the plate, ``INSET`` in from its back rim, just above its floor, and push its
+    front rim from within: each target is 3 cm ahead along the line from the plate's centre to the
+    region's, pulled back onto that line. The hand's long side (its closing axis) lies across the
+    push, as the machine's does. The stroke ends once the object's centre is within ``tol`` of the
+    region's centre, or after ``STROKE_TIMEOUT`` steps; then the hand rises. An object not there
+    by then is pushed again from above."""
+
+    INSET, TOL, CLEAR, LEAD, RIDE, TURN = 0.03, 0.012, 0.006, 0.01, 0.01, 0.06
+
+    def __init__(self, ex: "LiberoExpert", k: int):
+        self.ex, self.d = ex, ex.env.env.sim.data._data
+        self.obj, self.tgt = ex.parts[PER_PRIM * k + OBJ], ex.parts[PER_PRIM * k + TGT]
+        self.radius = float(max(self.obj.half[0], self.obj.half[1]))
+        self.phase, self.timer, self.anchor = 0, 0, ex.hand()[0]
+
+    def _line(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """(the object's bottom centre, the unit xy direction to the target, the distance left)."""
+        po = self.obj.pose(self.d)[0]
+        v = self.tgt.pose(self.d)[0][:2] - po[:2]
+        dist = float(np.linalg.norm(v))
+        v = np.array([v[0], v[1], 0.0]) / max(dist, 1e-9)
+        return po, v, dist
+
+    def start(self) -> np.ndarray:
+        po, v, _ = self._line()
+        p = po - v * (self.radius - self.INSET)
+        p[2] = po[2] + self.CLEAR
+        return p
+
+    def stroke(self, tcp) -> np.ndarray:
+        po, v, _ = self._line()
+        along = float((tcp - po) @ v)
+        # 3 cm ahead, but never more than LEAD past the front rim. A hand that rode up the rim's
+        # inner slope and onto it (its centre within RIDE of the rim) rises off it and backs off
+        # 4 cm, then comes down inside the plate again and pushes anew
+        if along > self.radius - self.RIDE:
+            target = po + v * (along - 0.04)
+            target[2] = po[2] + self.CLEAR + 0.03
+        else:
+            target = po + v * min(along + 0.03, self.radius + self.LEAD)
+            target[2] = po[2] + self.CLEAR
+        return target
+
+    @property
+    def psi(self) -> float:
+        """The hand's long side (21 cm, its closing axis) across the push while it is within TURN of
+        the start point, clear of the cabinet behind the plate; along the push after that, clear of
+        what stands beside the plate's path (goal 5, state 4: the bowl, which the hand across the
+        push met 6 cm from the line)."""
+        _, v, _ = self._line()
+        tcp = self.ex.hand()[0]
+        turned = self.phase == 2 and float(np.linalg.norm((tcp - self.start())[:2])) > self.TURN
+        return _yaw_of(v) + (0.0 if turned else np.pi / 2)
+
+    def act(self) -> tuple[np.ndarray, bool]:
+        up = np.array([0.0, 0.0, 1.0])
+        tcp, _ = self.ex.hand()
+        if self.phase == 0:
+            target, speed, tol = self.start() + 0.08 * up, X.FAST, 0.008
+            if tcp[2] < target[2] - 0.03 and np.linalg.norm(tcp[:2] - target[:2]) > 0.04:
+                target = np.array([tcp[0], tcp[1], target[2]])   # straight up first, then across
+        elif self.phase == 1:
+            target, speed, tol = self.start(), X.SLOW, 0.008
+        elif self.phase == 2:
+            target, speed, tol = self.stroke(tcp), X.SLOW, 0.0
+        else:
+            target, speed, tol = self.anchor + 0.10 * up, X.FAST, 0.02
+        act = self.ex.servo(target, self.psi, speed, X.CLOSE_G)
+        self.timer += 1
+        there = self._line()[2] < self.TOL
+        if self.phase == 2:
+            nxt = there or self.timer >= X.STROKE_TIMEOUT
+        else:
+            nxt = float(np.linalg.norm(target - tcp)) < tol or self.timer >= X.PHASE_TIMEOUT
+        done = False
+        if nxt:
+            self.phase, self.timer, self.anchor = self.phase + 1, 0, tcp
+            if self.phase == 4:
+                done = there
                 self.phase = 4 if done else 0
         return act, done
 

@@ -1,8 +1,8 @@
 """Our scripted experts in real LIBERO (eval/libero_expert.py, eval/libero_demos.py): the geometry
-they read from LIBERO's scene, one expert episode on a LIBERO init state, the joint primitives (the
-stove's knob, a drawer pushed shut), and a demonstration written in OpenVLA's RLDS layout and read
+they read from LIBERO's scene, one expert episode on a LIBERO init state, the primitives run on the host (the
+stove's knob, a drawer pushed shut, the plate's push), and a demonstration written in OpenVLA's RLDS layout and read
 back by our loader. The LIBERO parts are skipped, saying how to install it, without the optional
-extra ``libero``; they share one worker, which builds each env once (object 0, goal 7, long 3,
+extra ``libero``; they share one worker, which builds each env once (object 0, goal 7, long 3, goal 5,
 spatial 0), and take about two minutes on 2 CPU cores."""
 
 from __future__ import annotations
@@ -203,10 +203,12 @@ def test_the_expert_solves_a_libero_init_state(pool):
     assert r["suites"]["object"]["ci95"][1] == 1.0
 
 
-@pytest.mark.parametrize("suite, task, prims", [("goal", 7, ["turn_on"]), ("long", 3, ["pick_place", "close"])])
-def test_joint_primitives_in_libero(pool, suite, task, prims):
-    """The knob (a hinge swept by _Sweeper), and a bowl placed into an open drawer that _Slider then
-    pushes shut, on LIBERO's state 0: LIBERO's own check_success, within its step limit."""
+@pytest.mark.parametrize("suite, task, prims", [("goal", 7, ["turn_on"]), ("long", 3, ["pick_place", "close"]),
+                                                ("goal", 5, ["push"])])
+def test_host_primitives_in_libero(pool, suite, task, prims):
+    """The knob (a hinge swept by _Sweeper), a bowl placed into an open drawer that _Slider then
+    pushes shut, and the plate pushed from inside by _Pusher past the cabinet that stands behind it,
+    on LIBERO's state 0: LIBERO's own check_success, within its step limit."""
     from envs.tasks import suite_tasks
 
     assert [st.kind for st in suite_tasks(suite)[task].program] == prims
