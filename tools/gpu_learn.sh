@@ -21,7 +21,10 @@
 #   source tools/gpu_install.sh && tools/gpu_learn.sh train [SECONDS [CONFIG [SUITE [EPISODES [STEPS [BATCH]]]]]]
 #   source tools/gpu_install.sh && tools/gpu_learn.sh eval [SUITE]
 #   tools/gpu_learn.sh curve [SUITE]   (every kept checkpoint: KEEP=N [CKPT_EVERY=S] on the train call;
-#           WEIGHTS="ema raw" scores both of a run trained with SETS="train.ema_decay=0.999")
+#           WEIGHTS="ema raw" scores both of a run trained with SETS="train.ema_decay=0.999";
+#           EXPORT=best exports the best of them as the eval stage exports the newest)
+#   tools/gpu_learn.sh bg [SECONDS ...]; tools/gpu_learn.sh wait   (train in the background for longer
+#           than one call: bg starts it and waits WAIT seconds, each later `wait` call waits again)
 #   tools/gpu_learn.sh score SUITE CKPT NAME   (any checkpoint in the tree, e.g. the shipped
 #           checkpoints/small-spatial, on the same card as a new run: a same-card baseline into
 #           $OUT/NAME-eval.json)
@@ -103,6 +106,20 @@ curve)
       python3 -c "import json;r=json.load(open('$OUT/eval-$tag.json'));print(r['success_rate'],r['ci95'],[round(t['success_rate'],2) for t in r['suites']['$suite']['tasks']])"
     done
   done
+  # EXPORT=best: the best-scoring of those checkpoints (and weights) as a bf16 parameter checkpoint,
+  # in pieces under the 16 MiB a returned file may have, as the eval stage does for the newest
+  if [[ ${EXPORT:-} == best ]]; then
+    read -r bstep bw < <(python3 -c "
+import glob, json, re
+def rate(f):
+    try: return json.load(open(f))['success_rate']
+    except (OSError, ValueError, KeyError): return -1.0
+best = max((rate(f), f) for f in glob.glob('$OUT/eval-*.json'))[1]
+m = re.search(r'eval-(\d+)(?:-(ema|raw))?\.json$', best); print(m.group(1), m.group(2) or 'auto')")
+    echo "export: step $bstep, weights $bw"
+    rm -rf /tmp/learn/export && python3 -m cli export --ckpt /tmp/learn/run --step "$bstep" --weights "$bw" --dtype bfloat16 \
+      --out /tmp/learn/export > /dev/null && tar cf - -C /tmp/learn export | split -b 15M - "$OUT/ckpt.tar.part-" && ls -la "$OUT"
+  fi
   ;;
 score)
   suite=${2:?gpu_learn.sh score SUITE CKPT NAME} ckpt=${3:?gpu_learn.sh score SUITE CKPT NAME} name=${4:?gpu_learn.sh score SUITE CKPT NAME}
@@ -112,5 +129,25 @@ score)
   echo "score $name rc=$? $(( $(date +%s) - t0 )) s"; grep -v "^Module" "/tmp/learn/score-$name.log" | tail -3
   python3 -c "import json;r=json.load(open('$OUT/$name-eval.json'));print(r['success_rate'],r['ci95'],r['wall_s'],[round(t['success_rate'],2) for t in r['suites']['$suite']['tasks']])"
   ;;
-*) echo "gpu_learn.sh: unknown stage '$1' (train, resume, eval, curve or score)" >&2; exit 2 ;;
+bg|wait)
+  # bg: the train stage (same arguments) in a process session of its own, so that it outlives this
+  # call: a device machine ends a call's processes when it returns, except those of a new session.
+  # It runs on until its SECONDS are up, with no resume and no second rollout of the demonstrations,
+  # while later `wait` calls on the same warm machine (each within 30 s of the one before) follow it.
+  # Its files go to /tmp/learn-out; each call copies them into its $OUT.
+  # wait: until that stage ends or WAIT seconds (default 540) pass.
+  if [[ $1 == bg ]]; then
+    shift; rm -rf /tmp/learn-out && mkdir -p /tmp/learn-out
+    OUT=/tmp/learn-out setsid bash -c 'echo $$ > /tmp/learn-out/pid; exec "$0" train "$@"' "$0" "$@" \
+      > /tmp/learn-out/stage.log 2>&1 < /dev/null &
+    sleep 2; echo "gpu_learn.sh bg: train stage started, pid $(cat /tmp/learn-out/pid)"
+  fi
+  [[ -f /tmp/learn-out/pid ]] || { echo "gpu_learn.sh wait: no background stage (bg first, on this warm machine)" >&2; exit 1; }
+  deadline=$(( $(date +%s) + ${WAIT:-540} ))
+  while kill -0 "$(cat /tmp/learn-out/pid)" 2> /dev/null && (( $(date +%s) < deadline )); do sleep 5; done
+  if kill -0 "$(cat /tmp/learn-out/pid)" 2> /dev/null; then echo "gpu_learn.sh wait: still training"; else echo "gpu_learn.sh wait: the train stage ended"; cat /tmp/learn-out/stage.log; fi
+  tr '\r' '\n' < /tmp/learn-out/train.log 2> /dev/null | grep -E "expert rollouts|rendering|train:|compil" | tail -4
+  for f in /tmp/learn-out/*; do [[ $f == *cache.tar.xz || $f == */pid ]] || cp "$f" "$OUT/"; done
+  ;;
+*) echo "gpu_learn.sh: unknown stage '$1' (train, resume, bg, wait, eval, curve or score)" >&2; exit 2 ;;
 esac
