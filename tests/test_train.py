@@ -61,7 +61,8 @@ def test_presets_and_roundtrip():
     state = tc.get("state-mlp", {"hidden": "64"})
     assert tc.RunConfig.from_dict(json.loads(json.dumps(state.to_dict()))) == state and state.model.hidden == 64
     small = tc.get("small-alloc2x2")
-    assert (small.train.mode, small.train.batch_size) == ("full", 64) and small.model.efa.num_agg_tokens == 128
+    assert (small.train.mode, small.train.batch_size, small.train.ema_decay) == ("full", 256, 0.999)
+    assert small.model.efa.num_agg_tokens == 128
     with pytest.raises(ConfigError, match="unknown field"):
         tc.RunConfig.from_dict({"model": tiny.to_dict()["model"], "train": {**tiny.to_dict()["train"], "bogus": 1}})
 

@@ -16,7 +16,8 @@
 #     && cd /tmp/src && source tools/gpu_install.sh && tools/gpu_learn.sh train ...
 # Budget on a fresh machine (H200, 2026-12-21): Warp compiles its CUDA kernels for 268 s during the
 # first rollouts (the train stage returns it, and XLA's cache, as warp-cache.tar.xz and xla-cache.tar.xz when they fit), XLA
-# compiles small's training step for 67-113 s, then 0.071 s a step at batch 64.
+# compiles small's training step for 67-113 s, then 0.039-0.071 s a step at batch 64 (0.126 s at batch 256,
+# the default since the shipped run; small's preset also brings lr 5e-4 and train.ema_decay=0.999).
 # Usage (after the install of tools/gpu_install.sh):
 #   source tools/gpu_install.sh && tools/gpu_learn.sh train [SECONDS [CONFIG [SUITE [EPISODES [STEPS [BATCH]]]]]]
 #   source tools/gpu_install.sh && tools/gpu_learn.sh eval [SUITE]
@@ -53,7 +54,7 @@ train|resume)
   sets=(); for kv in ${SETS:-}; do sets+=(--set "$kv"); done
   t0=$(date +%s.%N)
   timeout -s INT "${2:-500}" python3 -m cli train --config "$config" --in-memory "$suite" \
-    --episodes-per-task "${5:-50}" --resolution 128 --steps "${6:-10000}" --batch-size "${7:-64}" --out /tmp/learn/run \
+    --episodes-per-task "${5:-50}" --resolution 128 --steps "${6:-4500}" --batch-size "${7:-256}" --out /tmp/learn/run \
     --set train.keep="${KEEP:-1}" --set train.ckpt_every="${CKPT_EVERY:-500}" "${sets[@]}" "${resume[@]}" --json > "$OUT/train-summary.json" 2> "$OUT/train.log"
   rc=$?; t1=$(date +%s.%N)
   tr '\r' '\n' < "$OUT/train.log" | grep -E "expert rollouts|rendering|train:" | awk 'NR%25==1' > "$OUT/train-progress.txt"
