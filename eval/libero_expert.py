@@ -509,33 +509,19 @@ class _Rim:
         self.side = None
 
 
-class _JointPrim:
-    """A joint primitive in LIBERO, in four phases, as ours: above the start point, down to it, the
-    stroke (until the joint's angle or travel passes ``until``, or ``STROKE_TIMEOUT`` steps), away
-    from it. A stroke that ran out of steps first starts over from above. Before it goes to the
-    start point the hand rises straight up to the approach height: after a place into the microwave
-    or a drawer it starts low, beside the fixture. Subclasses give the geometry: ``start()``, the
-    stroke's next target ``stroke(tcp)``, the hand's yaw ``psi()`` and the ``away`` offset."""
+class _Stroke:
+    """A primitive in four phases, as the machine's joint primitives: above the start point, down
+    to it, the stroke (until ``finished()``, or ``STROKE_TIMEOUT`` steps), away from it. A stroke
+    that ran out of steps first starts over from above. Before it goes to the start point the hand
+    rises straight up to the approach height: after a place into the microwave or a drawer it
+    starts low, beside the fixture. Subclasses set ``ex``, ``phase``, ``timer`` and ``anchor`` and
+    give the geometry: ``start()``, the stroke's next target ``stroke(tcp)``, the hand's yaw
+    ``psi()``, its ``tilt()``, the ``away`` offset and ``finished()``."""
 
     away = np.array([0.0, 0.0, 0.10])
 
     def tilt(self):
         return None
-
-    def __init__(self, ex: LiberoExpert, st, table: dict):
-        inst, _, joint = st.obj.partition("/")
-        if joint not in table:
-            raise LiberoExpertError(f"{ex.suite} task {ex.task}: no LIBERO joint is mapped for {st.obj!r} "
-                                    f"(mapped: {sorted(table)})")
-        self.spec = table[joint]
-        self.j = ex._id("joint", f"{libero_name(inst)}_{self.spec.joint}")
-        self.ex, self.d = ex, ex.env.env.sim.data._data
-        self.body, self.qadr = int(ex.m.jnt_bodyid[self.j]), int(ex.m.jnt_qposadr[self.j])
-        self.phase, self.timer, self.anchor = 0, 0, ex.hand()[0]
-
-    @property
-    def q(self) -> float:
-        return float(self.d.qpos[self.qadr])
 
     def act(self) -> tuple[np.ndarray, bool]:
         up = np.array([0.0, 0.0, 1.0])
@@ -553,19 +539,42 @@ class _JointPrim:
         act = self.ex.servo(target, self.psi(), speed, X.CLOSE_G, self.tilt())
         self.timer += 1
         if self.phase == 2:
-            nxt = self.q > self.spec.until or self.timer >= X.STROKE_TIMEOUT
+            nxt = self.finished() or self.timer >= X.STROKE_TIMEOUT
         else:
             nxt = float(np.linalg.norm(target - tcp)) < tol or self.timer >= X.PHASE_TIMEOUT
         done = False
         if nxt:
             self.phase, self.timer, self.anchor = self.phase + 1, 0, tcp
             if self.phase == 4:
-                done = self.q > self.spec.until
+                done = self.finished()
                 self.phase = 4 if done else 0
         return act, done
 
 
-class _Pusher:
+class _JointPrim(_Stroke):
+    """A joint primitive in LIBERO (``_Stroke``'s four phases): the stroke ends once the joint's
+    angle or travel passes ``until``."""
+
+    def __init__(self, ex: LiberoExpert, st, table: dict):
+        inst, _, joint = st.obj.partition("/")
+        if joint not in table:
+            raise LiberoExpertError(f"{ex.suite} task {ex.task}: no LIBERO joint is mapped for {st.obj!r} "
+                                    f"(mapped: {sorted(table)})")
+        self.spec = table[joint]
+        self.j = ex._id("joint", f"{libero_name(inst)}_{self.spec.joint}")
+        self.ex, self.d = ex, ex.env.env.sim.data._data
+        self.body, self.qadr = int(ex.m.jnt_bodyid[self.j]), int(ex.m.jnt_qposadr[self.j])
+        self.phase, self.timer, self.anchor = 0, 0, ex.hand()[0]
+
+    @property
+    def q(self) -> float:
+        return float(self.d.qpos[self.qadr])
+
+    def finished(self) -> bool:
+        return self.q > self.spec.until
+
+
+class _Pusher(_Stroke):
     """``push`` in LIBERO: slide a flat object (goal 5's plate) to a region by pushing it from inside.
 
     The phase machine pushes from behind the object, ``radius + 3 cm`` back along the line to the
@@ -614,7 +623,6 @@ class _Pusher:
             target[2] = po[2] + self.CLEAR
         return target
 
-    @property
     def psi(self) -> float:
         """The hand's long side (21 cm, its closing axis) across the push while it is within TURN of
         the start point, clear of the cabinet behind the plate; along the push after that, clear of
@@ -625,33 +633,8 @@ class _Pusher:
         turned = self.phase == 2 and float(np.linalg.norm((tcp - self.start())[:2])) > self.TURN
         return _yaw_of(v) + (0.0 if turned else np.pi / 2)
 
-    def act(self) -> tuple[np.ndarray, bool]:
-        up = np.array([0.0, 0.0, 1.0])
-        tcp, _ = self.ex.hand()
-        if self.phase == 0:
-            target, speed, tol = self.start() + 0.08 * up, X.FAST, 0.008
-            if tcp[2] < target[2] - 0.03 and np.linalg.norm(tcp[:2] - target[:2]) > 0.04:
-                target = np.array([tcp[0], tcp[1], target[2]])   # straight up first, then across
-        elif self.phase == 1:
-            target, speed, tol = self.start(), X.SLOW, 0.008
-        elif self.phase == 2:
-            target, speed, tol = self.stroke(tcp), X.SLOW, 0.0
-        else:
-            target, speed, tol = self.anchor + 0.10 * up, X.FAST, 0.02
-        act = self.ex.servo(target, self.psi, speed, X.CLOSE_G)
-        self.timer += 1
-        there = self._line()[2] < self.TOL
-        if self.phase == 2:
-            nxt = there or self.timer >= X.STROKE_TIMEOUT
-        else:
-            nxt = float(np.linalg.norm(target - tcp)) < tol or self.timer >= X.PHASE_TIMEOUT
-        done = False
-        if nxt:
-            self.phase, self.timer, self.anchor = self.phase + 1, 0, tcp
-            if self.phase == 4:
-                done = there
-                self.phase = 4 if done else 0
-        return act, done
+    def finished(self) -> bool:
+        return self._line()[2] < self.TOL
 
 
 def _lean(direction: np.ndarray, angle: float) -> np.ndarray:
