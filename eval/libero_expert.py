@@ -27,9 +27,9 @@ phase list of its own (``_JointPrim``), and hand the arm back to the phase machi
 the knob's ``turn_on`` and the microwave's ``close_door`` sweep a hinge (``_Sweeper``), a drawer's
 ``close`` pushes its handle (``_Slider``). The push runs here too (``_Pusher``): the machine's push
 from behind the object meets LIBERO's cabinet behind goal 5's plate, so the fingers push the plate's
-front rim from inside. A drawer's ``open`` is not mapped: the hand would have to
-grasp the bar from the front, 1.6 cm in front of the drawer and 5.7 cm below the next handle, and
-``LiberoExpert`` raises ``NotImplementedError`` for tasks that use it.
+front rim from inside. A drawer's ``open`` grasps the handle bar from the front, the hand leaning
+72 degrees towards the cabinet, and pulls (``_Puller``). ``LiberoExpert`` raises
+``NotImplementedError`` for a program with a primitive none of these implements.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ LIBERO_NAMES = {
 # primitives the jitted phase machine runs; those run here, on LIBERO's joints; all of them. The
 # push reads its table like the machine's primitives but runs here too (_Pusher)
 MACHINE = ("pick_place", "push")
-JOINT_PRIMS = ("turn_on", "close_door", "close")
+JOINT_PRIMS = ("turn_on", "close_door", "close", "open")
 SUPPORTED = MACHINE + JOINT_PRIMS
 HOST_PRIMS = JOINT_PRIMS + ("push",)
 
@@ -252,7 +252,7 @@ class LiberoExpert:
         if bad:
             raise NotImplementedError(
                 f"{suite} task {task}: the LIBERO expert does not implement the {', '.join(bad)} "
-                f"primitive yet (only {', '.join(SUPPORTED)}): opening a drawer would take a grasp of its handle bar from the front")
+                f"primitive (it implements {', '.join(SUPPORTED)})")
         self.m = env.env.sim.model._model
         self._mj = mujoco
         self.eef_site = self._id("site", "gripper0_grip_site")
@@ -305,6 +305,17 @@ class LiberoExpert:
             return dataclasses.replace(st, grasp_turn=float(near - base))
         return st
 
+    def _opened_drawer_turn(self, st):
+        """``st`` without its ``grasp_turn`` where it places into a drawer that this program opened
+        first (goal 3). Our programs turn that rim grasp to clear our drawer's front panel; in LIBERO
+        the open drawer hangs over the bowl's far half, and the turned grasp put a finger on the
+        drawer's side wall, 22 cm above the table."""
+        root, _, region = st.target.partition("/")
+        opened = {p.obj for p in self.program if p.kind == "open"}
+        if st.kind == "pick_place" and region and f"{root}/{region.partition('_')[0]}_drawer" in opened:
+            return dataclasses.replace(st, grasp_turn=0.0)
+        return st
+
     def _drawer_front(self, root: str, region: str) -> np.ndarray:
         """The xy shift of a place into a drawer of LIBERO's cabinets towards the drawer's open side.
         The drawer's region site lies 6 cm in front of the cabinet's face, so a bowl placed on it
@@ -343,7 +354,8 @@ class LiberoExpert:
             tab["radius"][0, k] = obj.half[0]
             tab["height"][0, k] = obj.half[2]
             if spec.grasp is not None:
-                tab["grasp"][0, k], tab["grasp_yaw"][0, k] = scaled_grasp(spec, self._in_drawer_turn(st, spec, obj, d), obj.half)
+                turned = self._opened_drawer_turn(self._in_drawer_turn(st, spec, obj, d))
+                tab["grasp"][0, k], tab["grasp_yaw"][0, k] = scaled_grasp(spec, turned, obj.half)
                 if obj.round:
                     self.rims[k] = _Rim(d, obj, tab["grasp"][0, k])
             root_name, _, region = st.target.partition("/")
@@ -407,6 +419,11 @@ class LiberoExpert:
         return (np.asarray(d.site_xpos[self.eef_site], float).copy(),
                 np.asarray(d.site_xmat[self.eef_site]).reshape(3, 3) @ self.C)
 
+    def finger_gap(self) -> float:
+        """The distance between the two finger bodies (m): about 0.08 open, under 0.005 shut on nothing."""
+        d = self.env.env.sim.data._data
+        return float(np.linalg.norm(np.asarray(d.xpos[self.fingers[0]]) - np.asarray(d.xpos[self.fingers[1]])))
+
     def servo(self, target, psi: float, speed: float, grip: float, tilt=None) -> np.ndarray:
         """The action toward ``target`` with the hand pointing down and closing along world yaw
         ``psi``: the phase machine's formula (steps of at most ``speed`` m and 0.15 rad), scaled by
@@ -429,7 +446,7 @@ class LiberoExpert:
         if k < len(self.program) and self.program[k].kind in HOST_PRIMS:
             if self.joint is None:
                 st = self.program[k]
-                self.joint = (_Pusher(self, k) if st.kind == "push" else
+                self.joint = (_Pusher(self, k) if st.kind == "push" else _Puller(self, st) if st.kind == "open" else
                               _Slider(self, st) if st.kind == "close" else _Sweeper(self, st))
             act, done = self.joint.act()
             if done:      # the phase machine takes the next primitive, from where the hand is now
@@ -443,7 +460,7 @@ class LiberoExpert:
         # pulls the wall out of a grip not yet made (spatial 5 and 7). Hold the close phase while
         # the fingers still move, as long as the phase's own timeout allows
         d = self.env.env.sim.data._data
-        gap = float(np.linalg.norm(np.asarray(d.xpos[self.fingers[0]]) - np.asarray(d.xpos[self.fingers[1]])))
+        gap = self.finger_gap()
         closing = self._gap is not None and self._gap - gap > CLOSING_EPS
         self._gap = gap
         if (closing and self.program[k].kind == "pick_place" and int(self.state[1]) == CLOSE_PHASE
@@ -760,3 +777,96 @@ class Slide:
 DRAWER_FRONT = 0.03
 # LIBERO's drawers are shut above 0.0 (default_close_ranges), their travel limited to 0.01
 SLIDES = {f"{level}_drawer": Slide(f"{level}_level", until=0.001, tilt=0.5) for level in ("top", "middle", "bottom")}
+
+
+class _Puller(_JointPrim):
+    """``open``: pull a drawer open by its handle bar (``PULLS``), grasped from the front.
+
+    From above the hand cannot reach LIBERO's bar: it is 21 cm long across its fingers and 10 cm of
+    it rises above the tool centre point, so over the middle drawer it comes down onto the top
+    drawer's bar, 7 cm higher, and over the top drawer onto the cabinet's top board. Here the
+    fingers point into the cabinet and close across the bar, the hand leaning ``lean`` from
+    pointing down towards the drawer's axis (``servo``'s tilt). Measured on goal 0, state 0: at 90
+    degrees the arm ran into its reach (joint 2 at its limit) and the hand's lower end onto the
+    plate on the table; at 60 the upper finger met the top drawer's bar; 69 and 80 degrees both
+    open it in 85-96 steps. Phases: in front of the bar (``standoff`` out, fingers open, until the
+    hand has turned), in to it, close, pull along the axis until the travel is below ``until``
+    (or the fingers shut on nothing: again from the front), let go, back out along the axis, and
+    up while the hand turns to point down again, since the phase machine turns only its yaw."""
+
+    GRIP, RELEASE, TURNED, PULL, EMPTY = 10, 6, 0.05, 0.02, 0.005
+
+    def __init__(self, ex: LiberoExpert, st):
+        super().__init__(ex, st, PULLS)
+        self.u = np.asarray(self.d.xaxis[self.j], float).copy()      # into the cabinet
+        self.u[2] = 0.0
+        self.u /= np.linalg.norm(self.u)
+        geoms = colliding_geoms(ex.m, self.body)
+        if not geoms:
+            raise LiberoExpertError(f"{ex.suite} task {ex.task}: the drawer has no colliding geoms")
+        self.bar = max(geoms, key=lambda g: float(np.max(geom_corners(ex.m, self.d, g) @ -self.u)))
+
+    def _bar(self) -> np.ndarray:
+        return geom_corners(self.ex.m, self.d, self.bar).mean(0)
+
+    def finished(self) -> bool:
+        return self.q < self.spec.until
+
+    def act(self) -> tuple[np.ndarray, bool]:
+        tcp, _ = self.ex.hand()
+        c = self._bar()
+        grip = X.OPEN_G
+        if self.phase == 0:           # out in front of the bar, at its height, turning the hand
+            target, speed, tol = c - self.spec.standoff * self.u, X.FAST, 0.01
+        elif self.phase == 1:         # in, the bar between the fingers
+            target, speed, tol = c, X.SLOW, 0.006
+        elif self.phase == 2:         # close
+            target, speed, tol, grip = c, X.SLOW, -1.0, X.CLOSE_G
+        elif self.phase == 3:         # pull along the axis
+            target, speed, tol, grip = tcp - 0.03 * self.u, self.PULL, -1.0, X.CLOSE_G
+        elif self.phase == 4:         # let go
+            target, speed, tol = self.anchor, X.SLOW, -1.0
+        elif self.phase == 5:         # back out along the axis
+            target, speed, tol = self.anchor - 0.06 * self.u, X.FAST, 0.02
+        else:                         # up, pointing down again: the phase machine turns only the yaw
+            target, speed, tol = self.anchor + np.array([0.0, 0.0, 0.05]), X.FAST, 0.02
+        tilt = (self.u, self.spec.lean) if self.phase < 6 else None
+        act = self.ex.servo(target, _yaw_of(self.u), speed, grip, tilt)
+        self.timer += 1
+        if self.phase in (0, 6):      # turned, too: a hand still turning drifts sideways on the way in
+            want = X.down_frame_np(_yaw_of(self.u))
+            want = _lean(*tilt) @ want if tilt is not None else want
+            turned = float(np.linalg.norm(X.rot_error_np(want, self.ex.hand()[1])))
+            nxt = (float(np.linalg.norm(target - tcp)) < tol and turned < self.TURNED) or self.timer >= X.PHASE_TIMEOUT
+        elif self.phase in (2, 4):    # robosuite's fingers take about 10 steps to close on the bar
+            nxt = self.timer >= (self.GRIP if self.phase == 2 else self.RELEASE)
+        elif self.phase == 3:         # pulled far enough, out of steps, or the fingers shut on nothing
+            nxt = self.finished() or self.timer >= X.STROKE_TIMEOUT or self.ex.finger_gap() < self.EMPTY
+        else:
+            nxt = float(np.linalg.norm(target - tcp)) < tol or self.timer >= X.PHASE_TIMEOUT
+        done = False
+        if nxt:
+            self.phase, self.timer, self.anchor = self.phase + 1, 0, tcp
+            if self.phase == 4 and not self.finished():
+                self.phase = 0         # the pull ran out of steps (or slipped): again from the front
+            if self.phase == 7:
+                done = self.finished()
+                self.phase = 7 if done else 0
+        return act, done
+
+
+@dataclasses.dataclass(frozen=True)
+class Pull:
+    """How the hand pulls one of LIBERO's drawers open: ``joint`` as ``Slide``'s; ``until``: the
+    pull ends once the travel is below this; ``standoff``: where the hand turns, in front of the
+    bar's centre; ``lean``:
+    the hand's angle from pointing down, towards the cabinet (rad)."""
+
+    joint: str
+    until: float
+    standoff: float = 0.10
+    lean: float = 1.25
+
+
+# LIBERO's drawers are open below -0.14 (default_open_ranges), their travel limited to -0.16
+PULLS = {f"{level}_drawer": Pull(f"{level}_level", until=-0.15) for level in ("top", "middle", "bottom")}

@@ -119,9 +119,14 @@ def test_names_that_libero_spells_differently():
     assert lx.libero_name("akita_black_bowl_1") == "akita_black_bowl_1"
 
 
-def test_tasks_with_unmapped_primitives_are_reported_not_run():
+def test_tasks_with_unmapped_primitives_are_reported_not_run(monkeypatch):
+    """Every primitive of the 40 programs is mapped; one that is not (here ``open``, taken out of
+    SUPPORTED) is reported per task and refused by the demonstrations, before any worker starts."""
+    from envs.tasks import SUITES, suite_tasks
     from eval.libero_demos import collect_libero_demos, expert_success_libero
 
+    assert [(s, i) for s in SUITES for i, t in enumerate(suite_tasks(s)) if lx.unmapped(t.program)] == []
+    monkeypatch.setattr(lx, "SUPPORTED", tuple(k for k in lx.SUPPORTED if k != "open"))
     r = expert_success_libero(("goal",), tasks=[0, 3], episodes_per_task=1, workers=1, progress=False)
     rows = r["suites"]["goal"]["tasks"]
     assert [x["not_implemented"] for x in rows] == [["open"], ["open"]]
@@ -204,11 +209,12 @@ def test_the_expert_solves_a_libero_init_state(pool):
 
 
 @pytest.mark.parametrize("suite, task, prims", [("goal", 7, ["turn_on"]), ("long", 3, ["pick_place", "close"]),
-                                                ("goal", 5, ["push"])])
+                                                ("goal", 5, ["push"]), ("goal", 0, ["open"])])
 def test_host_primitives_in_libero(pool, suite, task, prims):
     """The knob (a hinge swept by _Sweeper), a bowl placed into an open drawer that _Slider then
-    pushes shut, and the plate pushed from inside by _Pusher past the cabinet that stands behind it,
-    on LIBERO's state 0: LIBERO's own check_success, within its step limit."""
+    pushes shut, the plate pushed from inside by _Pusher past the cabinet that stands behind it, and
+    the middle drawer pulled open by its bar, grasped from the front by _Puller, on LIBERO's state 0:
+    LIBERO's own check_success, within its step limit."""
     from envs.tasks import suite_tasks
 
     assert [st.kind for st in suite_tasks(suite)[task].program] == prims
