@@ -97,6 +97,10 @@ GAIN = 2.0
 CLOSE_PHASE, CLOSE_WAIT, CLOSING_EPS = 2, 8, 0.001
 # a round object whose axis leans further than this from upright gets its rim grasp moved (_Rim)
 TIP_ANGLE = np.radians(20.0)
+# LIBERO's mugs: the kinds whose wall is grasped where the fingers (about 8 cm open) cannot span them
+# (LiberoExpert._mug_wall), how far below the rim, and the widest ring the fingers span
+MUGS = ("white_mug", "yellow_white_mug", "red_mug")
+MUG_DEPTH, MUG_SPAN = 0.03, 0.075
 # virtual bodies per primitive: the object, the target, the target's fixture
 OBJ, TGT, ROOT = 0, 1, 2
 PER_PRIM = 3
@@ -316,6 +320,42 @@ class LiberoExpert:
             return dataclasses.replace(st, grasp_turn=0.0)
         return st
 
+    def _mug_wall(self, obj: "_Part", d):
+        """(grasp point in the object's frame, grasp yaw) on the wall of a LIBERO mug too wide for the
+        fingers, or None for one they span. LIBERO's mugs are 9.6-10.6 cm across (ours 5.8), and a grasp
+        at the centre put a finger on the rim (long 4's second mug, long 9). Here one finger goes
+        inside, ``MUG_DEPTH`` below the rim, on the wall nearest the hand of those at least 100
+        degrees from the handle, closing across the wall as a bowl's rim grasp does. The wall is the
+        ring of geoms that stand most of the mug's height; the handle, the rest above its base."""
+        m = self.m
+        pos, F = obj.pose(d)
+        H = float(obj.half[2])
+        ring, rest = [], []
+        for g in colliding_geoms(m, obj.body):
+            c = geom_corners(m, d, g)
+            (ring if c[:, 2].max() - c[:, 2].min() > 0.6 * H else rest).append(c)
+        if len(ring) < 6:
+            return None
+        centres = np.array([c.mean(0)[:2] for c in ring])
+        mid = centres.mean(0)
+        radius = float(np.mean(np.linalg.norm(centres - mid, axis=1)))
+        if 2 * radius < MUG_SPAN:
+            return None
+        up = [c.mean(0)[:2] for c in rest if c[:, 2].min() > pos[2] + 0.2 * H]
+        tcp = np.asarray(d.site_xpos[self.eef_site][:2], float)
+        toward = tcp - mid
+        choices = [a for a in np.arange(8) * np.pi / 4]
+        if up:
+            hd = np.mean(up, axis=0) - mid
+            hyaw = np.arctan2(hd[1], hd[0])
+            choices = [a for a in choices if abs((a - hyaw + np.pi) % (2 * np.pi) - np.pi) >= np.radians(100)]
+        a = min(choices, key=lambda a: abs((a - np.arctan2(toward[1], toward[0]) + np.pi) % (2 * np.pi) - np.pi))
+        v = np.array([np.cos(a), np.sin(a), 0.0])
+        world = np.array([mid[0], mid[1], pos[2] + H - MUG_DEPTH]) + radius * v
+        local = F.T @ (world - pos)
+        lv = F.T @ v
+        return tuple(float(x) for x in local), float(np.arctan2(lv[1], lv[0]))
+
     def _drawer_front(self, root: str, region: str) -> np.ndarray:
         """The xy shift of a place into a drawer of LIBERO's cabinets towards the drawer's open side.
         The drawer's region site lies 6 cm in front of the cabinet's face, so a bowl placed on it
@@ -356,6 +396,10 @@ class LiberoExpert:
             if spec.grasp is not None:
                 turned = self._opened_drawer_turn(self._in_drawer_turn(st, spec, obj, d))
                 tab["grasp"][0, k], tab["grasp_yaw"][0, k] = scaled_grasp(spec, turned, obj.half)
+                if instance_kind(st.obj) in MUGS:
+                    wall = self._mug_wall(obj, d)
+                    if wall is not None:
+                        tab["grasp"][0, k], tab["grasp_yaw"][0, k] = wall
                 if obj.round:
                     self.rims[k] = _Rim(d, obj, tab["grasp"][0, k])
             root_name, _, region = st.target.partition("/")

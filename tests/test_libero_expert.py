@@ -8,6 +8,7 @@ spatial 0), and take about two minutes on 2 CPU cores."""
 from __future__ import annotations
 
 import json
+import math
 import os
 
 import numpy as np
@@ -253,3 +254,36 @@ def test_demonstrations_start_from_none_of_the_evaluation_states(pool):
         assert np.min(np.abs(states - start).max(axis=1)) > 1e-3
     _, _, _, info = pool.call(0, ("expert", "spatial", 0, 3, 1, None, False))
     np.testing.assert_allclose(info["start_state"], states[3])
+
+
+def test_a_wide_mug_is_grasped_on_its_wall_away_from_the_handle():
+    """LIBERO's mugs are wider than the fingers open (long 4, 6 and 9): the grasp goes on the wall,
+    MUG_DEPTH below the rim, on the side nearest the hand of those at least 100 degrees from the
+    handle, closing across the wall. A mug the fingers span keeps its centre grasp (None)."""
+    import mujoco
+
+    def mug(radius):
+        ring = "".join(f'<geom type="box" size="0.012 0.006 0.05" pos="{radius * math.cos(a):.4f} {radius * math.sin(a):.4f} 0.05" '
+                       f'euler="0 0 {a:.4f}"/>' for a in np.arange(12) * np.pi / 6)
+        handle = f'<geom type="box" size="0.006 0.02 0.025" pos="0 {radius + 0.025:.4f} 0.06"/>'
+        xml = f"""<mujoco><worldbody><site name="grip" pos="-0.4 0.0 1.2"/>
+          <body name="mug" pos="0.1 0.2 0.9"><freejoint/>{ring}{handle}</body></worldbody></mujoco>"""
+        m = mujoco.MjModel.from_xml_string(xml)
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        ex = object.__new__(lx.LiberoExpert)
+        ex.m, ex._mj, ex.eef_site = m, mujoco, m.site("grip").id
+        part = lx._Part(m, d, m.body("mug").id)
+        return ex, part, d
+
+    ex, part, d = mug(0.05)
+    local, yaw = ex._mug_wall(part, d)
+    pos, F = part.pose(d)
+    world = pos + F @ np.asarray(local)
+    world_yaw = math.atan2(*(F @ [math.cos(yaw), math.sin(yaw), 0.0])[1::-1])
+    # the handle is on +y and the hand towards -x: -x itself is only 90 degrees from the handle
+    assert abs(world_yaw - (-3 * math.pi / 4)) < 1e-6, world_yaw
+    np.testing.assert_allclose(world[:2], [0.1 + 0.05 * math.cos(world_yaw), 0.2 + 0.05 * math.sin(world_yaw)], atol=2e-3)
+    assert abs(world[2] - (pos[2] + part.half[2] - lx.MUG_DEPTH)) < 1e-6
+    ex, part, d = mug(0.03)
+    assert ex._mug_wall(part, d) is None
