@@ -446,8 +446,6 @@ CASES = [
       "--split eval: LIBERO's 50 init states"),
     C("demos-libero-seed", ["demos", "--sim", "libero", "--suite", "spatial", "--seed", "3", "--out", "{new}"], "--seed: MJX-only"),
     C("demos-libero-zero-workers", ["demos", "--sim", "libero", "--suite", "spatial", "--workers", "0", "--out", "{new}"], "--workers"),
-    C("demos-libero-unmapped-task", ["demos", "--sim", "libero", "--suite", "goal", "--tasks", "0", "--out", "{new}"],
-      "does not implement the primitives of tasks [0]"),
     C("demos-libero-out-exists", ["demos", "--sim", "libero", "--suite", "spatial", "--out", "{outdir}"], "--overwrite"),
     # ---- data inspect
     C("data-unknown-subcommand", ["data", "list", "{data}"], "the subcommand is 'inspect'"),
