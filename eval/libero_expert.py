@@ -97,6 +97,8 @@ GAIN = 2.0
 CLOSE_PHASE, CLOSE_WAIT, CLOSING_EPS = 2, 8, 0.001
 # a round object whose axis leans further than this from upright gets its rim grasp moved (_Rim)
 TIP_ANGLE = np.radians(20.0)
+# m: the room the hand needs beside a rim grasp's footprint before the grasp moves (_clear_rim_turn)
+RIM_ROOM = 0.01
 # LIBERO's mugs: the kinds whose wall is grasped where the fingers (about 8 cm open) cannot span them
 # (LiberoExpert._mug_wall), how far below the rim, and the widest ring the fingers span
 MUGS = ("white_mug", "yellow_white_mug", "red_mug")
@@ -309,6 +311,48 @@ class LiberoExpert:
             return dataclasses.replace(st, grasp_turn=float(near - base))
         return st
 
+    def _clear_rim_turn(self, st, spec, obj: "_Part", d):
+        """``st``, its rim grasp moved to the side of the round object where the hand has room, when
+        the side our program picks has none. The hand is 21 cm long along a rim grasp's closing
+        axis, which is radial, and 6.4 cm thick; LIBERO's layouts are tighter than ours (goal 1,
+        state 0: the wine bottle stands 9 cm from the bowl's centre, on the side our grasp takes).
+        The hand's footprint on each of 8 sides is checked against the boxes of every other geom
+        that rises above the grasp point less 1 cm; the program's side is kept if it clears them by
+        ``RIM_ROOM``, else the side with the most room is taken."""
+        m = self.m
+        pos, _ = obj.pose(d)
+        gx, gy, gz = spec.grasp.pos
+        r = float(np.hypot(gx, gy)) * float(obj.half[0]) / float(spec.half_extents[0])
+        z = pos[2] + float(obj.half[2]) * gz / float(spec.half_extents[2])
+        mine = set(_subtree(m, obj.body))
+        rects = []
+        for g in range(m.ngeom):
+            b = int(m.geom_bodyid[g])
+            if b == 0 or b in mine or (m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0):
+                continue
+            name = self._mj.mj_id2name(m, self._mj.mjtObj.mjOBJ_BODY, b) or ""
+            if name.startswith(("robot0_", "gripper0_", "mount0_")):
+                continue
+            c = geom_corners(m, d, g)
+            if c[:, 2].max() > z - 0.01:
+                rects.append((c[:, :2].min(0), c[:, :2].max(0)))
+        base = float(np.arctan2(gy, gx))
+
+        def room(side: float) -> float:
+            v = np.array([np.cos(side), np.sin(side)])
+            pts = pos[:2] + (r + np.linspace(-0.105, 0.105, 15))[:, None] * v
+            if not rects:
+                return np.inf
+            gaps = [np.linalg.norm(np.maximum(np.maximum(lo - pts, pts - hi), 0.0), axis=1).min() for lo, hi in rects]
+            return float(min(gaps)) - 0.032
+
+        keep = base + st.grasp_turn
+        if room(keep) >= RIM_ROOM:
+            return st
+        sides = keep + np.arange(8) * np.pi / 4
+        best = max(sides, key=lambda a: (round(room(a), 3), -abs((a - keep + np.pi) % (2 * np.pi) - np.pi)))
+        return dataclasses.replace(st, grasp_turn=float(best - base))
+
     def _opened_drawer_turn(self, st):
         """``st`` without its ``grasp_turn`` where it places into a drawer that this program opened
         first (goal 3). Our programs turn that rim grasp to clear our drawer's front panel; in LIBERO
@@ -395,6 +439,8 @@ class LiberoExpert:
             tab["height"][0, k] = obj.half[2]
             if spec.grasp is not None:
                 turned = self._opened_drawer_turn(self._in_drawer_turn(st, spec, obj, d))
+                if turned is st and obj.round and _is_round(spec):
+                    turned = self._clear_rim_turn(st, spec, obj, d)
                 tab["grasp"][0, k], tab["grasp_yaw"][0, k] = scaled_grasp(spec, turned, obj.half)
                 if instance_kind(st.obj) in MUGS:
                     wall = self._mug_wall(obj, d)

@@ -287,3 +287,36 @@ def test_a_wide_mug_is_grasped_on_its_wall_away_from_the_handle():
     assert abs(world[2] - (pos[2] + part.half[2] - lx.MUG_DEPTH)) < 1e-6
     ex, part, d = mug(0.03)
     assert ex._mug_wall(part, d) is None
+
+
+def test_a_rim_grasp_moves_to_the_side_with_room_for_the_hand():
+    """goal 1, state 0: LIBERO's wine bottle stands 9 cm from the bowl, on the -x side our rim grasp
+    takes, and the finger landed on it. The 21 cm hand's footprint is checked on 8 sides: the
+    program's side is kept where it has room, else the side with the most room is taken."""
+    import mujoco
+
+    from envs.objects import get as get_spec
+    from envs.tasks import Step
+
+    def scene(bottle: bool):
+        extra = '<body name="bottle" pos="-0.19 0.0 0.9"><geom type="box" size="0.03 0.03 0.12" pos="0 0 0.12"/></body>' if bottle else ""
+        xml = f"""<mujoco><worldbody><site name="grip" pos="-0.4 0.0 1.2"/>
+          <body name="bowl" pos="-0.09 0.0 0.9"><freejoint/><geom type="cylinder" size="0.055 0.0225" pos="0 0 0.0225"/></body>
+          {extra}</worldbody></mujoco>"""
+        m = mujoco.MjModel.from_xml_string(xml)
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        ex = object.__new__(lx.LiberoExpert)
+        ex.m, ex._mj, ex.eef_site = m, mujoco, m.site("grip").id
+        return ex, lx._Part(m, d, m.body("bowl").id, round_=True), d
+
+    spec = get_spec("akita_black_bowl")
+    st = Step("pick_place", "akita_black_bowl_1", "plate_1")
+    ex, part, d = scene(bottle=False)
+    assert ex._clear_rim_turn(st, spec, part, d) is st               # room on the program's side
+    ex, part, d = scene(bottle=True)
+    moved = ex._clear_rim_turn(st, spec, part, d)
+    side = math.atan2(spec.grasp.pos[1], spec.grasp.pos[0]) + moved.grasp_turn
+    # off the bottle's side and its diagonals: on +y or -y (the hand, radial and 21 cm long, reaches
+    # back over the bowl from +x to within 1.4 cm of the bottle, so +x has less room than +-y)
+    assert abs(math.sin(side)) > 1 - 1e-9, side
