@@ -350,7 +350,7 @@ class LiberoExpert:
         if room(keep) >= RIM_ROOM:
             return st
         sides = keep + np.arange(8) * np.pi / 4
-        best = max(sides, key=lambda a: (round(room(a), 3), -abs((a - keep + np.pi) % (2 * np.pi) - np.pi)))
+        best = max(sides, key=lambda a: (round(room(a), 3), -_angle_apart(a, keep)))
         return dataclasses.replace(st, grasp_turn=float(best - base))
 
     def _opened_drawer_turn(self, st):
@@ -392,8 +392,8 @@ class LiberoExpert:
         if up:
             hd = np.mean(up, axis=0) - mid
             hyaw = np.arctan2(hd[1], hd[0])
-            choices = [a for a in choices if abs((a - hyaw + np.pi) % (2 * np.pi) - np.pi) >= np.radians(100)]
-        a = min(choices, key=lambda a: abs((a - np.arctan2(toward[1], toward[0]) + np.pi) % (2 * np.pi) - np.pi))
+            choices = [a for a in choices if _angle_apart(a, hyaw) >= np.radians(100)]
+        a = min(choices, key=lambda a: _angle_apart(a, _yaw_of(toward)))
         v = np.array([np.cos(a), np.sin(a), 0.0])
         world = np.array([mid[0], mid[1], pos[2] + H - MUG_DEPTH]) + radius * v
         local = F.T @ (world - pos)
@@ -756,6 +756,11 @@ def _yaw_of(v) -> float:
     return float(np.arctan2(v[1], v[0]))
 
 
+def _angle_apart(a: float, b: float) -> float:
+    """The angle between yaws ``a`` and ``b`` (rad, 0..pi)."""
+    return abs((a - b + np.pi) % (2 * np.pi) - np.pi)
+
+
 class _Sweeper(_JointPrim):
     """``turn_on``, ``close_door``: push a hinge's moving part round its axis (``SWEEPS``).
 
@@ -806,7 +811,26 @@ class _Sweeper(_JointPrim):
         return _yaw_of(self._end_dir()) + (np.pi / 2 if self.across else 0.0)
 
 
-class _Slider(_JointPrim):
+class _Drawer(_JointPrim):
+    """A drawer primitive: the joint's positive direction ``u`` in the horizontal plane (into the
+    cabinet: LIBERO's drawers open to negative travel), and the handle bar, the drawer's colliding
+    geom that reaches farthest out of the cabinet (the drawer's geoms slide together, so it stays so)."""
+
+    def __init__(self, ex: LiberoExpert, st, table: dict):
+        super().__init__(ex, st, table)
+        self.u = np.asarray(self.d.xaxis[self.j], float).copy()
+        self.u[2] = 0.0
+        self.u /= np.linalg.norm(self.u)
+        geoms = colliding_geoms(ex.m, self.body)
+        if not geoms:
+            raise LiberoExpertError(f"{ex.suite} task {ex.task}: the drawer has no colliding geoms")
+        self.bar = max(geoms, key=lambda g: float(np.max(geom_corners(ex.m, self.d, g) @ -self.u)))
+
+    def _bar_corners(self) -> np.ndarray:
+        return geom_corners(self.ex.m, self.d, self.bar)
+
+
+class _Slider(_Drawer):
     """``close``: push a drawer shut by its handle (``SLIDES``).
 
     LIBERO's drawer handle is a bar on two posts: the colliding geom of the drawer that reaches
@@ -817,20 +841,11 @@ class _Slider(_JointPrim):
 
     def __init__(self, ex: LiberoExpert, st):
         super().__init__(ex, st, SLIDES)
-        # the joint's positive direction: into the cabinet (LIBERO's drawers open to negative travel)
-        self.u = np.asarray(self.d.xaxis[self.j], float).copy()
-        self.u[2] = 0.0
-        self.u /= np.linalg.norm(self.u)
         self.away = -0.05 * self.u + np.array([0.0, 0.0, 0.10])
-        # the bar: the geom that reaches farthest out; the drawer's geoms slide together, so it stays so
-        geoms = colliding_geoms(ex.m, self.body)
-        if not geoms:
-            raise LiberoExpertError(f"{ex.suite} task {ex.task}: the drawer has no colliding geoms")
-        self.bar = max(geoms, key=lambda g: float(np.max(geom_corners(ex.m, self.d, g) @ -self.u)))
 
     def _bar(self) -> tuple[np.ndarray, float]:
         """(the bar's centre, its outer face's distance out of the cabinet along -u)."""
-        pts = geom_corners(self.ex.m, self.d, self.bar)
+        pts = self._bar_corners()
         return pts.mean(0), float(np.max(pts @ -self.u))
 
     def start(self) -> np.ndarray:
@@ -869,7 +884,7 @@ DRAWER_FRONT = 0.03
 SLIDES = {f"{level}_drawer": Slide(f"{level}_level", until=0.001, tilt=0.5) for level in ("top", "middle", "bottom")}
 
 
-class _Puller(_JointPrim):
+class _Puller(_Drawer):
     """``open``: pull a drawer open by its handle bar (``PULLS``), grasped from the front.
 
     From above the hand cannot reach LIBERO's bar: it is 21 cm long across its fingers and 10 cm of
@@ -888,23 +903,13 @@ class _Puller(_JointPrim):
 
     def __init__(self, ex: LiberoExpert, st):
         super().__init__(ex, st, PULLS)
-        self.u = np.asarray(self.d.xaxis[self.j], float).copy()      # into the cabinet
-        self.u[2] = 0.0
-        self.u /= np.linalg.norm(self.u)
-        geoms = colliding_geoms(ex.m, self.body)
-        if not geoms:
-            raise LiberoExpertError(f"{ex.suite} task {ex.task}: the drawer has no colliding geoms")
-        self.bar = max(geoms, key=lambda g: float(np.max(geom_corners(ex.m, self.d, g) @ -self.u)))
-
-    def _bar(self) -> np.ndarray:
-        return geom_corners(self.ex.m, self.d, self.bar).mean(0)
 
     def finished(self) -> bool:
         return self.q < self.spec.until
 
     def act(self) -> tuple[np.ndarray, bool]:
         tcp, _ = self.ex.hand()
-        c = self._bar()
+        c = self._bar_corners().mean(0)
         grip = X.OPEN_G
         if self.phase == 0:           # out in front of the bar, at its height, turning the hand
             target, speed, tol = c - self.spec.standoff * self.u, X.FAST, 0.01

@@ -102,8 +102,7 @@ def test_a_rim_grasp_in_a_drawer_runs_along_the_drawer_front():
     m = mujoco.MjModel.from_xml_string(xml)
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
-    ex = object.__new__(lx.LiberoExpert)
-    ex.m, ex._mj, ex.eef_site = m, mujoco, m.site("grip").id
+    ex = _bare_expert(m)
     ex.fingers = (m.body("f1").id, m.body("f2").id)
     spec = get_spec("akita_black_bowl")
     st = Step("pick_place", "akita_black_bowl_1", "plate_1", grasp_turn=0.55 * math.pi)
@@ -113,6 +112,16 @@ def test_a_rim_grasp_in_a_drawer_runs_along_the_drawer_front():
     assert abs(math.sin(side)) < 1e-9 and math.cos(side) < 0, side      # along x, on the -x side
     assert dataclasses.replace(turned, grasp_turn=st.grasp_turn) == st
     assert ex._in_drawer_turn(st, spec, lx._Part(m, d, m.body("bowl2").id, round_=True), d) is st
+
+
+def _bare_expert(m):
+    """A LiberoExpert over a plain MuJoCo model with a site named "grip" (no LIBERO env): enough for
+    the grasp helpers, which read only the model, the data they are given and the grip site."""
+    import mujoco
+
+    ex = object.__new__(lx.LiberoExpert)
+    ex.m, ex._mj, ex.eef_site = m, mujoco, m.site("grip").id
+    return ex
 
 
 def test_names_that_libero_spells_differently():
@@ -154,8 +163,7 @@ def test_a_tipped_bowl_is_grasped_where_its_rim_crosses_the_tilt_axis():
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     b = m.body("bowl").id
-    ex = object.__new__(lx.LiberoExpert)
-    ex.m, ex._mj, ex.eef_site = m, mujoco, m.site("grip").id
+    ex = _bare_expert(m)
     part = lx._Part(m, d, b, round_=True)
     np.testing.assert_allclose(part.pose(d)[0], [-0.25, 0.2, 0.92], atol=1e-9)
     grasp = np.array([-0.045, 0.0, 0.04], np.float32)
@@ -271,8 +279,7 @@ def test_a_wide_mug_is_grasped_on_its_wall_away_from_the_handle():
         m = mujoco.MjModel.from_xml_string(xml)
         d = mujoco.MjData(m)
         mujoco.mj_forward(m, d)
-        ex = object.__new__(lx.LiberoExpert)
-        ex.m, ex._mj, ex.eef_site = m, mujoco, m.site("grip").id
+        ex = _bare_expert(m)
         part = lx._Part(m, d, m.body("mug").id)
         return ex, part, d
 
@@ -306,8 +313,7 @@ def test_a_rim_grasp_moves_to_the_side_with_room_for_the_hand():
         m = mujoco.MjModel.from_xml_string(xml)
         d = mujoco.MjData(m)
         mujoco.mj_forward(m, d)
-        ex = object.__new__(lx.LiberoExpert)
-        ex.m, ex._mj, ex.eef_site = m, mujoco, m.site("grip").id
+        ex = _bare_expert(m)
         return ex, lx._Part(m, d, m.body("bowl").id, round_=True), d
 
     spec = get_spec("akita_black_bowl")
