@@ -140,6 +140,44 @@ def test_lora_run_trains_and_keeps_frozen_weights(lora_run, tiny):
     assert meta["parameters"]["frozen"] == sum(v.size for v in f0.values())
 
 
+def test_a_source_made_while_the_step_compiles_trains_the_same_run(lora_run, tiny, tmp_path):
+    """``sources`` as a function (cogvla train --in-memory): it is called while the step compiles in
+    a background thread, for the batch layout every source has; the run is the eager one's, step
+    for step, and an error of the source is the run's error."""
+    run, out, summary = lora_run
+    logs = []
+
+    def source():
+        return synthetic_episodes("synthetic", 3, 12, 56), {"made": "later"}
+
+    lazy = str(tmp_path / "lazy")
+    got = trainer.train(run, source, lazy, progress=False, log=logs.append, params=tiny[1])
+    assert any("in the background while the data were made" in m for m in logs), logs
+    rows = lambda d: [json.loads(line) for line in open(os.path.join(d, "metrics.jsonl"))]  # noqa: E731
+    assert [r["loss"] for r in rows(lazy)] == [r["loss"] for r in rows(out)]
+    assert got["final_loss"] == summary["final_loss"] and got["checkpoints"] == summary["checkpoints"]
+    a, b = (_flat(ck.restore_tree(os.path.join(d, "checkpoints", "2", "params"))) for d in (out, lazy))
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    assert json.load(open(os.path.join(lazy, "run.json")))["data"] == {"made": "later"}
+
+    def broken():
+        raise DataError("the experts failed")
+
+    with pytest.raises(DataError, match="the experts failed"):
+        trainer.train(run, broken, str(tmp_path / "broken"), progress=False, log=lambda m: None, params=tiny[1])
+    # the layout check that decides whether the background compile serves the real batches
+    cfg = tc.get("tiny", LORA_RUN)
+    mesh = __import__("train.mesh", fromlist=["make_mesh"]).make_mesh(1, 1, jax.devices()[:1])
+    from cogvla_jax.tokenizer import load_tokenizer
+    spec = trainer._probe_batch(cfg.model, cfg.train, load_tokenizer("byte"), mesh)
+    same = jax.tree_util.tree_map(lambda x: jax.device_put(np.zeros(x.shape, x.dtype), x.sharding), spec)
+    assert trainer._same_spec(spec, same)
+    other = trainer._probe_batch(cfg.model, tc.get("tiny", {**LORA_RUN, "train.batch_size": "2"}).train,
+                                 load_tokenizer("byte"), mesh)
+    assert not trainer._same_spec(spec, other)
+
+
 def test_lora_merge_equals_unmerged_and_export(lora_run, tiny, tmp_path):
     _, out, _ = lora_run
     cfg, params0, apply = tiny

@@ -6,6 +6,7 @@ cheap."""
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import sys
@@ -48,8 +49,11 @@ def cmd_data(args) -> int:
     return 0
 
 
-def train_sources(args, cfg):
-    """-> (sources for the Loader, a description for run.json)."""
+def train_sources(args, cfg, lazy: bool = False):
+    """-> (sources for the Loader, a description for run.json). With ``lazy``, expert rollouts
+    (``--in-memory``) are not made here: the arguments are checked, and a function that makes them
+    and returns that pair is returned in its place (``train.trainer.train`` calls it while the
+    training step compiles)."""
     if bool(args.data) == bool(args.in_memory):
         raise UsageError("give exactly one of --data DIR[:weight],... (RLDS datasets) and --in-memory SUITE (expert rollouts)")
     if args.data:
@@ -57,13 +61,13 @@ def train_sources(args, cfg):
 
         items = parse_mixture(args.data)
         mix = open_mixture(items, args.data_dir)
-        return mix, {"data": [{"path": os.path.abspath(p) if os.path.exists(p) else p, "weight": w, "name": e.name,
-                               "episodes": int(len(e.lengths)), "steps": int(e.num_steps)}
-                              for (p, w), (e, _) in zip(items, mix)],
-                     # where names resolved, so that the run can be reproduced from its directory alone
-                     "data_dir": os.path.abspath(args.data_dir) if args.data_dir else None}
+        opened = mix, {"data": [{"path": os.path.abspath(p) if os.path.exists(p) else p, "weight": w, "name": e.name,
+                                 "episodes": int(len(e.lengths)), "steps": int(e.num_steps)}
+                                for (p, w), (e, _) in zip(items, mix)],
+                       # where names resolved, so that the run can be reproduced from its directory alone
+                       "data_dir": os.path.abspath(args.data_dir) if args.data_dir else None}
+        return (lambda: opened) if lazy else opened
     from envs.tasks import SUITES
-    from train.data import memory
 
     names = list(SUITES) if args.in_memory == "all" else args.in_memory.split(",")
     bad = [n for n in names if n not in SUITES]
@@ -88,6 +92,14 @@ def train_sources(args, cfg):
 
     state_only = is_state_policy(cfg)      # a state policy reads the privileged state: nothing to render
     res = None if state_only else (args.resolution or cfg.image_size)
+    roll = functools.partial(_roll_out, args, names, tasks, res, state_only, noise)
+    return roll if lazy else roll()
+
+
+def _roll_out(args, names, tasks, res, state_only, noise):
+    """The in-memory dataset of ``train_sources``: the experts rolled out on each suite."""
+    from train.data import memory
+
     stores = []
     for suite in names:
         print(f"cogvla train: rolling out the {suite} experts ({args.episodes_per_task} episodes per task "
@@ -132,8 +144,9 @@ def cmd_train(args) -> int:
     use_compile_cache()
     try:
         preflight(run, out, args.resume)          # fail fast, before rolling out or reading any data
-        sources, info = train_sources(args, run.model)
-        summary = train(run, sources, out, resume=args.resume, progress=not args.quiet, data_info=info,
+        # expert rollouts are made while the step compiles (train_sources' lazy form)
+        sources = train_sources(args, run.model, lazy=True)
+        summary = train(run, sources, out, resume=args.resume, progress=not args.quiet,
                         log=lambda m: print(m, file=sys.stderr))
     except (ConfigError, DataError, RunDirError, CheckpointError, EnvInputError, UsageError) as e:
         print(f"cogvla train: {e}", file=sys.stderr)

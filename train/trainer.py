@@ -246,11 +246,72 @@ def resume_loader(loader: Loader, loader_state: dict, data_info: dict | None, st
     return {"step": int(step), "episodes": n_eps, "steps": n_steps}
 
 
+def _probe_batch(cfg, tcfg, tokenizer, mesh):
+    """The abstract batch (shapes, dtypes and shardings) that this run's loader makes, from a
+    one-episode store of random frames and actions in the layout every source has (both cameras,
+    8-D proprio, 7-D actions): what the step can be compiled for before the real data exist. None
+    for a state policy, whose privileged state's width comes with the data."""
+    if models.is_state_policy(cfg):
+        return None
+    from train.data import memory
+
+    n, S = 2 * cfg.action.chunk, cfg.image_size
+    rng = np.random.default_rng(0)
+    f32 = lambda *shape: rng.uniform(-1, 1, shape).astype(np.float32)  # noqa: E731
+    frames = lambda: rng.integers(0, 256, (n, S, S, 3), dtype=np.uint8)  # noqa: E731
+    probe = memory.from_arrays("probe", np.asarray([n]), f32(n, 7), f32(n, 8), f32(n, 7), ["probe"], ["probe/ep0"],
+                               frames(), frames())
+    loader = Loader(probe, LoaderConfig.for_model(cfg, tcfg.batch_size, augment=tcfg.augment), tokenizer, seed=tcfg.seed)
+    batch = mesh_lib.put_batch(next(loader), mesh)
+    return jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding), batch)
+
+
+def _same_spec(spec, batch) -> bool:
+    """Whether ``batch`` has the tree, shapes, dtypes and shardings of the abstract ``spec``."""
+    a, ta = jax.tree_util.tree_flatten(spec)
+    b, tb = jax.tree_util.tree_flatten(batch)
+    return ta == tb and all((x.shape, x.dtype, x.sharding) == (y.shape, y.dtype, y.sharding) for x, y in zip(a, b))
+
+
+class _BackgroundCompile:
+    """``lower().compile()`` in a daemon thread (XLA compiles outside the GIL), started before a
+    slow data source is made, so that the two overlap; ``get()`` waits for it and re-raises its error."""
+
+    def __init__(self, lower, spec):
+        self.spec, self.compiled, self.error, self.seconds = spec, None, None, None
+        self._thread = threading.Thread(target=self._run, args=(lower,), name="compile-train-step", daemon=True)
+        self._thread.start()
+
+    def _run(self, lower):
+        t0 = time.perf_counter()
+        try:
+            self.compiled = lower().compile()
+        except BaseException as e:  # noqa: BLE001 - re-raised by get(), in the caller's thread
+            self.error = e
+        self.seconds = time.perf_counter() - t0
+
+    def wait(self):
+        self._thread.join()
+
+    def get(self):
+        """-> (the compiled step, its compile seconds, the seconds this call waited for it)."""
+        t0 = time.perf_counter()
+        self.wait()
+        if self.error is not None:
+            raise self.error
+        return self.compiled, self.seconds, time.perf_counter() - t0
+
+
 def train(run: RunConfig, sources, out: str, resume: bool = False, progress: bool = True,
           data_info: dict | None = None, log=print, devices=None, params: dict | None = None) -> dict:
     """Train ``run`` on ``sources`` (an Episodes store or a [(Episodes, weight)] mixture) into ``out``;
     ``devices`` (default: every visible device) is what the mesh spans; ``params`` (Python API only)
-    starts a fresh run from these parameters instead of ``train.init`` or a random initialization."""
+    starts a fresh run from these parameters instead of ``train.init`` or a random initialization.
+
+    ``sources`` may also be a function of no arguments that returns ``(sources, data_info)``: it is
+    called once the training step has begun compiling in a background thread (for the batch layout
+    every source has), so that making the data, expert rollouts for instance, and XLA's compile
+    overlap. A batch that does not match that layout is compiled for again, and the log says so."""
     t_start = time.perf_counter()
     out = os.path.abspath(out)
     run, run_dict, mesh, start = preflight(run, out, resume, devices)
@@ -258,6 +319,28 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     platform, kind = jax.devices()[0].platform, jax.devices()[0].device_kind
 
     tokenizer, tok_path = _tokenizer(cfg, tcfg.init)
+    optimizer, lr_schedule = make_optimizer(tcfg.optim, tcfg.steps)
+    _, frozen_dtype = precision_dtypes(tcfg, platform)
+    # shapes and shardings of the train state, from the config alone (every source of parameters
+    # below is checked against the config's tree)
+    shapes = Shapes.of(*jax.eval_shape(lambda p: split_params(p, tcfg), models.param_shapes(cfg)), optimizer, mesh,
+                       tcfg, frozen_dtype)
+    step_fn = jit_train_step(make_train_step(cfg, tcfg, optimizer, lr_schedule), shapes.state_sh, shapes.frozen_sh, mesh)
+    background = None
+    if callable(sources):
+        spec = _probe_batch(cfg, tcfg, tokenizer, mesh) if start < tcfg.steps else None
+        if spec is not None:
+            background = _BackgroundCompile(lambda: step_fn.lower(shapes.abstract_state(), shapes.abstract_frozen(), spec),
+                                            spec)
+        try:
+            sources, made_info = sources()
+        except BaseException:
+            # XLA aborts the process if a compile is still running at the interpreter's exit
+            if background is not None:
+                background.wait()
+            raise
+        data_info = data_info if data_info is not None else made_info
+
     # a resumed run normalizes with the statistics its checkpoints are read with, the ones saved at
     # its start, not with those of data that were rolled out again (see resume_loader)
     saved_stats = stats_lib.load(os.path.join(out, ckpt_lib.STATS_FILE)) if start else None
@@ -265,8 +348,6 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
                     seed=tcfg.seed, statistics=saved_stats)
 
     # ---- parameters: trainable (fp32, optimized) and frozen (compute dtype, saved once)
-    optimizer, lr_schedule = make_optimizer(tcfg.optim, tcfg.steps)
-    _, frozen_dtype = precision_dtypes(tcfg, platform)
     frozen_dir = os.path.join(out, "frozen")
     if start:
         # resuming: every value comes from the run directory; only shapes are needed here
@@ -279,7 +360,6 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     if start and frozen and not os.path.isdir(frozen_dir):
         raise RunDirError(f"--resume: {out} has checkpoints but no frozen/ parameters (an incomplete run directory)")
     del params
-    shapes = Shapes.of(trainable, frozen, optimizer, mesh, tcfg, frozen_dtype)
 
     mngr = ckpt_lib.manager(out, tcfg.keep, tcfg.async_checkpoints)
     if start:
@@ -314,11 +394,18 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
         "sequence_length": seq_len})
 
     # ---- compile once (AOT), with XLA's own FLOP count
-    step_fn = jit_train_step(make_train_step(cfg, tcfg, optimizer, lr_schedule), shapes.state_sh, shapes.frozen_sh, mesh)
     batch = mesh_lib.put_batch(next(loader), mesh) if start < tcfg.steps else None
-    t0 = time.perf_counter()
-    compiled = step_fn.lower(state, frozen, batch).compile() if batch is not None else None
-    compile_s = time.perf_counter() - t0
+    compiled, compile_note = None, ""
+    if background is not None and _same_spec(background.spec, batch):
+        compiled, compile_s, waited = background.get()
+        compile_note = f" (in the background while the data were made; waited {waited:.1f} s for it)"
+    elif background is not None:
+        log("note: this run's batches differ from the layout the step was compiled for in the background; "
+            "compiling it again for them")
+    if compiled is None:
+        t0 = time.perf_counter()
+        compiled = step_fn.lower(state, frozen, batch).compile() if batch is not None else None
+        compile_s = time.perf_counter() - t0
     xla_flops = None
     if compiled is not None:
         try:
@@ -334,7 +421,8 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     kept = models.kept_fractions(cfg)
     log(f"training {cfg.name} ({tcfg.mode}, {cfg.dtype} compute) on {n_dev} x {kind}, mesh {dict(mesh.shape)}: "
         f"{counts['trainable'] + counts['lora']:,} trainable parameters ({counts['lora']:,} LoRA), "
-        f"{counts['frozen']:,} frozen; batch {tcfg.batch_size}, steps {start}->{tcfg.steps}; step compiled in {compile_s:.1f} s")
+        f"{counts['frozen']:,} frozen; batch {tcfg.batch_size}, steps {start}->{tcfg.steps}; step compiled in {compile_s:.1f} s"
+        f"{compile_note}")
 
     writer = metrics_lib.Writer(out, start, tcfg.tensorboard)
     if writer.tb_note:
