@@ -158,10 +158,16 @@ class Env:
         """The training split: where demonstrations start (disjoint from ``init_states``)."""
         return initstates.generate(self.scene, split="train")
 
+    @functools.cached_property
+    def val_init_states(self) -> initstates.InitStates:
+        """The validation split: for choosing among checkpoints (disjoint from both others)."""
+        return initstates.generate(self.scene, split="val")
+
     def states(self, split: str) -> initstates.InitStates:
         if split not in tasks_lib.SPLITS:
             raise EnvInputError(f"split: expected one of {list(tasks_lib.SPLITS)}, got {split!r}")
-        return self.init_states if split == "eval" else self.train_init_states
+        return {"eval": lambda: self.init_states, "train": lambda: self.train_init_states,
+                "val": lambda: self.val_init_states}[split]()
 
     @functools.lru_cache(maxsize=8)
     def _blank_data(self, batch: int):
@@ -201,7 +207,8 @@ class Env:
     # ----- API -----
     def reset(self, rng, task_ids, init_ids=None, split: str = "eval") -> State:
         """Episodes for the given tasks from initial states ``init_ids`` of ``split`` ("eval", the
-        default: the states policies are scored on; "train": where demonstrations start);
+        default: the states policies are scored on; "train": where demonstrations start; "val": for
+        choosing checkpoints);
         ``init_ids=None`` draws them from ``rng``."""
         s = self.states(split)                     # checks the split
         if init_ids is None:

@@ -1,12 +1,16 @@
 """Per-task initial states, regenerated deterministically (like LIBERO's init files).
 
-Two splits, from one generator with the same noise and disjoint seed streams:
+Three splits, from one generator with the same noise and disjoint seed streams:
 
 * ``eval``: state i of a task comes from ``numpy.random.default_rng([INIT_STATES_VERSION, suite#,
   task, i])``, 50 per task. Policies are scored on these, as on LIBERO's fixed init files.
 * ``train``: ``default_rng([INIT_STATES_VERSION, suite#, task, i, TRAIN_STREAM])``, 100 per task.
   Demonstrations start from these, so a policy never sees an evaluation state in training
   (tests/test_envs.py checks that no training state equals an evaluation state, task by task).
+* ``val``: ``default_rng([INIT_STATES_VERSION, suite#, task, i, VAL_STREAM])``, 50 per task. No
+  demonstration starts from these either: a run's checkpoints are compared on them
+  (``cogvla eval --split val``), so that the one chosen is then scored on ``eval`` states that
+  played no part in choosing it. (The same test checks all three pairs.)
 
 Movable objects placed on the table get +-1.5 cm of xy noise and +-0.15 rad of yaw, stacked
 objects +-0.5 cm, fixtures +-0.5 cm. The layout is then settled for 0.25 s in C MuJoCo with the
@@ -28,6 +32,8 @@ from envs.scene import GRIPPER_OPEN, HOME_QPOS, TABLE_Z, Scene, instance_kind, p
 
 SETTLE_STEPS = 50
 TRAIN_STREAM = 1      # the train split's extra seed word
+VAL_STREAM = 2        # the validation split's
+STREAMS = {"eval": (), "train": (TRAIN_STREAM,), "val": (VAL_STREAM,)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,7 +53,7 @@ def num_states(split: str) -> int:
     """Initial states per task of a split."""
     if split not in tasks_lib.SPLITS:
         raise ValueError(f"split: expected one of {list(tasks_lib.SPLITS)}, got {split!r}")
-    return tasks_lib.NUM_INIT_STATES if split == "eval" else tasks_lib.NUM_TRAIN_STATES
+    return {"eval": tasks_lib.NUM_INIT_STATES, "train": tasks_lib.NUM_TRAIN_STATES, "val": tasks_lib.NUM_VAL_STATES}[split]
 
 
 def yaw_quat(yaw: float) -> np.ndarray:
@@ -73,7 +79,7 @@ def generate(scene: Scene, num: int | None = None, settle: int = SETTLE_STEPS, s
     """``num`` states per task of ``split`` (default: the split's full count)."""
     full = num_states(split)          # checks the split
     num = full if num is None else num
-    stream = () if split == "eval" else (TRAIN_STREAM,)
+    stream = STREAMS[split]
     m = scene.model
     tasks = tasks_lib.suite_tasks(scene.suite)
     suite_no = tasks_lib.SUITES.index(scene.suite)

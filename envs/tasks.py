@@ -16,7 +16,8 @@ MAX_STEPS = {"spatial": 220, "object": 280, "goal": 300, "long": 520}
 NUM_WAIT_STEPS = 10          # LIBERO's settle steps, action [0,0,0,0,0,0,-1]
 NUM_INIT_STATES = 50         # evaluation: the fixed states every policy is scored on (LIBERO's 50)
 NUM_TRAIN_STATES = 100       # training: demonstrations start here, never from an evaluation state
-SPLITS = ("eval", "train")   # which initial states: envs/initstates.py draws them from disjoint seed streams
+NUM_VAL_STATES = 50          # validation: no demonstration starts here; for choosing checkpoints, never a score
+SPLITS = ("eval", "train", "val")   # which initial states: envs/initstates.py draws them from disjoint seed streams
 INIT_STATES_VERSION = 2      # bump when layouts or perturbations change
 
 

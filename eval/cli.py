@@ -516,9 +516,10 @@ def add_eval(sub) -> None:
     pev.add_argument("--episodes-per-task", type=int, default=50)
     pev.add_argument("--nenv", default="auto", help="episodes per lockstep batch (auto: a suite at once on a GPU, 64 on a CPU)")
     pev.add_argument("--seed", type=int, default=0, help="initial states (0: the first N) and the random policy's draws")
-    pev.add_argument("--split", default="eval", choices=["eval", "train"],
+    pev.add_argument("--split", default="eval", choices=["eval", "train", "val"],
                      help="eval: the held-out initial states (the protocol); train: the demonstrations' own, a "
-                          "memorization check beside the held-out rate, never a score")
+                          "memorization check beside the held-out rate, never a score; val: held out from the "
+                          "demonstrations too, for choosing among a run's checkpoints, never a score")
     pev.add_argument("--replan", type=int, default=None, help="actions run per query (default: the whole chunk)")
     pev.add_argument("--max-steps", type=int, default=None, help="override the suites' max steps (smoke runs only; not LIBERO's protocol)")
     pev.add_argument("--resolution", type=int, default=None, help="render size (default: the training data's)")

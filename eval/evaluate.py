@@ -232,6 +232,9 @@ def evaluate(cfg: EvalConfig, *, progress: bool = False, command: str | None = N
     if cfg.split == "train":
         log("cogvla eval: --split train scores the initial states that demonstrations start from (the first N "
             "of each task's training stream): a memorization check to set beside the held-out rate, not a score")
+    elif cfg.split == "val":
+        log("cogvla eval: --split val scores the validation states (no demonstration starts from them): for "
+            "choosing among checkpoints, not a score; the one chosen is scored on the evaluation states")
     setup = time.perf_counter() - t_all
     total = sum(len(tasks_for(cfg, s)) for s in cfg.suites) * len(init_ids)
     bar = Progress(total, 0, progress, desc="episodes", unit="ep")

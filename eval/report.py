@@ -86,6 +86,10 @@ def markdown(res: dict) -> str:
         lines += ["", "**Not a score.** These episodes start from the training split's initial states, the ones "
                   "the demonstrations started from (`--split train`): a memorization check, to set beside the "
                   "rate on the held-out states."]
+    elif res["protocol"].get("split") == "val":
+        lines += ["", "**Not a score.** These episodes start from the validation split's initial states "
+                  "(`--split val`): no demonstration started from them, and they are for choosing among a run's "
+                  "checkpoints. The chosen one's score is its rate on the evaluation states."]
     if res.get("sim") == "libero":
         lines += ["", "This run is in real LIBERO (robosuite scenes, LIBERO's init states and success checks) "
                   "with OpenVLA-OFT's protocol (docs/fidelity.md); published rows are the paper's Table 1.", ""]

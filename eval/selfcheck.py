@@ -222,6 +222,8 @@ def main(argv=None) -> int:
     res["experts"] = check_experts()
     # --split train: the same episodes from the training stream's initial states (a memorization check)
     res["expert_train_split"] = _eval(root, "expert-train-split", policy="expert", split="train", videos=False)
+    # --split val: from the validation stream's (for choosing checkpoints)
+    res["expert_val_split"] = _eval(root, "expert-val-split", policy="expert", split="val", videos=False)
     res["equivalence"] = {}
     for ref in ("warp", "jax"):
         e = res["equivalence"][ref] = env_checks.check_equivalence("spatial", reference=ref)

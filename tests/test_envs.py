@@ -125,21 +125,25 @@ def test_initial_states_deterministic_settled_and_distinct(goal_scene):
             assert d.xmat[b_].reshape(3, 3)[2, 2] > 0.95, f"{task.name}: {name} tipped over"
 
 
-def test_training_and_evaluation_initial_states_are_disjoint():
-    """Every task: no training state is an evaluation state. Compared on the placements (the
-    objects' free-joint poses and the fixtures' mocap poses before settling; settling is a
-    deterministic function of them): every training placement differs from every evaluation
-    placement by more than 1 mm somewhere."""
+def test_training_validation_and_evaluation_initial_states_are_disjoint():
+    """Every task, every pair of splits: no state of one is a state of the other. Compared on the
+    placements (the objects' free-joint poses and the fixtures' mocap poses before settling;
+    settling is a deterministic function of them): every placement of one split differs from every
+    placement of another by more than 1 mm somewhere."""
+    import itertools
+
+    assert tasks.SPLITS == ("eval", "train", "val")
     for suite in tasks.SUITES:
         sc = build_scene(suite, tasks.suite_instances(suite), predicates.sensor_pairs_for(suite))
-        ev = initstates.generate(sc, settle=0, split="eval")
-        tr = initstates.generate(sc, settle=0, split="train")
-        assert ev.qpos.shape[1] == tasks.NUM_INIT_STATES and tr.qpos.shape[1] == tasks.NUM_TRAIN_STATES
-        for t in range(len(tasks.suite_tasks(suite))):
-            a = np.concatenate([ev.qpos[t], ev.mocap_pos[t].reshape(len(ev.qpos[t]), -1)], 1)
-            b = np.concatenate([tr.qpos[t], tr.mocap_pos[t].reshape(len(tr.qpos[t]), -1)], 1)
-            gap = np.abs(a[:, None] - b[None]).max(-1)            # (eval, train) largest coordinate difference
-            assert gap.min() > 1e-3, f"{suite} task {t}: a training state is an evaluation state ({gap.min():.2e})"
+        got = {s: initstates.generate(sc, settle=0, split=s) for s in tasks.SPLITS}
+        assert [got[s].qpos.shape[1] for s in tasks.SPLITS] == [tasks.NUM_INIT_STATES, tasks.NUM_TRAIN_STATES,
+                                                                tasks.NUM_VAL_STATES]
+        for x, y in itertools.combinations(tasks.SPLITS, 2):
+            for t in range(len(tasks.suite_tasks(suite))):
+                a = np.concatenate([got[x].qpos[t], got[x].mocap_pos[t].reshape(len(got[x].qpos[t]), -1)], 1)
+                b = np.concatenate([got[y].qpos[t], got[y].mocap_pos[t].reshape(len(got[y].qpos[t]), -1)], 1)
+                gap = np.abs(a[:, None] - b[None]).max(-1)            # (x, y) largest coordinate difference
+                assert gap.min() > 1e-3, f"{suite} task {t}: a {x} state is a {y} state ({gap.min():.2e})"
     with pytest.raises(ValueError, match="split: expected one of"):
         initstates.generate(sc, num=1, split="test")
 
@@ -213,7 +217,9 @@ def test_bad_actions_and_ids_raise_before_jit():
         env.reset(None, np.array([0, 1]), np.array([0]))
     with pytest.raises(EnvInputError, match=r"init_ids: each task has train initial states 0\.\.99"):
         env.reset(None, np.array([0, 1]), np.array([0, 100]), split="train")
-    with pytest.raises(EnvInputError, match=r"split: expected one of \['eval', 'train'\], got 'test'"):
+    with pytest.raises(EnvInputError, match=r"init_ids: each task has val initial states 0\.\.49"):
+        env.reset(None, np.array([0, 1]), np.array([0, 50]), split="val")
+    with pytest.raises(EnvInputError, match=r"split: expected one of \['eval', 'train', 'val'\], got 'test'"):
         env.reset(None, np.array([0, 1]), np.array([0, 1]), split="test")
 
     class FakeState:

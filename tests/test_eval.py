@@ -118,18 +118,20 @@ def test_expert_policy_reaches_expert_success(eval_report):
 
 
 @pytestmark_bg
-def test_split_train_starts_from_the_demonstrations_states_and_says_it_is_no_score(eval_report):
-    """--split train: the expert's episodes from the training stream's first initial state, not the
-    held-out one (the final states differ), recorded in the protocol, and the report says it is a
-    memorization check."""
-    res, held_out = eval_report["expert_train_split"], eval_report["suites"]["spatial"]["report"]
-    assert res["protocol"]["split"] == "train" and held_out["protocol"]["split"] == "eval"
+@pytest.mark.parametrize("split, says", [("train", "a memorization check"), ("val", "for choosing among a run's")])
+def test_other_splits_start_elsewhere_and_say_they_are_no_score(eval_report, split, says):
+    """--split train / val: the expert's episodes from the training (or validation) stream's first
+    initial state, not the held-out one (the final states differ), recorded in the protocol, and
+    the report says it is no score."""
+    res, held_out = eval_report[f"expert_{split}_split"], eval_report["suites"]["spatial"]["report"]
+    assert res["protocol"]["split"] == split and held_out["protocol"]["split"] == "eval"
     assert res["success_rate"] == 1.0, res["per_episode"]
     a, b = ([e["final_state"] for e in r["per_episode"]] for r in (res, held_out))
     assert [e["init"] for e in res["per_episode"]] == [e["init"] for e in held_out["per_episode"]] == [0, 0]
     assert all(np.abs(np.subtract(x, y)).max() > 1e-3 for x, y in zip(a, b))
     with open(res["files"]["md"]) as f:
-        assert "**Not a score.**" in f.read()
+        text = f.read()
+    assert "**Not a score.**" in text and says in text
 
 
 def _shape_diff(a, b, path="") -> list[str]:

@@ -96,27 +96,48 @@ curve)
   # an H100). The train stage's own files make the 8 a call may return, so this is its own call
   # WEIGHTS="ema raw": score each checkpoint's moving average and its raw weights (train.ema_decay),
   # into eval-<step>-<weights>.json; default "auto", into eval-<step>.json
+  # SELECT=val: choose on the validation split instead (VAL_EPISODES per task, default 20, into
+  # val-<tag>.json; no demonstration starts from those states), then score only the chosen one on
+  # the evaluation states (EVAL=all: every one, the choice still made on val), so that the score of
+  # the checkpoint chosen carries no selection bias (EVAL_EPISODES, default 50: fewer only for a smoke run)
   suite=${2:-spatial}
+  score_one() {  # split tag step weights episodes
+    local t0; t0=$(date +%s)
+    local name=$1-$2; [[ $1 == eval ]] && name=eval-$2
+    python3 -m cli eval --ckpt /tmp/learn/run --step "$3" --weights "$4" --suites "$suite" --split "$1" --episodes-per-task "$5" \
+      --out "/tmp/learn/$name" --no-videos --quiet --json > "$OUT/$name.json" 2> "/tmp/learn/$name.log"
+    echo "step $3, weights $4, split $1: eval rc=$? $(( $(date +%s) - t0 )) s"
+    python3 -c "import json;r=json.load(open('$OUT/$name.json'));print(r['success_rate'],r['ci95'],[round(t['success_rate'],2) for t in r['suites']['$suite']['tasks']])"
+  }
+  select=${SELECT:-eval}
+  [[ $select == eval || $select == val ]] || { echo "gpu_learn.sh curve: SELECT must be eval or val, got $select" >&2; exit 2; }
   for step in $(ls /tmp/learn/run/checkpoints | grep -E '^[0-9]+$' | sort -n); do
     for w in ${WEIGHTS:-auto}; do
       tag=$step; [[ $w == auto ]] || tag=$step-$w
-      t0=$(date +%s)
-      python3 -m cli eval --ckpt /tmp/learn/run --step "$step" --weights "$w" --suites "$suite" --episodes-per-task 50 \
-        --out "/tmp/learn/eval-$tag" --no-videos --quiet --json > "$OUT/eval-$tag.json" 2> "/tmp/learn/eval-$tag.log"
-      echo "step $step, weights $w: eval rc=$? $(( $(date +%s) - t0 )) s"
-      python3 -c "import json;r=json.load(open('$OUT/eval-$tag.json'));print(r['success_rate'],r['ci95'],[round(t['success_rate'],2) for t in r['suites']['$suite']['tasks']])"
+      if [[ $select == val ]]; then
+        score_one val "$tag" "$step" "$w" "${VAL_EPISODES:-20}"
+        [[ ${EVAL:-chosen} == all ]] && score_one eval "$tag" "$step" "$w" "${EVAL_EPISODES:-50}"
+      else
+        score_one eval "$tag" "$step" "$w" "${EVAL_EPISODES:-50}"
+      fi
     done
   done
-  # EXPORT=best: the best-scoring of those checkpoints (and weights) as a bf16 parameter checkpoint,
-  # in pieces under the 16 MiB a returned file may have, as the eval stage does for the newest
-  if [[ ${EXPORT:-} == best ]]; then
-    read -r bstep bw < <(python3 -c "
+  # the best of them by the SELECT split (ties: the later step)
+  read -r bstep bw < <(python3 -c "
 import glob, json, re
 def rate(f):
     try: return json.load(open(f))['success_rate']
     except (OSError, ValueError, KeyError): return -1.0
-best = max((rate(f), f) for f in glob.glob('$OUT/eval-*.json'))[1]
-m = re.search(r'eval-(\d+)(?:-(ema|raw))?\.json$', best); print(m.group(1), m.group(2) or 'auto')")
+def key(f):
+    m = re.search(r'-(\d+)(?:-(ema|raw))?\.json$', f); return (rate(f), int(m.group(1)), f)
+best = max(key(f) for f in glob.glob('$OUT/$select-*.json'))[2]
+m = re.search(r'-(\d+)(?:-(ema|raw))?\.json$', best); print(m.group(1), m.group(2) or 'auto')")
+  btag=$bstep; [[ $bw == auto ]] || btag=$bstep-$bw
+  echo "chosen on the $select split: step $bstep, weights $bw"
+  [[ $select == val && ! -f $OUT/eval-$btag.json ]] && score_one eval "$btag" "$bstep" "$bw" "${EVAL_EPISODES:-50}"
+  # EXPORT=best: that checkpoint (and weights) as a bf16 parameter checkpoint, in pieces under the
+  # 16 MiB a returned file may have, as the eval stage does for the newest
+  if [[ ${EXPORT:-} == best ]]; then
     echo "export: step $bstep, weights $bw"
     rm -rf /tmp/learn/export && python3 -m cli export --ckpt /tmp/learn/run --step "$bstep" --weights "$bw" --dtype bfloat16 \
       --out /tmp/learn/export > /dev/null && tar cf - -C /tmp/learn export | split -b 15M - "$OUT/ckpt.tar.part-" && ls -la "$OUT"
