@@ -169,7 +169,35 @@ bg|wait)
   while kill -0 "$(cat /tmp/learn-out/pid)" 2> /dev/null && (( $(date +%s) < deadline )); do sleep 5; done
   if kill -0 "$(cat /tmp/learn-out/pid)" 2> /dev/null; then echo "gpu_learn.sh wait: still training"; else echo "gpu_learn.sh wait: the train stage ended"; cat /tmp/learn-out/stage.log; fi
   tr '\r' '\n' < /tmp/learn-out/train.log 2> /dev/null | grep -E "expert rollouts|rendering|train:|compil" | tail -4
-  for f in /tmp/learn-out/*; do [[ $f == *cache.tar.xz || $f == */pid ]] || cp "$f" "$OUT/"; done
+  for f in /tmp/learn-out/*; do [[ $f == *xla-cache.tar.xz || $f == */pid ]] || cp "$f" "$OUT/"; done
   ;;
-*) echo "gpu_learn.sh: unknown stage '$1' (train, resume, bg, wait, eval, curve or score)" >&2; exit 2 ;;
+plan)
+  # plan PROBE_JSON [SECONDS [PREP_S]]: the schedule that fits a train stage of SECONDS (default 875)
+  # on this card, from tools/gpu_step_probe.sh's step times: prints "STEPS CKPT_EVERY ATTENTION".
+  # PREP_S (default 230): what the stage spends before its first step on a fresh machine (Warp's
+  # kernel compile and the demonstrations, 104-268 s of compile on H200s, with XLA's compile of the
+  # step beside them), plus the checkpoints. cuDNN's attention is taken where its step is at least
+  # 8% faster than XLA's with a finite loss, and tests/test_gpu.py's cuDNN checks pass on this card.
+  probe=${2:?gpu_learn.sh plan PROBE_JSON [SECONDS [PREP_S]]}
+  read -r xla_ms cudnn_ms < <(python3 -c "
+import json
+rows = {r['setting']: r for r in json.load(open('$probe'))['rows']}
+ms = lambda n: rows.get(n, {}).get('train_step_ms') if rows.get(n, {}).get('train_loss_finite') else None
+print(ms('xla') or 'none', ms('cudnn') or 'none')")
+  [[ $xla_ms == none ]] && { echo "gpu_learn.sh plan: $probe has no finite XLA step time" >&2; exit 1; }
+  att=xla ms=$xla_ms
+  if [[ $cudnn_ms != none ]] && python3 -c "import sys; sys.exit(0 if $cudnn_ms < 0.92 * $xla_ms else 1)"; then
+    if COGVLA_SKIP_SIM_ROLLOUTS=1 python3 -m pytest -q -p no:cacheprovider tests/test_gpu.py -k cudnn > /tmp/learn-plan-pytest.log 2>&1; then
+      att=cudnn ms=$cudnn_ms
+    else
+      echo "gpu_learn.sh plan: cuDNN's step is faster ($cudnn_ms ms against $xla_ms) but tests/test_gpu.py -k cudnn failed:" >&2
+      tail -5 /tmp/learn-plan-pytest.log >&2
+    fi
+  fi
+  # the trainer's step runs about 5% slower than the probe's (its loader and logging beside it)
+  python3 -c "
+s = int(((${3:-875}) - (${4:-230})) / (1.05 * $ms / 1000) // 300 * 300)
+print(s, s // 3, '$att')"
+  ;;
+*) echo "gpu_learn.sh: unknown stage '$1' (train, resume, bg, wait, eval, curve, score or plan)" >&2; exit 2 ;;
 esac
