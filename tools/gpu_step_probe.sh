@@ -3,7 +3,8 @@
 # trainer's own full-parameter step (bench.model) at batch BATCH, in named settings, each timed and
 # traced alone (bench.profile's phase / component / kind summary), after all were compiled at
 # once into one persistent cache (as bench/train_steps.sh does):
-#   tools/gpu_step_probe.sh [BATCH [CONFIG]]       (default 256 small; results in $OUT, or ./runs/step-probe)
+#   [SETTINGS="xla cudnn"] tools/gpu_step_probe.sh [BATCH [CONFIG]]   (default 256 small, every setting;
+#   results in $OUT, or ./runs/step-probe)
 # Settings (each a name and its bench.model arguments):
 #   xla        the trainer's step as it runs today (attention_impl auto -> XLA's attention in training)
 #   cudnn      attention_impl=cudnn: cuDNN's fused attention in the forward and the backward
@@ -19,7 +20,7 @@ mkdir -p "$out"
 work=$(mktemp -d)
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 py=${PYTHON:-python3}
-names=(xla cudnn autotune0)
+read -r -a names <<< "${SETTINGS:-xla cudnn autotune0}"   # SETTINGS="xla cudnn": a subset, in this order
 declare -A extra=([xla]="" [cudnn]="--set attention_impl=cudnn" [autotune0]="--xla xla_gpu_autotune_level=0")
 common=(--variants "$config" --batches "" --train-batch "$batch" --set train.mode=full --compile-cache "$work/cache")
 t0=$(date +%s)

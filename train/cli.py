@@ -53,7 +53,8 @@ def train_sources(args, cfg, lazy: bool = False):
     """-> (sources for the Loader, a description for run.json). With ``lazy``, expert rollouts
     (``--in-memory``) are not made here: the arguments are checked, and a function that makes them
     and returns that pair is returned in its place (``train.trainer.train`` calls it while the
-    training step compiles)."""
+    training step compiles). Datasets on disk (``--data``) are opened here either way, so that the
+    mixture's errors come before any compile."""
     if bool(args.data) == bool(args.in_memory):
         raise UsageError("give exactly one of --data DIR[:weight],... (RLDS datasets) and --in-memory SUITE (expert rollouts)")
     if args.data:
@@ -61,12 +62,11 @@ def train_sources(args, cfg, lazy: bool = False):
 
         items = parse_mixture(args.data)
         mix = open_mixture(items, args.data_dir)
-        opened = mix, {"data": [{"path": os.path.abspath(p) if os.path.exists(p) else p, "weight": w, "name": e.name,
-                                 "episodes": int(len(e.lengths)), "steps": int(e.num_steps)}
-                                for (p, w), (e, _) in zip(items, mix)],
-                       # where names resolved, so that the run can be reproduced from its directory alone
-                       "data_dir": os.path.abspath(args.data_dir) if args.data_dir else None}
-        return (lambda: opened) if lazy else opened
+        return mix, {"data": [{"path": os.path.abspath(p) if os.path.exists(p) else p, "weight": w, "name": e.name,
+                               "episodes": int(len(e.lengths)), "steps": int(e.num_steps)}
+                              for (p, w), (e, _) in zip(items, mix)],
+                     # where names resolved, so that the run can be reproduced from its directory alone
+                     "data_dir": os.path.abspath(args.data_dir) if args.data_dir else None}
     from envs.tasks import SUITES
 
     names = list(SUITES) if args.in_memory == "all" else args.in_memory.split(",")
@@ -145,8 +145,9 @@ def cmd_train(args) -> int:
     try:
         preflight(run, out, args.resume)          # fail fast, before rolling out or reading any data
         # expert rollouts are made while the step compiles (train_sources' lazy form)
-        sources = train_sources(args, run.model, lazy=True)
-        summary = train(run, sources, out, resume=args.resume, progress=not args.quiet,
+        made = train_sources(args, run.model, lazy=True)
+        sources, info = (made, None) if callable(made) else made
+        summary = train(run, sources, out, resume=args.resume, progress=not args.quiet, data_info=info,
                         log=lambda m: print(m, file=sys.stderr))
     except (ConfigError, DataError, RunDirError, CheckpointError, EnvInputError, UsageError) as e:
         print(f"cogvla train: {e}", file=sys.stderr)

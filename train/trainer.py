@@ -325,9 +325,11 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     # below is checked against the config's tree)
     shapes = Shapes.of(*jax.eval_shape(lambda p: split_params(p, tcfg), models.param_shapes(cfg)), optimizer, mesh,
                        tcfg, frozen_dtype)
-    step_fn = jit_train_step(make_train_step(cfg, tcfg, optimizer, lr_schedule), shapes.state_sh, shapes.frozen_sh, mesh)
-    background = None
+    make_step = lambda: jit_train_step(make_train_step(cfg, tcfg, optimizer, lr_schedule), shapes.state_sh,  # noqa: E731
+                                       shapes.frozen_sh, mesh)
+    step_fn, background = None, None
     if callable(sources):
+        step_fn = make_step()
         spec = _probe_batch(cfg, tcfg, tokenizer, mesh) if start < tcfg.steps else None
         if spec is not None:
             background = _BackgroundCompile(lambda: step_fn.lower(shapes.abstract_state(), shapes.abstract_frozen(), spec),
@@ -394,6 +396,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
         "sequence_length": seq_len})
 
     # ---- compile once (AOT), with XLA's own FLOP count
+    step_fn = step_fn or make_step()
     batch = mesh_lib.put_batch(next(loader), mesh) if start < tcfg.steps else None
     compiled, compile_note = None, ""
     if background is not None and _same_spec(background.spec, batch):
