@@ -299,7 +299,7 @@ def variant_rows(name, cfg, batches, iters, train_batch, train_iters, overrides,
         obs[b] = jax.device_put(random_observation(cfg, b, seed=b))
         lowered[b] = fwd.lower(params, obs[b])
     train = None
-    train_impl = training_attention(cfg).attention_impl
+    train_impl = training_attention(cfg, overrides.get("train.attention", "xla")).attention_impl
     if train_batch and time.perf_counter() < deadline:
         try:
             train = _train_setup(name, params, train_batch, overrides)

@@ -145,6 +145,7 @@ def test_training_takes_xla_attention_unless_cudnn_is_asked_for():
 
     assert training_attention(configs.get("tiny")).attention_impl == "xla"            # auto
     assert training_attention(configs.get("tiny", {"attention_impl": "cudnn"})).attention_impl == "cudnn"
+    assert training_attention(configs.get("tiny"), "cudnn").attention_impl == "cudnn"         # train.attention
     assert configs.get("tiny").attention_impl == "auto"                                # what a checkpoint keeps
 
 

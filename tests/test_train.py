@@ -40,6 +40,7 @@ def _flat(tree):
     ({"train.batch_size": "0"}, "train.batch_size"),
     ({"train.batch_size": "6", "train.optim.accum_steps": "4"}, "train.batch_size"),
     ({"train.optim.lr": "fast"}, "train.optim.lr"),
+    ({"train.attention": "flash"}, "config field .train.attention. must be xla or cudnn"),
     ({"train.mesh.data": "-1", "train.mesh.fsdp": "-1"}, "train.mesh"),
     ({"lfp.etaa": "0.3"}, "unknown config field 'lfp.etaa'"),
 ])

@@ -7,7 +7,7 @@
 #   results in $OUT, or ./runs/step-probe)
 # Settings (each a name and its bench.model arguments):
 #   xla        the trainer's step as it runs today (attention_impl auto -> XLA's attention in training)
-#   cudnn      attention_impl=cudnn: cuDNN's fused attention in the forward and the backward
+#   cudnn      train.attention=cudnn: cuDNN's fused attention in the forward and the backward
 #   autotune0  XLA's GEMM autotuning off (xla_gpu_autotune_level=0): what it costs and buys in compile time
 # Output: step-probe.json (one row per setting: step ms, samples/s, MFU, compile s, the profile's
 # busy ms by phase / component / kind), step-probe.txt (the same as a table) and
@@ -21,7 +21,7 @@ work=$(mktemp -d)
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 py=${PYTHON:-python3}
 read -r -a names <<< "${SETTINGS:-xla cudnn autotune0}"   # SETTINGS="xla cudnn": a subset, in this order
-declare -A extra=([xla]="" [cudnn]="--set attention_impl=cudnn" [autotune0]="--xla xla_gpu_autotune_level=0")
+declare -A extra=([xla]="" [cudnn]="--set train.attention=cudnn" [autotune0]="--xla xla_gpu_autotune_level=0")
 common=(--variants "$config" --batches "" --train-batch "$batch" --set train.mode=full --compile-cache "$work/cache")
 t0=$(date +%s)
 pids=()

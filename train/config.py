@@ -107,6 +107,10 @@ class TrainConfig:
     lora: LoRAConfig = field(default_factory=LoRAConfig)
     mesh: MeshConfig = field(default_factory=MeshConfig)
     augment: bool = True  # OpenVLA's image augmentations in the loader
+    # the attention kernels the training step runs where the model's attention_impl is "auto": "xla",
+    # or "cudnn" (cuDNN's fused kernels, forward and backward; a GPU only). The checkpoint keeps
+    # "auto", so that it is evaluated on any backend (train.step.training_attention)
+    attention: str = "xla"
     # an exponential moving average of the trainable weights, updated every step (0: none). A run
     # with one checkpoints it beside the weights, and evaluation and export use it by default
     # (--weights raw: the optimizer's own). The decay warms up as min(ema_decay, (1+t)/(10+t)).
@@ -120,6 +124,7 @@ class TrainConfig:
     def __post_init__(self):
         require(self.mode in MODES, "train.mode", f"one of {MODES}", self.mode)
         require(self.precision in PRECISIONS, "train.precision", f"one of {PRECISIONS}", self.precision)
+        require(self.attention in ("xla", "cudnn"), "train.attention", "xla or cudnn", self.attention)
         _pos(self, "train.", "steps", "batch_size", "log_every", "ckpt_every", "keep")
         require(isinstance(self.seed, int) and not isinstance(self.seed, bool), "train.seed", "an int", self.seed)
         require(isinstance(self.ema_decay, (int, float)) and not isinstance(self.ema_decay, bool)

@@ -85,19 +85,20 @@ def _split(x, n):
     return jnp.swapaxes(x.reshape((x.shape[0] // n, n) + x.shape[1:]), 0, 1)
 
 
-def training_attention(cfg: CogVLAConfig) -> CogVLAConfig:
-    """The config the training step runs: ``attention_impl=auto`` trains with XLA's attention.
-    cuDNN's attention is what ``auto`` picks for inference on a GPU; its training kernels (odd
-    lengths padded, ``common.attention``) have not yet run on a GPU here, so training takes them
-    only when asked for with ``attention_impl=cudnn``. The checkpoint keeps ``auto``."""
+def training_attention(cfg: CogVLAConfig, impl: str = "xla") -> CogVLAConfig:
+    """The config the training step runs: ``attention_impl=auto`` trains with ``impl``
+    (``train.attention``), XLA's attention unless told otherwise. cuDNN's attention is what
+    ``auto`` picks for inference on a GPU; its training kernels (odd lengths padded,
+    ``common.attention``) are taken with ``train.attention=cudnn`` (or a model config that says
+    ``attention_impl=cudnn``). The checkpoint keeps ``auto``."""
     if models.is_state_policy(cfg):
         return cfg
-    return dataclasses.replace(cfg, attention_impl="xla") if cfg.attention_impl == "auto" else cfg
+    return dataclasses.replace(cfg, attention_impl=impl) if cfg.attention_impl == "auto" else cfg
 
 
 def make_train_step(cfg, tcfg: TrainConfig, optimizer, lr_schedule):
     """The un-jitted step ``(state, frozen, batch) -> (state, metrics)``."""
-    loss_fn = make_loss(training_attention(cfg), tcfg.lora.scale)
+    loss_fn = make_loss(training_attention(cfg, tcfg.attention), tcfg.lora.scale)
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
     n_acc = tcfg.optim.accum_steps
 
