@@ -102,9 +102,6 @@ RIM_ROOM = 0.01
 # the hand's footprint about the grasp point: half its length along the closing axis, half its
 # thickness across it (docs/fidelity.md: 21 cm by 6.4 cm)
 HAND_HALF_LENGTH, HAND_HALF_THICKNESS = 0.105, 0.032
-# a box grasp slid for room (_clear_box_grasp): how far it may slide along the box, how much of the
-# box stays inside the fingers' width past the grasp, and how elongated a box must be to slide on
-BOX_SLIDE, BOX_EDGE, BOX_LONG = 0.025, 0.015, 1.3
 # LIBERO's mugs: the kinds whose wall is grasped where the fingers (about 8 cm open) cannot span them
 # (LiberoExpert._mug_wall), how far below the rim, and the widest ring the fingers span
 MUGS = ("white_mug", "yellow_white_mug", "red_mug")
@@ -334,12 +331,11 @@ class LiberoExpert:
             return dataclasses.replace(st, grasp_turn=float(near - base))
         return st
 
-    def _hand_room(self, obj: "_Part", d, z: float, floor: float | None = None):
+    def _hand_room(self, obj: "_Part", d, z: float):
         """``room(centre, angle)``: how far the hand's footprint, a grasp's closing axis through
         ``centre`` (world xy) at ``angle``, clears the boxes of every other geom that rises above the
-        grasp height ``z`` less 1 cm (negative: it overlaps one), and, with ``floor`` (the object's
-        bottom), more than 5 mm above it: a flat box's grasp comes within 1 cm of the table it lies
-        on. The hand is 21 cm long along its closing axis and 6.4 cm thick."""
+        grasp height ``z`` less 1 cm (negative: it overlaps one). The hand is 21 cm long along its
+        closing axis and 6.4 cm thick."""
         m = self.m
         mine = set(_subtree(m, obj.body))
         rects = []
@@ -351,7 +347,7 @@ class LiberoExpert:
             if name.startswith(("robot0_", "gripper0_", "mount0_")):
                 continue
             c = geom_corners(m, d, g)
-            if c[:, 2].max() > max(z - 0.01, -np.inf if floor is None else floor + 0.005):
+            if c[:, 2].max() > z - 0.01:
                 rects.append((c[:, :2].min(0), c[:, :2].max(0)))
 
         def room(centre, angle: float) -> float:
@@ -387,38 +383,6 @@ class LiberoExpert:
         sides = keep + np.arange(8) * np.pi / 4
         best = max(sides, key=lambda a: (round(at(a), 3), -_angle_apart(a, keep)))
         return dataclasses.replace(st, grasp_turn=float(best - base))
-
-    def _clear_box_grasp(self, grasp, yaw: float, obj: "_Part", d):
-        """(grasp point in the object's frame, grasp yaw): a box's top-down grasp slid along the side
-        the fingers close on, where the hand has no room at the planned one (long 1: a finger came
-        down on the milk carton beside the cream cheese). Tried, planned first: slides of up to
-        ``BOX_SLIDE`` either way, keeping ``BOX_EDGE`` of the box inside the fingers' width; the one
-        with the most room is taken (``_hand_room``), the planned one wherever it clears
-        ``RIM_ROOM``. Only a box at least ``BOX_LONG`` times as long as it is wide slides: on a can,
-        whose box is square, an off-centre grasp closes on a chord and shoves the can. (Turning the
-        grasp by 90 degrees, tried on long 0's cans, put a finger across the basket's wall at the
-        place, where the hand's long side then lay along the place offset: 10 of 10 to 0 of 4.)"""
-        hx, hy = float(obj.half[0]), float(obj.half[1])
-        if max(hx, hy) < BOX_LONG * min(hx, hy):
-            return tuple(grasp), yaw
-        pos, F = obj.pose(d)
-        g = np.asarray(grasp, float)
-        room = self._hand_room(obj, d, pos[2] + g[2], floor=pos[2])
-        angle = float(np.arctan2(F[1, 0], F[0, 0])) + yaw          # the closing axis, in the world
-        c, s_ = np.cos(yaw), np.sin(yaw)
-        slide = np.array([-s_, c])                                  # along the faces the fingers close on
-        reach = float(np.clip(abs(s_) * hx + abs(c) * hy - BOX_EDGE, 0.0, BOX_SLIDE))
-
-        def at(shift: float):
-            p = g.copy()
-            p[:2] += shift * slide
-            return p, room(pos[:2] + F[:2, :2] @ p[:2], angle)
-
-        if at(0.0)[1] >= RIM_ROOM:
-            return tuple(g), yaw
-        shifts = sorted({0.0, reach / 2, -reach / 2, reach, -reach}, key=abs)
-        best = max(shifts, key=lambda sh: (round(at(sh)[1], 3), -abs(sh)))
-        return tuple(at(best)[0]), yaw
 
     def _opened_drawer_turn(self, st):
         """``st`` without its ``grasp_turn`` where it places into a drawer that this program opened
@@ -509,9 +473,6 @@ class LiberoExpert:
                 if turned is st and obj.round and _is_round(spec):
                     turned = self._clear_rim_turn(st, spec, obj, d)
                 tab["grasp"][0, k], tab["grasp_yaw"][0, k] = scaled_grasp(spec, turned, obj.half)
-                if turned is st and not obj.round and instance_kind(st.obj) not in MUGS:
-                    tab["grasp"][0, k], tab["grasp_yaw"][0, k] = self._clear_box_grasp(
-                        tab["grasp"][0, k], float(tab["grasp_yaw"][0, k]), obj, d)
                 if instance_kind(st.obj) in MUGS:
                     wall = self._mug_wall(obj, d)
                     if wall is not None:

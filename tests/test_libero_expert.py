@@ -315,36 +315,6 @@ def test_a_place_offset_keeps_the_object_inside_a_basket():
     np.testing.assert_allclose(lx.fit_offset([0.02, 0.02], [0.07, 0.01], I, [0.061, 0.061], I), [0.0, 0.02])
 
 
-def test_a_box_grasp_slides_where_a_finger_would_land_on_a_neighbour():
-    """long 1, state 0: a finger came down on the milk carton beside the cream cheese. A flat box's
-    planned grasp is kept where the hand's footprint has room (the table it lies on is no
-    obstacle); beside a tall neighbour at the end of the closing axis it slides along the box away
-    from it; a can's (square) box never slides."""
-    import mujoco
-
-    def scene(neighbour: str, box=(0.041, 0.021)):
-        xml = f"""<mujoco><worldbody><site name="grip" pos="-0.4 0.0 1.2"/>
-          <geom name="table" type="box" size="0.5 0.5 0.02" pos="0 0 0.88"/>
-          <body name="box" pos="0 0 0.9"><freejoint/><geom type="box" size="{box[0]} {box[1]} 0.009" pos="0 0 0.009"/></body>
-          {neighbour}</worldbody></mujoco>"""
-        m = mujoco.MjModel.from_xml_string(xml)
-        d = mujoco.MjData(m)
-        mujoco.mj_forward(m, d)
-        return _bare_expert(m), lx._Part(m, d, m.body("box").id), d
-
-    grasp, yaw = (0.0, 0.0, 0.009), math.pi / 2                      # closing along y, across the short side
-    ex, part, d = scene("")
-    assert ex._clear_box_grasp(grasp, yaw, part, d) == (grasp, yaw)   # the table alone: kept
-    # a carton 9 cm off along +y, its near face 5.5 cm from the box's centre, beside the box's -x half:
-    # the hand (closing along y, 21 cm long) slides to +x, along the box, away from it
-    carton = '<body name="milk" pos="-0.04 0.09 0.9"><geom type="box" size="0.035 0.035 0.1" pos="0 0 0.1"/></body>'
-    ex, part, d = scene(carton)
-    (gx, gy, gz), y2 = ex._clear_box_grasp(grasp, yaw, part, d)
-    assert y2 == yaw and gx == pytest.approx(lx.BOX_SLIDE) and abs(gy) < 1e-12 and gz == grasp[2]
-    ex, part, d = scene(carton, box=(0.031, 0.031))                   # a can's box: as planned
-    assert ex._clear_box_grasp(grasp, yaw, part, d) == (grasp, yaw)
-
-
 def test_a_rim_grasp_moves_to_the_side_with_room_for_the_hand():
     """goal 1, state 0: LIBERO's wine bottle stands 9 cm from the bowl, on the -x side our rim grasp
     takes, and the finger landed on it. The 21 cm hand's footprint is checked on 8 sides: the
