@@ -274,12 +274,14 @@ def _same_spec(spec, batch) -> bool:
 
 
 class _BackgroundCompile:
-    """``lower().compile()`` in a daemon thread (XLA compiles outside the GIL), started before a
-    slow data source is made, so that the two overlap; ``get()`` waits for it and re-raises its error."""
+    """``lower().compile()`` in a thread (XLA compiles outside the GIL), started before a slow data
+    source is made, so that the two overlap; ``get()`` waits for it and re-raises its error. Not a
+    daemon: XLA aborts the process if a compile is still running when the interpreter exits, so an
+    error raised meanwhile waits for the compile to end before the process does."""
 
     def __init__(self, lower, spec):
         self.spec, self.compiled, self.error, self.seconds = spec, None, None, None
-        self._thread = threading.Thread(target=self._run, args=(lower,), name="compile-train-step", daemon=True)
+        self._thread = threading.Thread(target=self._run, args=(lower,), name="compile-train-step")
         self._thread.start()
 
     def _run(self, lower):
@@ -337,8 +339,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
         try:
             sources, made_info = sources()
         except BaseException:
-            # XLA aborts the process if a compile is still running at the interpreter's exit
-            if background is not None:
+            if background is not None:     # the source's error first, once the compile has ended
                 background.wait()
             raise
         data_info = data_info if data_info is not None else made_info
@@ -405,6 +406,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     elif background is not None:
         log("note: this run's batches differ from the layout the step was compiled for in the background; "
             "compiling it again for them")
+        background.wait()
     if compiled is None:
         t0 = time.perf_counter()
         compiled = step_fn.lower(state, frozen, batch).compile() if batch is not None else None
