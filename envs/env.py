@@ -146,28 +146,22 @@ class Env:
         self._goal_status = jax.jit(self._goal_status_impl)
         self._privileged = jax.jit(self._privileged_impl)
         self._renderers: dict[int, object] = {}
+        self._split_states: dict[str, initstates.InitStates] = {}   # generated on first use (states)
 
     # ----- initial states -----
-    @functools.cached_property
+    @property
     def init_states(self) -> initstates.InitStates:
         """The evaluation split: the 50 fixed states per task that policies are scored on."""
-        return initstates.generate(self.scene, split="eval")
-
-    @functools.cached_property
-    def train_init_states(self) -> initstates.InitStates:
-        """The training split: where demonstrations start (disjoint from ``init_states``)."""
-        return initstates.generate(self.scene, split="train")
-
-    @functools.cached_property
-    def val_init_states(self) -> initstates.InitStates:
-        """The validation split: for choosing among checkpoints (disjoint from both others)."""
-        return initstates.generate(self.scene, split="val")
+        return self.states("eval")
 
     def states(self, split: str) -> initstates.InitStates:
+        """A split's initial states (envs/initstates.py: "eval", "train" where demonstrations start,
+        "val" for choosing among checkpoints), generated once per env."""
         if split not in tasks_lib.SPLITS:
             raise EnvInputError(f"split: expected one of {list(tasks_lib.SPLITS)}, got {split!r}")
-        return {"eval": lambda: self.init_states, "train": lambda: self.train_init_states,
-                "val": lambda: self.val_init_states}[split]()
+        if split not in self._split_states:
+            self._split_states[split] = initstates.generate(self.scene, split=split)
+        return self._split_states[split]
 
     @functools.lru_cache(maxsize=8)
     def _blank_data(self, batch: int):

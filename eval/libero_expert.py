@@ -470,7 +470,7 @@ class LiberoExpert:
             tab["height"][0, k] = obj.half[2]
             if spec.grasp is not None:
                 turned = self._opened_drawer_turn(self._in_drawer_turn(st, spec, obj, d))
-                if turned is st and obj.round and _is_round(spec):
+                if turned is st and obj.round:
                     turned = self._clear_rim_turn(st, spec, obj, d)
                 tab["grasp"][0, k], tab["grasp_yaw"][0, k] = scaled_grasp(spec, turned, obj.half)
                 if instance_kind(st.obj) in MUGS:

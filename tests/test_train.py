@@ -169,8 +169,10 @@ def test_a_source_made_while_the_step_compiles_trains_the_same_run(lora_run, tin
         trainer.train(run, broken, str(tmp_path / "broken"), progress=False, log=lambda m: None, params=tiny[1])
     # the layout check that decides whether the background compile serves the real batches
     cfg = tc.get("tiny", LORA_RUN)
-    mesh = __import__("train.mesh", fromlist=["make_mesh"]).make_mesh(1, 1, jax.devices()[:1])
     from cogvla_jax.tokenizer import load_tokenizer
+    from train import mesh as mesh_lib
+
+    mesh = mesh_lib.make_mesh(1, 1, jax.devices()[:1])
     spec = trainer._probe_batch(cfg.model, cfg.train, load_tokenizer("byte"), mesh)
     same = jax.tree_util.tree_map(lambda x: jax.device_put(np.zeros(x.shape, x.dtype), x.sharding), spec)
     assert trainer._same_spec(spec, same)

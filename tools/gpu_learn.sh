@@ -103,7 +103,7 @@ curve)
   suite=${2:-spatial}
   score_one() {  # split tag step weights episodes
     local t0; t0=$(date +%s)
-    local name=$1-$2; [[ $1 == eval ]] && name=eval-$2
+    local name=$1-$2
     python3 -m cli eval --ckpt /tmp/learn/run --step "$3" --weights "$4" --suites "$suite" --split "$1" --episodes-per-task "$5" \
       --out "/tmp/learn/$name" --no-videos --quiet --json > "$OUT/$name.json" 2> "/tmp/learn/$name.log"
     echo "step $3, weights $4, split $1: eval rc=$? $(( $(date +%s) - t0 )) s"
@@ -129,9 +129,8 @@ def rate(f):
     try: return json.load(open(f))['success_rate']
     except (OSError, ValueError, KeyError): return -1.0
 def key(f):
-    m = re.search(r'-(\d+)(?:-(ema|raw))?\.json$', f); return (rate(f), int(m.group(1)), f)
-best = max(key(f) for f in glob.glob('$OUT/$select-*.json'))[2]
-m = re.search(r'-(\d+)(?:-(ema|raw))?\.json$', best); print(m.group(1), m.group(2) or 'auto')")
+    m = re.search(r'-(\d+)(?:-(ema|raw))?\.json$', f); return (rate(f), int(m.group(1)), f, m.group(2) or 'auto')
+_, step, _, weights = max(key(f) for f in glob.glob('$OUT/$select-*.json')); print(step, weights)")
   btag=$bstep; [[ $bw == auto ]] || btag=$bstep-$bw
   echo "chosen on the $select split: step $bstep, weights $bw"
   [[ $select == val && ! -f $OUT/eval-$btag.json ]] && score_one eval "$btag" "$bstep" "$bw" "${EVAL_EPISODES:-50}"
