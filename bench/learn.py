@@ -112,7 +112,9 @@ def assemble(suite: str, train_dirs: list[str], eval_dir: str, command: str, com
         "recipe": {"steps_planned": tcfg.get("steps"), "batch_size": tcfg.get("batch_size"),
                    "lr": tcfg.get("optim", {}).get("lr"), "warmup_steps": tcfg.get("optim", {}).get("warmup_steps"),
                    "weight_decay": tcfg.get("optim", {}).get("weight_decay"), "augment": tcfg.get("augment"),
-                   "mode": tcfg.get("mode"), "seed": tcfg.get("seed")},
+                   "mode": tcfg.get("mode"), "seed": tcfg.get("seed"),
+                   # train.time_budget_s: where the schedule was made to end, and the pace it was set from
+                   "time_budget_s": tcfg.get("time_budget_s"), "schedule": run.get("schedule")},
         "data": run.get("data"),
         "train": {"steps_done": step, "device_calls": len(train_dirs), "stage_wall_s": walls,
                   "wall_s": train_wall, "within_budget": (train_wall <= BUDGET_S) if train_wall is not None else None,

@@ -171,7 +171,7 @@ def _train_program(name, batch_size, overrides, platform):
     run = train_config.get(name, {"train.mode": "lora", "train.batch_size": str(batch_size), **overrides})
     tcfg = run.train
     cfg = apply_precision(run.model, tcfg, platform)
-    optimizer, sched = make_optimizer(tcfg.optim, 1000)
+    optimizer, _ = make_optimizer(tcfg.optim, tcfg.steps)   # the state tree; the step builds its own
     mesh = mesh_lib.make_mesh(tcfg.mesh.data, tcfg.mesh.fsdp)
 
     def shapes_of(trainable, frozen):
@@ -183,7 +183,7 @@ def _train_program(name, batch_size, overrides, platform):
         return Batch(observation=obs, actions=Actions(acts), dataset_id=np.zeros(batch_size, np.int32))
 
     def step_for(shapes):
-        return jit_train_step(make_train_step(cfg, tcfg, optimizer, sched), shapes.state_sh, shapes.frozen_sh, mesh)
+        return jit_train_step(make_train_step(cfg, tcfg), shapes.state_sh, shapes.frozen_sh, mesh)
 
     return cfg, tcfg, optimizer, mesh, shapes_of, batch, step_for
 

@@ -201,3 +201,23 @@ def test_learn_names_what_is_missing(tmp_path, capsys):
     with pytest.raises(learn.LearnInputError, match="--suite must be one of"):
         learn.assemble("kitchen", [tr], ev, "", "c")
     assert not (tmp_path / "x.json").exists()
+
+
+def test_loader_benchmark_times_the_loader_apart_from_the_step(tmp_path, capsys):
+    """bench/loader.py on a small store and the tiny config: the three loader times and the loop
+    around a stand-in step, in the table and the JSON (no timing asserted beyond being measured)."""
+    from bench import loader as bench_loader
+
+    out = tmp_path / "loader.json"
+    assert bench_loader.main(["--config", "tiny", "--batch", "4", "--episodes", "3", "--length", "20", "--iters", "2",
+                              "--warmup", "1", "--step-ms", "5", "--out", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert r["bench"] == "loader" and r["config"] == "tiny" and r["batch"] == 4 and r["platform"] == "cpu"
+    for k in ("host_ms", "blocked_ms", "transform_ms", "alone_ms", "inline_ms"):
+        assert r[k] > 0, k
+    assert r["blocked_ms"] >= r["host_ms"] and len(r["samples"]["host_ms"]) == 2 and r["matmuls"] >= 1
+    shown = capsys.readouterr().out
+    assert "| host ms | blocked ms | transform ms |" in shown and "| alone | loader inline |" in shown
+    with pytest.raises(SystemExit):
+        bench_loader.main(["--batch", "0"])
+    assert "--batch must be a positive int; got 0" in capsys.readouterr().err

@@ -472,3 +472,125 @@ def test_offline_demo_loss_is_the_training_loss_per_chunk_start(lora_run):
     for bad in ("5", "a:b", "60:50", "0:101"):
         with pytest.raises(OfflineError, match="--states"):
             parse_states(bad, 100)
+
+
+# ----------------------------------------------------------------------------- train.time_budget_s
+
+def test_schedule_with_a_traced_end_is_optaxs_warmup_cosine():
+    """optim.schedule is optax's join of a linear warm-up and a cosine decay, value for value, with
+    the end an int (fixed when compiled) or a traced int32 (a time-budgeted run's horizon)."""
+    import jax.numpy as jnp
+    import optax
+
+    from train.config import OptimConfig
+    from train.optim import schedule
+
+    def optax_schedule(o, total):
+        decay = o.decay_steps or total
+        warm = min(o.warmup_steps, decay)
+        cos = optax.cosine_decay_schedule(o.lr, max(decay - warm, 1), alpha=o.end_lr / o.lr)
+        return cos if warm == 0 else optax.join_schedules(
+            [optax.linear_schedule(o.lr / warm, o.lr, max(warm - 1, 1)), cos], [warm])
+
+    for warm, total, decay in ((500, 8100, None), (0, 100, None), (1, 10, None), (2000, 1500, None), (50, 300, 200)):
+        o = OptimConfig(lr=5e-4, warmup_steps=warm, decay_steps=decay)
+        counts = jnp.arange(0, total + 20, max(1, total // 97))
+        want = np.asarray(jax.vmap(optax_schedule(o, total))(counts))
+        traced = jax.jit(lambda c, h: jax.vmap(schedule(o, h))(c))(counts, jnp.int32(total))
+        # XLA folds a compiled-in end differently from a traced one: equal to float32 rounding of lr
+        for got in (jax.vmap(schedule(o, total))(counts), traced):
+            np.testing.assert_allclose(np.asarray(got), want, rtol=1e-6, atol=1e-7 * o.lr, err_msg=(warm, total))
+    with pytest.raises(ConfigError, match="train.optim.decay_steps' must be None with train.time_budget_s"):
+        tc.get("state-mlp", {"train.time_budget_s": "60", "train.optim.decay_steps": "100"})
+    with pytest.raises(ConfigError, match="train.time_budget_s' must be None or a positive number"):
+        tc.get("state-mlp", {"train.time_budget_s": "-1"})
+
+
+class _Clock:
+    """A clock for trainer._TimeBudget that moves ``tick`` seconds each time it is read (the budget
+    reads it once per step, and once at each measurement)."""
+
+    def __init__(self, tick):
+        self.t, self.tick = 0.0, tick
+
+    def __call__(self):
+        self.t += self.tick
+        return self.t
+
+
+BUDGET_RUN = {"hidden": "32", "depth": "1", "train.batch_size": "16", "train.tensorboard": "false",
+              "train.optim.warmup_steps": "60", "train.steps": "400", "train.ckpt_every": "1000", "train.keep": "2",
+              "train.time_budget_s": "20"}
+
+
+def test_a_time_budget_ends_the_schedule_where_the_time_is_up(tmp_path, monkeypatch):
+    """train.time_budget_s: the step is timed early in the warm-up and the run's last step, where the
+    cosine ends, set to what fits; the run is then the one told that many steps from its start; a
+    slower pace shortens it at a checkpoint; a resumed run keeps the end its run.json records."""
+    from conftest import state_store
+
+    src = state_store(4, 16)
+    quiet = dict(progress=False, log=lambda m: None)
+    B = trainer._TimeBudget
+    monkeypatch.setattr(B, "clock", _Clock(0.1))
+    a = str(tmp_path / "a")
+    logs = []
+    got = trainer.train(tc.get("state-mlp", BUDGET_RUN), src, a, progress=False, log=logs.append)
+    sched = json.load(open(os.path.join(a, "run.json")))["schedule"]
+    # decided at step 43 (3 + 40 timed steps), the clock read once per step and once at each end of
+    # the timing: 41 reads (4.1 s) over 40 steps, 4.4 s since the budget began; 0.97 * (20 - 4.4 -
+    # 10 s reserved) / 0.1025 s -> 52 steps more
+    h, H = B.MEASURE_FROM + B.MEASURE_STEPS, 95
+    assert sched["decided_at_step"] == h and sched["horizon"] == H and sched["revisions"] == []
+    assert abs(sched["step_time_s"] - 0.1025) < 1e-9 and got["steps"] == H == got["checkpoints"][-1]
+    assert any(f"the schedule ends at step {H} (train.steps 400)" in m for m in logs), logs
+    rows = [json.loads(line) for line in open(os.path.join(a, "metrics.jsonl"))]
+    # the same run, told its length: the same, step for step (to float32 rounding of the rates)
+    b = str(tmp_path / "b")
+    trainer.train(tc.get("state-mlp", {**BUDGET_RUN, "train.time_budget_s": "none", "train.steps": str(H)}), src, b,
+                  **quiet)
+    fixed = [json.loads(line) for line in open(os.path.join(b, "metrics.jsonl"))]
+    for key in ("loss", "lr"):
+        np.testing.assert_allclose([r[key] for r in rows], [r[key] for r in fixed], rtol=1e-5, atol=1e-12, err_msg=key)
+    assert rows[-1]["lr"] < 0.01 * rows[h]["lr"]        # the last step ran at the end of the cosine
+    # the pace halves after the decision: the first checkpoint after it shortens the schedule, and
+    # the run ends within its budget
+    clock = _Clock(0.1)
+    monkeypatch.setattr(B, "clock", clock)
+    slow = trainer._TimeBudget.after
+
+    def after(self, step_no, metrics, checkpoint_step):
+        if step_no > h:
+            clock.tick = 0.2
+        return slow(self, step_no, metrics, checkpoint_step)
+
+    monkeypatch.setattr(B, "after", after)
+    monkeypatch.setattr(B, "CKPT_COST_S", 0.0)          # (3 s would be 30 of these 0.1 s steps)
+    c = str(tmp_path / "c")
+    got = trainer.train(tc.get("state-mlp", {**BUDGET_RUN, "train.ckpt_every": "10"}), src, c, **quiet)
+    sched = json.load(open(os.path.join(c, "run.json")))["schedule"]
+    assert sched["revisions"] and sched["revisions"][0]["horizon"] < H - 2
+    assert all(r["step"] % 10 == 0 for r in sched["revisions"]) and got["steps"] == sched["horizon"]
+    assert got["interrupted_at"] in (None, got["checkpoints"][-1]) and clock.t <= 20
+    monkeypatch.setattr(B, "after", slow)
+    monkeypatch.undo()
+    # stopped where the time is up (at step 70 here), resumed: the end is the recorded one and the
+    # weights those of the run never stopped
+    monkeypatch.setattr(B, "clock", _Clock(0.1))
+    d = str(tmp_path / "d")
+    stop_at = {"n": 0}
+
+    in_time = B.out_of_time
+
+    def out_of_time(self):                  # the clock is read as before
+        stop_at["n"] += 1
+        return in_time(self) or stop_at["n"] == 70
+    monkeypatch.setattr(B, "out_of_time", out_of_time)
+    got = trainer.train(tc.get("state-mlp", BUDGET_RUN), src, d, **quiet)
+    assert got["interrupted_at"] == 70 and got["checkpoints"][-1] == 70 and got["stopped_by"] == "the time budget"
+    monkeypatch.setattr(B, "clock", _Clock(0.01))          # a resume with time to spare does not lengthen it
+    got = trainer.train(tc.get("state-mlp", BUDGET_RUN), src, d, resume=True, **quiet)
+    assert got["steps"] == H and got["checkpoints"][-1] == H
+    x, y = (_flat(ck.restore_tree(os.path.join(r, "checkpoints", str(H), "params"))) for r in (a, d))
+    for k in x:
+        np.testing.assert_array_equal(x[k], y[k], err_msg=k)

@@ -53,9 +53,15 @@ train|resume)
   # SETS="train.ema_decay=0.999 train.seed=1": more --set overrides (a resume call must repeat them)
   sets=(); for kv in ${SETS:-}; do sets+=(--set "$kv"); done
   t0=$(date +%s.%N)
+  # the trainer's time budget (train.time_budget_s): SECONDS less BUDGET_MARGIN (default 30 s: the
+  # interpreter's start and imports before the budget's clock starts, the summary after), so that the
+  # cosine schedule ends when the time does, STEPS being at most; BUDGET_MARGIN=off: none, the
+  # schedule is STEPS long and SECONDS' SIGINT stops it wherever it is (runs 5 and 6: at 2/3)
+  budget=(); [[ ${BUDGET_MARGIN:-30} == off ]] || budget=(--set train.time_budget_s=$(( ${2:-500} - ${BUDGET_MARGIN:-30} )))
   timeout -s INT "${2:-500}" python3 -m cli train --config "$config" --in-memory "$suite" \
     --episodes-per-task "${5:-50}" --resolution 128 --steps "${6:-4500}" --batch-size "${7:-256}" --out /tmp/learn/run \
-    --set train.keep="${KEEP:-1}" --set train.ckpt_every="${CKPT_EVERY:-500}" "${sets[@]}" "${resume[@]}" --json > "$OUT/train-summary.json" 2> "$OUT/train.log"
+    --set train.keep="${KEEP:-1}" --set train.ckpt_every="${CKPT_EVERY:-500}" "${budget[@]}" "${sets[@]}" "${resume[@]}" \
+    --json > "$OUT/train-summary.json" 2> "$OUT/train.log"
   rc=$?; t1=$(date +%s.%N)
   tr '\r' '\n' < "$OUT/train.log" | grep -E "expert rollouts|rendering|train:" | awk 'NR%25==1' > "$OUT/train-progress.txt"
   echo "train rc=$rc total $(python3 -c "print(round($t1-$t0,1))") s (expert rollouts + rendering + training)"

@@ -34,6 +34,7 @@ import logging
 import os
 import shutil
 import sys
+import warnings
 import tempfile
 
 import numpy as np
@@ -101,6 +102,10 @@ def _drop_closed_loop_callbacks() -> None:
     # retrieves; asyncio logs each ("Task exception was never retrieved", with its traceback) when
     # the task is collected, which may be after the one-line error. Drop exactly those records.
     logging.getLogger("asyncio").addFilter(_unretrieved_restore_task)     # once: a filter is added once
+    # and a read coroutine of orbax's that the failed restore left unstarted is reported, when it is
+    # collected, as a RuntimeWarning (two lines on stderr; seen once in three runs of a damaged frozen/)
+    warnings.filterwarnings("ignore", message=r"coroutine '.*_get_array_metadatas' was never awaited",
+                            category=RuntimeWarning)
     if getattr(sys.unraisablehook, "_drops_closed_loop_callbacks", False):
         return
     previous = sys.unraisablehook

@@ -156,7 +156,8 @@ def cmd_train(args) -> int:
         print(json.dumps(summary, indent=2))
     else:
         print(f"checkpoints in {summary['out']}: steps {summary['checkpoints']}; `cogvla plot-train {out}` draws the loss")
-    return 130 if summary.get("interrupted_at") is not None else 0
+    # a signal's stop exits 130; the time budget's (train.time_budget_s) is the stop the run was given: 0
+    return 130 if summary.get("interrupted_at") is not None and summary.get("stopped_by") != "the time budget" else 0
 
 
 def cmd_export(args) -> int:

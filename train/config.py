@@ -120,6 +120,11 @@ class TrainConfig:
     keep: int = 3  # checkpoints kept (the newest)
     async_checkpoints: bool = True
     tensorboard: bool = True
+    # seconds, from the start of the training call, by which the run is to end with its last
+    # checkpoint written (None: no limit). The trainer times its step early in the warm-up and sets
+    # the run's last step, where the cosine schedule ends, to what fits, at most train.steps; it
+    # shortens it again at each checkpoint if the steps ran slower, and stops where the time is up
+    time_budget_s: float | None = None
 
     def __post_init__(self):
         require(self.mode in MODES, "train.mode", f"one of {MODES}", self.mode)
@@ -131,6 +136,12 @@ class TrainConfig:
                  and 0.0 <= self.ema_decay < 1.0, "train.ema_decay", "a number in [0, 1) (0: no moving average)",
                  self.ema_decay)
         require(self.init is None or (isinstance(self.init, str) and self.init), "train.init", "None or a path", self.init)
+        require_finite(self, "train.")
+        require(self.time_budget_s is None or (isinstance(self.time_budget_s, (int, float))
+                                                and not isinstance(self.time_budget_s, bool) and self.time_budget_s > 0),
+                 "train.time_budget_s", "None or a positive number of seconds", self.time_budget_s)
+        require(self.time_budget_s is None or self.optim.decay_steps is None, "train.optim.decay_steps",
+                 "None with train.time_budget_s (the budget decides where the schedule ends)", self.optim.decay_steps)
         require(self.batch_size % self.optim.accum_steps == 0, "train.batch_size",
                  f"a multiple of train.optim.accum_steps={self.optim.accum_steps}", self.batch_size)
 

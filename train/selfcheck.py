@@ -94,11 +94,11 @@ def sharded(n_devices: int = 8) -> dict:
     trainable["lora"] = jax.tree_util.tree_map(lambda x: x + 0.01, trainable["lora"])
     # host copies: placing on a one-device mesh may alias the arrays, and the step donates them
     trainable, frozen = jax.device_get((trainable, frozen))
-    optimizer, sched = make_optimizer(tcfg.optim, tcfg.steps)
+    optimizer, _ = make_optimizer(tcfg.optim, tcfg.steps)
     loader = Loader(synthetic_episodes("synthetic", 4, 12, 28), LoaderConfig.for_model(cfg, tcfg.batch_size, augment=False),
                     ByteTokenizer())
     batch = jax.device_get(next(loader))
-    step = make_train_step(cfg, tcfg, optimizer, sched)
+    step = make_train_step(cfg, tcfg)
 
     def run_on(mesh):
         sh = Shapes.of(trainable, frozen, optimizer, mesh, tcfg, "float32")

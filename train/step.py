@@ -25,6 +25,7 @@ from cogvla_jax.config import CogVLAConfig
 from train import lora as lora_lib
 from train import mesh as mesh_lib
 from train.config import TrainConfig
+from train.optim import make_optimizer
 
 
 @struct.dataclass
@@ -34,6 +35,9 @@ class TrainState:
     opt_state: Any
     rng: jax.Array           # advanced every step (for stochastic layers; the model has none today)
     ema: Any = None          # the moving average of ``trainable`` (same tree, fp32); None: train.ema_decay=0
+    # int32 (): the step the learning-rate schedule ends at, where the trainer decides it while the
+    # run goes (train.time_budget_s); None: train.steps, fixed when the step is compiled
+    horizon: Any = None
 
 
 def ema_rate(decay: float, step):
@@ -96,8 +100,10 @@ def training_attention(cfg: CogVLAConfig, impl: str = "xla") -> CogVLAConfig:
     return dataclasses.replace(cfg, attention_impl=impl) if cfg.attention_impl == "auto" else cfg
 
 
-def make_train_step(cfg, tcfg: TrainConfig, optimizer, lr_schedule):
-    """The un-jitted step ``(state, frozen, batch) -> (state, metrics)``."""
+def make_train_step(cfg, tcfg: TrainConfig):
+    """The un-jitted step ``(state, frozen, batch) -> (state, metrics)``. The optimizer is built
+    inside it, for the schedule's end: ``state.horizon`` where the state has one (a traced value,
+    so that the trainer may set it without compiling again), else ``train.steps``."""
     loss_fn = make_loss(training_attention(cfg, tcfg.attention), tcfg.lora.scale)
     grad_fn = jax.value_and_grad(loss_fn, has_aux=True)
     n_acc = tcfg.optim.accum_steps
@@ -118,6 +124,7 @@ def make_train_step(cfg, tcfg: TrainConfig, optimizer, lr_schedule):
             grads = jax.tree_util.tree_map(lambda g: g / n_acc, grads)
             loss, per_dim = ls.mean(), pds.mean(0)
             inter = jax.tree_util.tree_map(lambda x: x.mean(0), its)
+        optimizer, lr_schedule = make_optimizer(tcfg.optim, tcfg.steps if state.horizon is None else state.horizon)
         updates, opt_state = optimizer.update(grads, state.opt_state, state.trainable)
         trainable = optax.apply_updates(state.trainable, updates)
         metrics = {"loss": loss, "l1_per_dim": per_dim, "grad_norm": optax.tree.norm(grads),
@@ -126,7 +133,8 @@ def make_train_step(cfg, tcfg: TrainConfig, optimizer, lr_schedule):
         ema = state.ema
         if tcfg.ema_decay > 0:
             ema = ema_update(ema, trainable, ema_rate(tcfg.ema_decay, state.step))
-        return TrainState(step=state.step + 1, trainable=trainable, opt_state=opt_state, rng=rng, ema=ema), metrics
+        return TrainState(step=state.step + 1, trainable=trainable, opt_state=opt_state, rng=rng, ema=ema,
+                          horizon=state.horizon), metrics
 
     return step
 
@@ -139,7 +147,8 @@ def state_shardings(state_shapes: TrainState, optimizer, mesh, min_size: int) ->
     opt_sh = optax.tree_map_params(optimizer, lambda _, s: s, state_shapes.opt_state, p_sh,
                                    transform_non_params=lambda _: rep)
     return TrainState(step=rep, trainable=p_sh, opt_state=opt_sh, rng=rep,
-                      ema=None if state_shapes.ema is None else p_sh)
+                      ema=None if state_shapes.ema is None else p_sh,
+                      horizon=None if state_shapes.horizon is None else rep)
 
 
 def jit_train_step(step, state_sh: TrainState, frozen_sh, mesh):

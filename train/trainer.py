@@ -100,7 +100,7 @@ def _check_run_dir(out: str, run_dict: dict, resume: bool) -> int:
     if not (isinstance(old, dict) and isinstance(old.get("train"), dict)):
         raise RunDirError(f"--resume: {run_file} holds no 'config' object with a 'train' section (a damaged run.json)")
     # a resumed run may change how long it runs and how it logs, not what it trains
-    free = ("steps", "log_every", "ckpt_every", "keep", "tensorboard", "async_checkpoints")
+    free = ("steps", "log_every", "ckpt_every", "keep", "tensorboard", "async_checkpoints", "time_budget_s")
     a = {**run_dict, "train": {k: v for k, v in run_dict["train"].items() if k not in free}}
     b = {**old, "train": {k: v for k, v in old["train"].items() if k not in free}}
     d = _diff(a, b)
@@ -176,10 +176,12 @@ class Shapes:
     frozen_sh: dict
 
     @classmethod
-    def of(cls, trainable, frozen, optimizer, mesh, tcfg, frozen_dtype) -> "Shapes":
+    def of(cls, trainable, frozen, optimizer, mesh, tcfg, frozen_dtype, horizon: bool = False) -> "Shapes":
+        """``horizon``: the state carries where its schedule ends (a time-budgeted run)."""
         t_shapes = jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, jnp.float32), trainable)
         st = jax.eval_shape(lambda t: TrainState(step=jnp.zeros((), jnp.int32), trainable=t, opt_state=optimizer.init(t),
-                                                 rng=jax.random.PRNGKey(0), ema=t if tcfg.ema_decay > 0 else None),
+                                                 rng=jax.random.PRNGKey(0), ema=t if tcfg.ema_decay > 0 else None,
+                                                 horizon=jnp.zeros((), jnp.int32) if horizon else None),
                             t_shapes)
         f_shapes = jax.tree_util.tree_map(lambda x: jax.ShapeDtypeStruct(x.shape, frozen_dtype), frozen)
         return cls(state=st, state_sh=state_shardings(st, optimizer, mesh, tcfg.mesh.fsdp_min_size), frozen=f_shapes,
@@ -195,8 +197,9 @@ class Shapes:
     def abstract_frozen(self):
         return self._abstract(self.frozen, self.frozen_sh)
 
-    def place(self, trainable, frozen, optimizer, seed: int):
-        """Fresh state on the mesh: parameters cast and placed, optimizer state initialized sharded."""
+    def place(self, trainable, frozen, optimizer, seed: int, horizon: int | None = None):
+        """Fresh state on the mesh: parameters cast and placed, optimizer state initialized sharded;
+        ``horizon``: where the schedule ends, for a state that carries it."""
         # a copy: the step donates the state, and the caller's arrays (e.g. params passed in) must survive
         trainable = jax.device_put(jax.tree_util.tree_map(lambda x: jnp.array(x, jnp.float32, copy=True), trainable),
                                    self.state_sh.trainable)
@@ -208,7 +211,13 @@ class Shapes:
             lambda t: jax.tree_util.tree_map(jnp.copy, t), out_shardings=self.state_sh.ema)(trainable)
         state = TrainState(step=jax.device_put(jnp.zeros((), jnp.int32), self.state_sh.step), trainable=trainable,
                            opt_state=opt_state, rng=jax.device_put(jax.random.PRNGKey(seed), self.state_sh.rng), ema=ema)
-        return state, frozen
+        return self.with_horizon(state, horizon), frozen
+
+    def with_horizon(self, state: TrainState, horizon: int | None) -> TrainState:
+        """``state`` whose schedule ends at ``horizon`` (a new replicated scalar: no recompile)."""
+        if self.state.horizon is None:
+            return state
+        return state.replace(horizon=jax.device_put(jnp.asarray(horizon, jnp.int32), self.state_sh.horizon))
 
 
 def preflight(run: RunConfig, out: str, resume: bool, devices=None):
@@ -304,6 +313,79 @@ class _BackgroundCompile:
         return self.compiled, self.seconds, time.perf_counter() - t0
 
 
+class _TimeBudget:
+    """``train.time_budget_s``: where a run's learning-rate schedule ends (its horizon), chosen while
+    it runs, and where it stops if the time is up.
+
+    The step time is measured over ``MEASURE_STEPS`` steps from the run's ``MEASURE_FROM``-th (one
+    device sync at each end), early in the warm-up, whose learning rates do not depend on where the
+    cosine ends: the schedule is then the one a run told that many steps from the start would have
+    had. The horizon is the last step that fits in the time left, less ``RESERVE_S`` for the last
+    checkpoint, at ``SAFETY`` of the measured pace and ``CKPT_COST_S`` per periodic checkpoint, at
+    most ``train.steps``. At each checkpoint the pace since the measurement began is measured again
+    and the horizon only ever shortened (the cosine then steps down a little); where the time left
+    falls below ``RESERVE_S`` the run stops and checkpoints, as on SIGINT. A resumed run keeps the
+    horizon its run.json records."""
+
+    MEASURE_FROM = 3        # the first steps of a call run slower (allocations, autotuned kernels' first calls)
+    MEASURE_STEPS = 40
+    SAFETY = 0.97
+    CKPT_COST_S = 3.0       # an asynchronous checkpoint's pause of the loop (about 2 s for small on an H200, run 6)
+    RESERVE_S = 10.0        # the last checkpoint (written before the call returns) and the run's closing
+    clock = staticmethod(time.perf_counter)
+
+    def __init__(self, budget_s, start: int, steps: int, ckpt_every: int, record: dict | None):
+        """Created when the training call begins (its data are made later): the budget runs from here."""
+        self.budget, self.start, self.steps, self.ckpt_every = budget_s, start, steps, ckpt_every
+        self.t0 = self.clock()
+        self.record = dict(record) if record else None
+        self.horizon = int(record["horizon"]) if record else None
+        self.mark = None        # (step, time) the pace is measured from
+
+    def left(self, now: float) -> float:
+        return self.budget - (now - self.t0)
+
+    def _fit(self, step: int, now: float, dt: float) -> int:
+        n = int(max(self.SAFETY * (self.left(now) - self.RESERVE_S), 0.0) // dt)
+        n -= math.ceil((n // self.ckpt_every) * self.CKPT_COST_S / dt)
+        return max(step + 1, min(self.steps, step + n))
+
+    def after(self, step_no: int, metrics, checkpoint_step: bool) -> str | None:
+        """After step ``step_no`` was dispatched: -> a log line where the horizon was set or
+        shortened (``self.horizon``, ``self.record``), else None."""
+        if self.budget is None:
+            return None
+        if step_no == self.start + self.MEASURE_FROM:
+            jax.block_until_ready(metrics)
+            self.mark = (step_no, self.clock())
+            return None
+        if self.mark is None:
+            return None
+        decide = self.horizon is None and step_no == self.mark[0] + self.MEASURE_STEPS
+        if not decide and not (checkpoint_step and self.horizon is not None and step_no >= self.mark[0] + self.MEASURE_STEPS):
+            return None
+        jax.block_until_ready(metrics)
+        now = self.clock()
+        dt = (now - self.mark[1]) / (step_no - self.mark[0])
+        h = self._fit(step_no, now, dt)
+        if decide:
+            self.horizon = h
+            self.record = {"time_budget_s": self.budget, "horizon": h, "decided_at_step": step_no,
+                           "step_time_s": dt, "revisions": []}
+            return (f"time budget {self.budget:g} s: {step_no - self.mark[0]} steps timed at {dt * 1e3:.1f} ms; the "
+                    f"schedule ends at step {h}" + (f" (train.steps {self.steps})" if h < self.steps else "")
+                    + f", {self.left(now):.0f} s left")
+        if h >= self.horizon:
+            return None
+        old, self.horizon = self.horizon, h
+        self.record["horizon"] = h
+        self.record["revisions"].append({"step": step_no, "horizon": h, "step_time_s": dt})
+        return f"time budget: the steps ran at {dt * 1e3:.1f} ms since step {self.mark[0]}; the schedule now ends at step {h} (was {old})"
+
+    def out_of_time(self) -> bool:
+        return self.budget is not None and self.left(self.clock()) < self.RESERVE_S
+
+
 def train(run: RunConfig, sources, out: str, resume: bool = False, progress: bool = True,
           data_info: dict | None = None, log=print, devices=None, params: dict | None = None) -> dict:
     """Train ``run`` on ``sources`` (an Episodes store or a [(Episodes, weight)] mixture) into ``out``;
@@ -321,18 +403,22 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     platform, kind = jax.devices()[0].platform, jax.devices()[0].device_kind
 
     tokenizer, tok_path = _tokenizer(cfg, tcfg.init)
-    optimizer, lr_schedule = make_optimizer(tcfg.optim, tcfg.steps)
+    # the optimizer's state tree (the step builds the optimizer again, for the schedule's end)
+    optimizer, _ = make_optimizer(tcfg.optim, tcfg.steps)
+    # a resumed time-budgeted run keeps the schedule's end its run.json records
+    schedule = ckpt_lib.read_json(os.path.join(out, ckpt_lib.RUN_FILE), "training run").get("schedule") if start else None
+    budget = _TimeBudget(tcfg.time_budget_s, start, tcfg.steps, tcfg.ckpt_every, schedule)
+    end = budget.horizon or tcfg.steps
     _, frozen_dtype = precision_dtypes(tcfg, platform)
     # shapes and shardings of the train state, from the config alone (every source of parameters
     # below is checked against the config's tree)
     shapes = Shapes.of(*jax.eval_shape(lambda p: split_params(p, tcfg), models.param_shapes(cfg)), optimizer, mesh,
-                       tcfg, frozen_dtype)
-    make_step = lambda: jit_train_step(make_train_step(cfg, tcfg, optimizer, lr_schedule), shapes.state_sh,  # noqa: E731
-                                       shapes.frozen_sh, mesh)
+                       tcfg, frozen_dtype, horizon=tcfg.time_budget_s is not None or schedule is not None)
+    make_step = lambda: jit_train_step(make_train_step(cfg, tcfg), shapes.state_sh, shapes.frozen_sh, mesh)  # noqa: E731
     step_fn, background = None, None
     if callable(sources):
         step_fn = make_step()
-        spec = _probe_batch(cfg, tcfg, tokenizer, mesh) if start < tcfg.steps else None
+        spec = _probe_batch(cfg, tcfg, tokenizer, mesh) if start < end else None
         if spec is not None:
             background = _BackgroundCompile(lambda: step_fn.lower(shapes.abstract_state(), shapes.abstract_frozen(), spec),
                                             spec)
@@ -367,6 +453,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     mngr = ckpt_lib.manager(out, tcfg.keep, tcfg.async_checkpoints)
     if start:
         state, loader_state = ckpt_lib.restore_step(mngr, start, shapes.abstract_state(), TrainState)
+        state = shapes.with_horizon(state, end)
         resumed_note = resume_loader(loader, loader_state, data_info, start, log)
         if frozen:
             frozen = ckpt_lib.restore_tree(frozen_dir, shapes.abstract_frozen())
@@ -377,7 +464,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
         if tok_path:
             import shutil
             shutil.copy(tok_path, os.path.join(out, "tokenizer.model"))
-        state, frozen = shapes.place(trainable, frozen, optimizer, tcfg.seed)
+        state, frozen = shapes.place(trainable, frozen, optimizer, tcfg.seed, end)
         if frozen:
             ckpt_lib.save_tree(frozen_dir, frozen)
     seq_len = models.sequence_length(cfg)
@@ -390,15 +477,18 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
         previous = ckpt_lib.read_json(os.path.join(out, ckpt_lib.RUN_FILE), "training run")
         notes = previous.get("resumed_on_new_rollouts", []) + ([resumed_note] if resumed_note else [])
         run_extra = {"resumed_on_new_rollouts": notes} if notes else {}
-    ckpt_lib.write_json_atomic(os.path.join(out, ckpt_lib.RUN_FILE), {**run_extra,
+    run_json = {**run_extra,
         "config": run_dict, "data": data_info or {"datasets": loader.names}, "lora_scale": tcfg.lora.scale,
         "parameters": counts, "mesh": dict(mesh.shape), "platform": platform,
         "device": kind, "num_devices": int(mesh.devices.size),
-        "sequence_length": seq_len})
+        "sequence_length": seq_len}
+    write_run_json = lambda: ckpt_lib.write_json_atomic(  # noqa: E731
+        os.path.join(out, ckpt_lib.RUN_FILE), {**run_json, **({"schedule": budget.record} if budget.record else {})})
+    write_run_json()
 
     # ---- compile once (AOT), with XLA's own FLOP count
     step_fn = step_fn or make_step()
-    batch = mesh_lib.put_batch(next(loader), mesh) if start < tcfg.steps else None
+    batch = mesh_lib.put_batch(next(loader), mesh) if start < end else None
     compiled, compile_note = None, ""
     if background is not None and _same_spec(background.spec, batch):
         compiled, compile_s, waited = background.get()
@@ -426,13 +516,15 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     kept = models.kept_fractions(cfg)
     log(f"training {cfg.name} ({tcfg.mode}, {cfg.dtype} compute) on {n_dev} x {kind}, mesh {dict(mesh.shape)}: "
         f"{counts['trainable'] + counts['lora']:,} trainable parameters ({counts['lora']:,} LoRA), "
-        f"{counts['frozen']:,} frozen; batch {tcfg.batch_size}, steps {start}->{tcfg.steps}; step compiled in {compile_s:.1f} s"
+        f"{counts['frozen']:,} frozen; batch {tcfg.batch_size}, steps {start}->{end}"
+        f"{' (at most: train.time_budget_s sets the end)' if tcfg.time_budget_s is not None and budget.record is None else ''}"
+        f"; step compiled in {compile_s:.1f} s"
         f"{compile_note}")
 
     writer = metrics_lib.Writer(out, start, tcfg.tensorboard)
     if writer.tb_note:
         log(writer.tb_note)
-    bar = metrics_lib.Progress(tcfg.steps, start, progress)
+    bar = metrics_lib.Progress(end, start, progress)
     pending = None      # (step number, metrics on device) of the step in flight
     last = {"t": time.perf_counter(), "step": start}
     losses = {}         # first and last logged loss
@@ -457,10 +549,11 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
                                      f"step {(ckpt_lib.steps_in(out) or ['none'])[-1]}")
 
     stop = _StopRequest()
-    interrupted = None      # the step a SIGINT/SIGTERM stopped the run at (checkpointed)
+    interrupted = None      # the step a SIGINT/SIGTERM (or the time budget) stopped the run at (checkpointed)
     try:
         with stop:
-            for s in range(start, tcfg.steps):
+            s = start
+            while s < end:
                 if batch is None:
                     batch = mesh_lib.put_batch(next(loader), mesh)
                 state, m = compiled(state, frozen, batch)
@@ -469,12 +562,23 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
                     flush(pending)
                 pending = (s + 1, m)
                 bar.update(1)
+                periodic = (s + 1) % tcfg.ckpt_every == 0
+                note = budget.after(s + 1, m, periodic)
+                if note:
+                    log(note)
+                    end = budget.horizon
+                    state = shapes.with_horizon(state, end)
+                    bar.set_total(end)
+                    write_run_json()
+                if stop.signal is None and budget.out_of_time():
+                    stop.signal = "the time budget"
                 # a stop request is served here, between steps, where the state, the loader's
                 # position and the step agree
-                if (s + 1) % tcfg.ckpt_every == 0 or s + 1 == tcfg.steps or stop.signal:
+                if periodic or s + 1 == end or stop.signal:
                     ckpt_lib.save_step(mngr, s + 1, state, loader.get_state(), run_dict)
+                s += 1
                 if stop.signal:
-                    interrupted = s + 1
+                    interrupted = s
                     break
         if pending is not None:
             flush(pending, final=True)
@@ -485,13 +589,14 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
         bar.close()
     wall = time.perf_counter() - t_start
     if interrupted is not None:
-        log(f"stopped by {stop.signal} after step {interrupted}: checkpoint {interrupted} is saved; "
-            f"--resume continues the run from it")
-    summary = {"out": out, "steps": tcfg.steps, "start": start, "interrupted_at": interrupted, "final_loss": losses.get("last"),
+        log(f"stopped by {stop.signal} after step {interrupted} (the schedule ends at {end}): checkpoint "
+            f"{interrupted} is saved; --resume continues the run from it")
+    summary = {"out": out, "steps": end, "schedule": budget.record, "start": start, "interrupted_at": interrupted,
+               "stopped_by": stop.signal if interrupted is not None else None, "final_loss": losses.get("last"),
                "first_loss": losses.get("first"), "compile_s": compile_s, "wall_s": wall,
                "xla_flops_per_step": xla_flops, "model_flops_per_sample": flops_sample, "device": kind,
                "devices": n_dev, "checkpoints": ckpt_lib.steps_in(out)}
-    log(f"done: {(interrupted or tcfg.steps) - start} steps in {wall:.1f} s (compile {compile_s:.1f} s); loss "
+    log(f"done: {(interrupted or end) - start} steps in {wall:.1f} s (compile {compile_s:.1f} s); loss "
         f"{summary['first_loss'] if summary['first_loss'] is not None else float('nan'):.4f} -> "
         f"{summary['final_loss'] if summary['final_loss'] is not None else float('nan'):.4f}; checkpoints {summary['checkpoints']}")
     return summary
