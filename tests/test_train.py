@@ -594,3 +594,29 @@ def test_a_time_budget_ends_the_schedule_where_the_time_is_up(tmp_path, monkeypa
     x, y = (_flat(ck.restore_tree(os.path.join(r, "checkpoints", str(H), "params"))) for r in (a, d))
     for k in x:
         np.testing.assert_array_equal(x[k], y[k], err_msg=k)
+
+
+def test_trace_steps_saves_a_trace_that_bench_profile_reads(tmp_path, capsys):
+    """--trace-steps FIRST:N: the loop's steps FIRST+1..FIRST+N under jax.profiler, saved with the
+    compiled step's HLO and an index that ``bench.profile --from`` summarizes; a window the run
+    never reaches is said, not silently skipped."""
+    from bench import profile as prof
+    from conftest import state_store
+    from train.cli import parse_trace_steps
+
+    run = tc.get("state-mlp", {"hidden": "32", "depth": "1", "train.batch_size": "16", "train.tensorboard": "false",
+                               "train.steps": "6", "train.ckpt_every": "100"})
+    out, logs = str(tmp_path / "t"), []
+    trainer.train(run, state_store(4, 16), out, progress=False, log=logs.append, trace=(2, 2))
+    assert any("traced steps 3-4 into" in m for m in logs), logs
+    assert sorted(os.listdir(os.path.join(out, "trace"))) == ["loop-2.hlo.txt.gz", "loop-2.trace.json.gz", "profile.json"]
+    capsys.readouterr()
+    assert prof.main(["--from", os.path.join(out, "trace")]) == 0
+    assert "PjitFunction" in capsys.readouterr().out          # the runtime's events of the traced steps
+    logs.clear()
+    trainer.train(run, state_store(4, 16), str(tmp_path / "u"), progress=False, log=logs.append, trace=(10, 2))
+    assert any("the run ended before step 11; no trace taken" in m for m in logs), logs
+    assert parse_trace_steps("1000:5") == (1000, 5) and parse_trace_steps(None) is None
+    for bad in ("1000", "a:5", "10:0", "-1:2"):
+        with pytest.raises(ConfigError, match="--trace-steps must be FIRST:N"):
+            parse_trace_steps(bad)

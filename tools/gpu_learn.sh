@@ -53,14 +53,17 @@ train|resume)
   # SETS="train.ema_decay=0.999 train.seed=1": more --set overrides (a resume call must repeat them)
   sets=(); for kv in ${SETS:-}; do sets+=(--set "$kv"); done
   t0=$(date +%s.%N)
-  # the trainer's time budget (train.time_budget_s): SECONDS less BUDGET_MARGIN (default 30 s: the
+  # the trainer's time budget (train.time_budget_s): SECONDS less BUDGET_MARGIN (default 45 s: the
   # interpreter's start and imports before the budget's clock starts, the summary after), so that the
   # cosine schedule ends when the time does, STEPS being at most; BUDGET_MARGIN=off: none, the
   # schedule is STEPS long and SECONDS' SIGINT stops it wherever it is (runs 5 and 6: at 2/3)
-  budget=(); [[ ${BUDGET_MARGIN:-30} == off ]] || budget=(--set train.time_budget_s=$(( ${2:-500} - ${BUDGET_MARGIN:-30} )))
+  budget=(); [[ ${BUDGET_MARGIN:-45} == off ]] || budget=(--set train.time_budget_s=$(( ${2:-500} - ${BUDGET_MARGIN:-45} )))
+  # TRACE=FIRST:N: the loop's steps FIRST+1..FIRST+N traced (cogvla train --trace-steps), returned as
+  # train-trace.tar (python -m bench.profile --from its trace/ folder)
+  tracing=(); [[ -n ${TRACE:-} ]] && tracing=(--trace-steps "$TRACE")
   timeout -s INT "${2:-500}" python3 -m cli train --config "$config" --in-memory "$suite" \
     --episodes-per-task "${5:-50}" --resolution 128 --steps "${6:-4500}" --batch-size "${7:-256}" --out /tmp/learn/run \
-    --set train.keep="${KEEP:-1}" --set train.ckpt_every="${CKPT_EVERY:-500}" "${budget[@]}" "${sets[@]}" "${resume[@]}" \
+    --set train.keep="${KEEP:-1}" --set train.ckpt_every="${CKPT_EVERY:-500}" "${budget[@]}" "${tracing[@]}" "${sets[@]}" "${resume[@]}" \
     --json > "$OUT/train-summary.json" 2> "$OUT/train.log"
   rc=$?; t1=$(date +%s.%N)
   tr '\r' '\n' < "$OUT/train.log" | grep -E "expert rollouts|rendering|train:" | awk 'NR%25==1' > "$OUT/train-progress.txt"
@@ -69,6 +72,7 @@ train|resume)
   python3 -c "import json;json.dump({'stage':'$1','rc':$rc,'wall_s':round($t1-$t0,1),'config':'$config','suite':'$suite'},open('$OUT/stage.json','w'))"
   grep -v "^Module" "$OUT/train.log" | tr '\r' '\n' | grep -v "train:" | tail -6
   cp /tmp/learn/run/metrics.jsonl /tmp/learn/run/run.json "$OUT/" 2>/dev/null; ls /tmp/learn/run/checkpoints
+  [[ -d /tmp/learn/run/trace ]] && tar cf "$OUT/train-trace.tar" -C /tmp/learn/run trace
   python3 -c "import json;s=json.load(open('$OUT/train-summary.json'));print({k:s.get(k) for k in ('wall_s','compile_s','first_loss','final_loss','device','steps')})" 2>/dev/null
   tail -1 "$OUT/metrics.jsonl" 2>/dev/null
   # Warp compiles its CUDA kernels once per fresh machine (268 s on an H200 on 2026-12-21, more
@@ -78,6 +82,8 @@ train|resume)
   for d in warp cogvla/xla; do
     [[ -d ~/.cache/$d ]] || continue
     f=${d##*/}-cache.tar.xz
+    # one staged by gpu_install.sh is not returned again (the call's files are 8 at most)
+    [[ -f /tmp/gpu-stage/.${f%.tar.xz}.restored ]] && continue
     tar cf - -C ~/.cache "$d" | xz -1 -T0 > "/tmp/$f"
     sz=$(stat -c %s "/tmp/$f"); echo "$f: $sz bytes"
     # a returned file may have 16 MiB (16,777,216 bytes); Warp's cache was 15,898,528 bytes on an H200

@@ -136,6 +136,7 @@ def cmd_train(args) -> int:
         if args.batch_size is not None:
             sets["train.batch_size"] = str(args.batch_size)
         run = train_config.get(args.config, sets)
+        trace = parse_trace_steps(args.trace_steps)
     except ConfigError as e:
         print(f"cogvla train: {e}", file=sys.stderr)
         return 2
@@ -147,7 +148,7 @@ def cmd_train(args) -> int:
         # expert rollouts are made while the step compiles (train_sources' lazy form)
         made = train_sources(args, run.model, lazy=True)
         sources, info = (made, None) if callable(made) else made
-        summary = train(run, sources, out, resume=args.resume, progress=not args.quiet, data_info=info,
+        summary = train(run, sources, out, resume=args.resume, progress=not args.quiet, data_info=info, trace=trace,
                         log=lambda m: print(m, file=sys.stderr))
     except (ConfigError, DataError, RunDirError, CheckpointError, EnvInputError, UsageError) as e:
         print(f"cogvla train: {e}", file=sys.stderr)
@@ -237,7 +238,22 @@ def add_train(sub) -> None:
                      help="override a field: train.optim.lr=1e-4, train.mode=full, lfp.eta=0.3, remat=true ...")
     ptr.add_argument("--quiet", action="store_true", help="no progress bar")
     ptr.add_argument("--json", action="store_true", help="print a JSON summary at the end")
+    ptr.add_argument("--trace-steps", default=None, metavar="FIRST:N",
+                     help="trace the loop's steps FIRST+1..FIRST+N (loader included) with jax.profiler into "
+                          "<out>/trace; python -m bench.profile --from <out>/trace summarizes them")
     ptr.set_defaults(fn=cmd_train)
+
+
+def parse_trace_steps(text: str | None):
+    """``--trace-steps FIRST:N`` -> (FIRST, N), or None."""
+    from cogvla_jax.config import ConfigError
+
+    if text is None:
+        return None
+    a, sep, b = text.partition(":")
+    if not (sep and a.strip().isdigit() and b.strip().isdigit() and int(b) >= 1):
+        raise ConfigError(f"--trace-steps must be FIRST:N, a step >= 0 and a count >= 1 (e.g. 1000:5); got {text!r}")
+    return int(a), int(b)
 
 
 def add_export(sub) -> None:

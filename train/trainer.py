@@ -386,8 +386,74 @@ class _TimeBudget:
         return self.budget is not None and self.left(self.clock()) < self.RESERVE_S
 
 
+class _LoopTrace:
+    """``trace=(first, n)``: steps first+1 .. first+n of the training loop as it runs (the loader's
+    batches, its transfers and kernels, the step, the metrics' fetches) under ``jax.profiler``,
+    saved into ``<run>/trace/``: ``loop-<first>.trace.json.gz`` (the device's and the runtime's
+    events), ``loop-<first>.hlo.txt.gz`` (the compiled step, naming its kernels) and a
+    ``profile.json`` index, so that ``python -m bench.profile --from <run>/trace`` summarizes it
+    (kernel busy time per step against the device's span: what the step alone does not account
+    for)."""
+
+    def __init__(self, trace, out: str, compiled, cfg, batch_size: int):
+        self.first, self.n = trace if trace else (None, 0)
+        self.out, self.compiled, self.cfg, self.batch_size = os.path.join(out, "trace"), compiled, cfg, batch_size
+        self.tmp, self.done = None, False
+
+    def before(self, s: int) -> None:
+        if self.first is not None and s == self.first and not self.done:
+            import tempfile
+
+            self.tmp = tempfile.mkdtemp(prefix="cogvla-loop-trace-")
+            jax.profiler.start_trace(self.tmp)
+
+    def after(self, step_no: int, metrics, log) -> None:
+        if self.tmp is None or step_no < self.first + self.n:
+            return
+        import glob
+        import gzip
+        import shutil
+
+        from cogvla_jax.lfp import schedule_for
+        from runtime.atomic import write_json
+
+        jax.block_until_ready(metrics)
+        jax.profiler.stop_trace()
+        try:
+            path, = glob.glob(os.path.join(self.tmp, "**", "*.trace.json.gz"), recursive=True)
+            os.makedirs(self.out, exist_ok=True)
+            tag = f"loop-{self.first}"
+            shutil.move(path, os.path.join(self.out, f"{tag}.trace.json.gz"))
+            with gzip.open(os.path.join(self.out, f"{tag}.hlo.txt.gz.tmp"), "wt") as f:
+                f.write(self.compiled.as_text())
+            os.replace(os.path.join(self.out, f"{tag}.hlo.txt.gz.tmp"), os.path.join(self.out, f"{tag}.hlo.txt.gz"))
+            pruning = [] if models.is_state_policy(self.cfg) else sorted(
+                i for i, k in enumerate(schedule_for(self.cfg)) if k is not None)
+            write_json(os.path.join(self.out, "profile.json"), {"runs": [{
+                "run": f"training loop, steps {self.first + 1}-{self.first + self.n}", "tag": tag,
+                "batch": self.batch_size, "device": jax.devices()[0].device_kind, "trace_calls": self.n,
+                "pruning_layers": pruning, "latency_ms_p50": None, "by_phase_ms": None}]})
+            log(f"traced steps {self.first + 1}-{self.first + self.n} into {self.out} "
+                f"(python -m bench.profile --from {self.out} summarizes them)")
+        finally:
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            self.tmp, self.done = None, True
+
+    def close(self, log) -> None:
+        if self.tmp is not None:          # the run stopped inside the window: drop the partial trace
+            jax.profiler.stop_trace()
+            import shutil
+
+            shutil.rmtree(self.tmp, ignore_errors=True)
+            self.tmp = None
+            log(f"note: the run stopped before traced step {self.first + self.n}; no trace kept")
+        elif self.first is not None and not self.done:
+            log(f"note: the run ended before step {self.first + 1}; no trace taken (--trace-steps)")
+
+
 def train(run: RunConfig, sources, out: str, resume: bool = False, progress: bool = True,
-          data_info: dict | None = None, log=print, devices=None, params: dict | None = None) -> dict:
+          data_info: dict | None = None, log=print, devices=None, params: dict | None = None,
+          trace: tuple[int, int] | None = None) -> dict:
     """Train ``run`` on ``sources`` (an Episodes store or a [(Episodes, weight)] mixture) into ``out``;
     ``devices`` (default: every visible device) is what the mesh spans; ``params`` (Python API only)
     starts a fresh run from these parameters instead of ``train.init`` or a random initialization.
@@ -395,7 +461,12 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     ``sources`` may also be a function of no arguments that returns ``(sources, data_info)``: it is
     called once the training step has begun compiling in a background thread (for the batch layout
     every source has), so that making the data, expert rollouts for instance, and XLA's compile
-    overlap. A batch that does not match that layout is compiled for again, and the log says so."""
+    overlap. A batch that does not match that layout is compiled for again, and the log says so.
+
+    ``trace=(first, n)`` traces steps first+1 .. first+n of the loop (``_LoopTrace``)."""
+    if trace is not None and not (len(trace) == 2 and all(isinstance(x, int) and not isinstance(x, bool) for x in trace)
+                                  and trace[0] >= 0 and trace[1] >= 1):
+        raise ConfigError(f"trace must be (first step >= 0, steps >= 1); got {trace!r}")
     t_start = time.perf_counter()
     out = os.path.abspath(out)
     run, run_dict, mesh, start = preflight(run, out, resume, devices)
@@ -548,12 +619,14 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
             raise FloatingPointError(f"step {step_no}: the loss is {s['loss']} (diverged); the last checkpoint is "
                                      f"step {(ckpt_lib.steps_in(out) or ['none'])[-1]}")
 
+    tracer = _LoopTrace(trace, out, compiled, cfg, tcfg.batch_size)
     stop = _StopRequest()
     interrupted = None      # the step a SIGINT/SIGTERM (or the time budget) stopped the run at (checkpointed)
     try:
         with stop:
             s = start
             while s < end:
+                tracer.before(s)
                 if batch is None:
                     batch = mesh_lib.put_batch(next(loader), mesh)
                 state, m = compiled(state, frozen, batch)
@@ -562,6 +635,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
                     flush(pending)
                 pending = (s + 1, m)
                 bar.update(1)
+                tracer.after(s + 1, m, log)
                 periodic = (s + 1) % tcfg.ckpt_every == 0
                 note = budget.after(s + 1, m, periodic)
                 if note:
@@ -583,6 +657,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
         if pending is not None:
             flush(pending, final=True)
     finally:
+        tracer.close(log)
         mngr.wait_until_finished()
         mngr.close()
         writer.close()
