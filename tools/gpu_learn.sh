@@ -18,6 +18,12 @@
 # first rollouts (the train stage returns it, and XLA's cache, as warp-cache.tar.xz and xla-cache.tar.xz when they fit), XLA
 # compiles small's training step for 67-113 s, then 0.039-0.071 s a step at batch 64 (0.126 s at batch 256,
 # the default since the shipped run; small's preset also brings lr 5e-4 and train.ema_decay=0.999).
+# Run 6 (H200, 2026-12-24): rollouts and Warp's compile 359 s (no cache staged; the step's 235.6 s compile
+# behind them), then cuDNN attention at 90.6 ms a step at batch 256. Since then the train stage passes
+# train.time_budget_s, so STEPS is a cap and the cosine ends when the stage's time does, e.g.
+#   SETS="train.log_every=10 train.attention=cudnn" KEEP=4 CKPT_EVERY=1500 TRACE=1000:5 WAIT=560 \
+#     tools/gpu_learn.sh bg 875 small spatial 50 30000 256
+# with Warp's cache (.gpu/s4/warp-cache.tar.xz) staged into /tmp/gpu-stage in a call before the install.
 # Usage (after the install of tools/gpu_install.sh):
 #   source tools/gpu_install.sh && tools/gpu_learn.sh train [SECONDS [CONFIG [SUITE [EPISODES [STEPS [BATCH]]]]]]
 #   source tools/gpu_install.sh && tools/gpu_learn.sh eval [SUITE]
