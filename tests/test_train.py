@@ -567,11 +567,16 @@ def test_a_time_budget_ends_the_schedule_where_the_time_is_up(tmp_path, monkeypa
     monkeypatch.setattr(B, "after", after)
     monkeypatch.setattr(B, "CKPT_COST_S", 0.0)          # (3 s would be 30 of these 0.1 s steps)
     c = str(tmp_path / "c")
-    got = trainer.train(tc.get("state-mlp", {**BUDGET_RUN, "train.ckpt_every": "10"}), src, c, **quiet)
+    got = trainer.train(tc.get("state-mlp", {**BUDGET_RUN, "train.ckpt_every": "10", "train.time_budget_s": "40"}),
+                        src, c, **quiet)
     sched = json.load(open(os.path.join(c, "run.json")))["schedule"]
-    assert sched["revisions"] and sched["revisions"][0]["horizon"] < H - 2
-    assert all(r["step"] % 10 == 0 for r in sched["revisions"]) and got["steps"] == sched["horizon"]
-    assert got["interrupted_at"] in (None, got["checkpoints"][-1]) and clock.t <= 20
+    # decided at 43 for 0.1 s a step: 43 + 0.97 * (40 - 4.4 - 10) / 0.1025 = 285; the first checkpoint
+    # 40 steps on (90) times 0.2 s a step since 43 and moves the end earlier, the later ones again
+    assert sched["decided_at_step"] == h and sched["revisions"][0]["step"] == 90
+    ends = [285] + [r["horizon"] for r in sched["revisions"]]
+    assert ends == sorted(ends, reverse=True) and ends[1] < 200 and got["steps"] == sched["horizon"] == ends[-1]
+    assert all(r["step"] % 10 == 0 and abs(r["step_time_s"] - 0.2) < 0.01 for r in sched["revisions"])
+    assert got["interrupted_at"] in (None, got["checkpoints"][-1]) and clock.t <= 40
     monkeypatch.setattr(B, "after", slow)
     monkeypatch.undo()
     # stopped where the time is up (at step 70 here), resumed: the end is the recorded one and the

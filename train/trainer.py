@@ -322,8 +322,9 @@ class _TimeBudget:
     cosine ends: the schedule is then the one a run told that many steps from the start would have
     had. The horizon is the last step that fits in the time left, less ``RESERVE_S`` for the last
     checkpoint, at ``SAFETY`` of the measured pace and ``CKPT_COST_S`` per periodic checkpoint, at
-    most ``train.steps``. At each checkpoint the pace since the measurement began is measured again
-    and the horizon only ever shortened (the cosine then steps down a little); where the time left
+    most ``train.steps``. At each checkpoint at least ``MEASURE_STEPS`` after the last measurement,
+    the pace since then is measured again and the horizon only ever shortened (the cosine then
+    steps down a little); where the time left
     falls below ``RESERVE_S`` the run stops and checkpoints, as on SIGINT. A resumed run keeps the
     horizon its run.json records."""
 
@@ -362,17 +363,21 @@ class _TimeBudget:
         if self.mark is None:
             return None
         decide = self.horizon is None and step_no == self.mark[0] + self.MEASURE_STEPS
-        if not decide and not (checkpoint_step and self.horizon is not None and step_no >= self.mark[0] + self.MEASURE_STEPS):
+        if not decide and not (checkpoint_step and self.horizon is not None
+                               and step_no >= self.mark[0] + self.MEASURE_STEPS):
             return None
         jax.block_until_ready(metrics)
         now = self.clock()
-        dt = (now - self.mark[1]) / (step_no - self.mark[0])
+        # the pace since the last measurement: a slowdown shows at the next checkpoint
+        since = self.mark[0]
+        dt = (now - self.mark[1]) / (step_no - since)
+        self.mark = (step_no, now)
         h = self._fit(step_no, now, dt)
         if decide:
             self.horizon = h
             self.record = {"time_budget_s": self.budget, "horizon": h, "decided_at_step": step_no,
                            "step_time_s": dt, "revisions": []}
-            return (f"time budget {self.budget:g} s: {step_no - self.mark[0]} steps timed at {dt * 1e3:.1f} ms; the "
+            return (f"time budget {self.budget:g} s: {step_no - since} steps timed at {dt * 1e3:.1f} ms; the "
                     f"schedule ends at step {h}" + (f" (train.steps {self.steps})" if h < self.steps else "")
                     + f", {self.left(now):.0f} s left")
         if h >= self.horizon:
@@ -380,7 +385,7 @@ class _TimeBudget:
         old, self.horizon = self.horizon, h
         self.record["horizon"] = h
         self.record["revisions"].append({"step": step_no, "horizon": h, "step_time_s": dt})
-        return f"time budget: the steps ran at {dt * 1e3:.1f} ms since step {self.mark[0]}; the schedule now ends at step {h} (was {old})"
+        return f"time budget: the steps ran at {dt * 1e3:.1f} ms since step {since}; the schedule now ends at step {h} (was {old})"
 
     def out_of_time(self) -> bool:
         return self.budget is not None and self.left(self.clock()) < self.RESERVE_S
