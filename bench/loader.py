@@ -36,20 +36,6 @@ import sys
 import time
 
 
-def _store(episodes: int, length: int, size: int, seed: int = 0):
-    import numpy as np
-
-    from train.data import memory
-
-    rng = np.random.default_rng(seed)
-    n = episodes * length
-    f32 = lambda *shape: rng.uniform(-1, 1, shape).astype(np.float32)  # noqa: E731
-    frames = lambda: rng.integers(0, 256, (n, size, size, 3), dtype=np.uint8)  # noqa: E731
-    return memory.from_arrays("bench", np.full(episodes, length), f32(n, 7), f32(n, 8), f32(n, 7),
-                              [f"task {i % 10}" for i in range(episodes)], [f"bench/ep{i}" for i in range(episodes)],
-                              frames(), frames())
-
-
 def measure(config: str, batch: int, episodes: int, length: int, iters: int, warmup: int,
             step_ms: float | None = None) -> dict:
     import jax
@@ -58,13 +44,15 @@ def measure(config: str, batch: int, episodes: int, length: int, iters: int, war
     from cogvla_jax.tokenizer import load_tokenizer
     from train import config as tc
     from train.data.loader import Loader, LoaderConfig
+    from train.data.spec import CAMERAS
+    from train.selfcheck import synthetic_episodes
 
     run = tc.get(config)
     cfg = run.model
     if cfg.tokenizer != "byte":
         raise SystemExit(f"bench.loader: config {config!r} uses the SentencePiece tokenizer; give a byte-tokenizer config")
     t0 = time.perf_counter()
-    src = _store(episodes, length, cfg.image_size)
+    src = synthetic_episodes("bench", episodes, length, cfg.image_size)
     made_s = time.perf_counter() - t0
     loader = Loader(src, LoaderConfig.for_model(cfg, batch, augment=run.train.augment), load_tokenizer("byte"),
                     seed=0)
@@ -78,11 +66,10 @@ def measure(config: str, batch: int, episodes: int, length: int, iters: int, war
         if i >= warmup:
             host.append((t1 - t0) * 1e3)
             blocked.append((t2 - t0) * 1e3)
-    # the transform alone, its inputs on the device
-    idx = np.arange(batch) % src.num_steps
-    images = jax.device_put(np.stack([src.images[c].take(idx) for c in ("image", "wrist_image")][: cfg.num_images], 1))
-    state, actions = jax.device_put(src.state[idx]), jax.device_put(src.action[np.minimum(idx[:, None] + np.arange(
-        cfg.action.chunk), src.num_steps - 1)])
+    # the transform alone, its inputs (the loader's own gather of a batch of chunk starts) on the device
+    idx = loader.starts[0][np.arange(batch) % len(loader.starts[0])]
+    state, actions = jax.device_put(loader._gather(np.zeros(batch, int), idx)[:2])
+    images = jax.device_put(np.stack([src.images[c].take(idx) for c in CAMERAS[: cfg.num_images]], 1))
     st = {k: jax.device_put(v[np.zeros(batch, int)]) for k, v in loader._stats.items()}
     key = jax.random.PRNGKey(0)
     transform = []

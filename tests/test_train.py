@@ -592,7 +592,7 @@ def test_a_time_budget_ends_the_schedule_where_the_time_is_up(tmp_path, monkeypa
         return in_time(self) or stop_at["n"] == 70
     monkeypatch.setattr(B, "out_of_time", out_of_time)
     got = trainer.train(tc.get("state-mlp", BUDGET_RUN), src, d, **quiet)
-    assert got["interrupted_at"] == 70 and got["checkpoints"][-1] == 70 and got["stopped_by"] == "the time budget"
+    assert got["interrupted_at"] == 70 and got["checkpoints"][-1] == 70 and got["stopped_by"] == trainer.TIME_BUDGET_STOP == "the time budget"
     monkeypatch.setattr(B, "clock", _Clock(0.01))          # a resume with time to spare does not lengthen it
     got = trainer.train(tc.get("state-mlp", BUDGET_RUN), src, d, resume=True, **quiet)
     assert got["steps"] == H and got["checkpoints"][-1] == H

@@ -34,8 +34,8 @@ import logging
 import os
 import shutil
 import sys
-import warnings
 import tempfile
+import warnings
 
 import numpy as np
 import orbax.checkpoint as ocp

@@ -127,7 +127,7 @@ def cmd_train(args) -> int:
     from train.checkpoint import CheckpointError
     from train.data.spec import DataError
     from train.mesh import maybe_initialize_distributed
-    from train.trainer import RunDirError, preflight, train
+    from train.trainer import TIME_BUDGET_STOP, RunDirError, preflight, train
 
     try:
         sets = parse_sets(args.set)
@@ -158,7 +158,7 @@ def cmd_train(args) -> int:
     else:
         print(f"checkpoints in {summary['out']}: steps {summary['checkpoints']}; `cogvla plot-train {out}` draws the loss")
     # a signal's stop exits 130; the time budget's (train.time_budget_s) is the stop the run was given: 0
-    return 130 if summary.get("interrupted_at") is not None and summary.get("stopped_by") != "the time budget" else 0
+    return 130 if summary.get("interrupted_at") is not None and summary.get("stopped_by") != TIME_BUDGET_STOP else 0
 
 
 def cmd_export(args) -> int:

@@ -313,6 +313,10 @@ class _BackgroundCompile:
         return self.compiled, self.seconds, time.perf_counter() - t0
 
 
+# ``stopped_by`` of a run that train.time_budget_s stopped (a signal's name otherwise)
+TIME_BUDGET_STOP = "the time budget"
+
+
 class _TimeBudget:
     """``train.time_budget_s``: where a run's learning-rate schedule ends (its horizon), chosen while
     it runs, and where it stops if the time is up.
@@ -339,9 +343,13 @@ class _TimeBudget:
         """Created when the training call begins (its data are made later): the budget runs from here."""
         self.budget, self.start, self.steps, self.ckpt_every = budget_s, start, steps, ckpt_every
         self.t0 = self.clock()
-        self.record = dict(record) if record else None
-        self.horizon = int(record["horizon"]) if record else None
+        self.record = dict(record) if record else None      # run.json's "schedule", once decided
         self.mark = None        # (step, time) the pace is measured from
+
+    @property
+    def horizon(self) -> int | None:
+        """The step the schedule ends at, once decided (or recorded by the run resumed)."""
+        return int(self.record["horizon"]) if self.record else None
 
     def left(self, now: float) -> float:
         return self.budget - (now - self.t0)
@@ -353,7 +361,7 @@ class _TimeBudget:
 
     def after(self, step_no: int, metrics, checkpoint_step: bool) -> str | None:
         """After step ``step_no`` was dispatched: -> a log line where the horizon was set or
-        shortened (``self.horizon``, ``self.record``), else None."""
+        shortened (``self.record``), else None."""
         if self.budget is None:
             return None
         if step_no == self.start + self.MEASURE_FROM:
@@ -374,7 +382,6 @@ class _TimeBudget:
         self.mark = (step_no, now)
         h = self._fit(step_no, now, dt)
         if decide:
-            self.horizon = h
             self.record = {"time_budget_s": self.budget, "horizon": h, "decided_at_step": step_no,
                            "step_time_s": dt, "revisions": []}
             return (f"time budget {self.budget:g} s: {step_no - since} steps timed at {dt * 1e3:.1f} ms; the "
@@ -382,7 +389,7 @@ class _TimeBudget:
                     + f", {self.left(now):.0f} s left")
         if h >= self.horizon:
             return None
-        old, self.horizon = self.horizon, h
+        old = self.horizon
         self.record["horizon"] = h
         self.record["revisions"].append({"step": step_no, "horizon": h, "step_time_s": dt})
         return f"time budget: the steps ran at {dt * 1e3:.1f} ms since step {since}; the schedule now ends at step {h} (was {old})"
@@ -420,7 +427,7 @@ class _LoopTrace:
         import shutil
 
         from cogvla_jax.lfp import schedule_for
-        from runtime.atomic import write_json
+        from runtime.atomic import write_bytes, write_json
 
         jax.block_until_ready(metrics)
         jax.profiler.stop_trace()
@@ -429,9 +436,7 @@ class _LoopTrace:
             os.makedirs(self.out, exist_ok=True)
             tag = f"loop-{self.first}"
             shutil.move(path, os.path.join(self.out, f"{tag}.trace.json.gz"))
-            with gzip.open(os.path.join(self.out, f"{tag}.hlo.txt.gz.tmp"), "wt") as f:
-                f.write(self.compiled.as_text())
-            os.replace(os.path.join(self.out, f"{tag}.hlo.txt.gz.tmp"), os.path.join(self.out, f"{tag}.hlo.txt.gz"))
+            write_bytes(os.path.join(self.out, f"{tag}.hlo.txt.gz"), gzip.compress(self.compiled.as_text().encode()))
             pruning = [] if models.is_state_policy(self.cfg) else sorted(
                 i for i, k in enumerate(schedule_for(self.cfg)) if k is not None)
             write_json(os.path.join(self.out, "profile.json"), {"runs": [{
@@ -481,8 +486,10 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     tokenizer, tok_path = _tokenizer(cfg, tcfg.init)
     # the optimizer's state tree (the step builds the optimizer again, for the schedule's end)
     optimizer, _ = make_optimizer(tcfg.optim, tcfg.steps)
-    # a resumed time-budgeted run keeps the schedule's end its run.json records
-    schedule = ckpt_lib.read_json(os.path.join(out, ckpt_lib.RUN_FILE), "training run").get("schedule") if start else None
+    # a resumed run's run.json (preflight has read it already, refusing a damaged one): the resumes
+    # onto re-rolled demonstrations so far, and the schedule's end a time-budgeted run decided
+    previous = ckpt_lib.read_json(os.path.join(out, ckpt_lib.RUN_FILE), "training run") if start else {}
+    schedule = previous.get("schedule")
     budget = _TimeBudget(tcfg.time_budget_s, start, tcfg.steps, tcfg.ckpt_every, schedule)
     end = budget.horizon or tcfg.steps
     _, frozen_dtype = precision_dtypes(tcfg, platform)
@@ -549,8 +556,6 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     run_extra = {}
     if start:
         # the resumes onto re-rolled demonstrations so far, this one last
-        # (preflight has read this run.json already, refusing a resume whose file is damaged)
-        previous = ckpt_lib.read_json(os.path.join(out, ckpt_lib.RUN_FILE), "training run")
         notes = previous.get("resumed_on_new_rollouts", []) + ([resumed_note] if resumed_note else [])
         run_extra = {"resumed_on_new_rollouts": notes} if notes else {}
     run_json = {**run_extra,
@@ -650,7 +655,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
                     bar.set_total(end)
                     write_run_json()
                 if stop.signal is None and budget.out_of_time():
-                    stop.signal = "the time budget"
+                    stop.signal = TIME_BUDGET_STOP
                 # a stop request is served here, between steps, where the state, the loader's
                 # position and the step agree
                 if periodic or s + 1 == end or stop.signal:
