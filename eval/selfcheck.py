@@ -213,8 +213,11 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m eval.selfcheck")
     p.add_argument("--out", required=True)
     p.add_argument("--suites", default="spatial,object,goal,long")
+    p.add_argument("--root", default=None, help="the folder its rollouts and runs go in (default: a new temporary one, "
+                   "kept for inspection)")
     a = p.parse_args(argv)
-    root = tempfile.mkdtemp(prefix="cogvla-eval-selfcheck-")
+    root = a.root or tempfile.mkdtemp(prefix="cogvla-eval-selfcheck-")
+    os.makedirs(root, exist_ok=True)
     res: dict = {"root": root, "suites": {}}
     t0 = time.perf_counter()
     for suite in [s for s in a.suites.split(",") if s]:

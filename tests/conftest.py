@@ -41,15 +41,17 @@ def _has_gpu() -> bool:
 
 
 _ORIG_XLA_FLAGS = os.environ.get("XLA_FLAGS", "").replace("--xla_backend_optimization_level=0", "").strip()
-# Background checks: {name: (test files that read it, module run as `python -m MODULE ... --out JSON`, args)}.
+# Background checks: {name: (test files that read it, module run as `python -m MODULE ... --out JSON`, args)};
+# a trailing option in args (e.g. "--keep") is given the check's own work folder, which goes with the rest
+# of the check's temporary folder when the session ends (repeated runs on one machine filled its disk).
 # They run in subprocesses alongside the model tests, with XLA's default optimisation (at level 0 MJX
 # steps ~60x slower), and only when a selected test reads them. "eval" holds every closed-loop MJX
 # check (the suites under the expert, divergence, rendering) as well as cogvla eval's own.
 BACKGROUND = {
     # the converter against torch/timm/transformers/peft (a Python 3.11 reference venv); started first,
     # since the eval check evaluates one of its converted checkpoints (COGVLA_PARITY_JSON)
-    "parity": (("test_convert.py",), "train.convert.parity", []),
-    "eval": (("test_sim_rollouts.py", "test_eval.py", "test_shipped.py"), "eval.selfcheck", []),
+    "parity": (("test_convert.py",), "train.convert.parity", ["--keep"]),
+    "eval": (("test_sim_rollouts.py", "test_eval.py", "test_shipped.py"), "eval.selfcheck", ["--root"]),
     "data": (("test_data.py",), "train.data.selfcheck", []),
     "train": (("test_train.py",), "train.selfcheck", []),
 }
@@ -71,7 +73,10 @@ def pytest_collection_finish(session):
     for name, (test_files, module, args) in BACKGROUND.items():
         if not selected & set(test_files):
             continue
-        out = os.path.join(tempfile.mkdtemp(prefix=f"cogvla-{name}-selfcheck-"), "selfcheck.json")
+        tmp = tempfile.mkdtemp(prefix=f"cogvla-{name}-selfcheck-")
+        out = os.path.join(tmp, "selfcheck.json")
+        if args and args[-1].startswith("--"):
+            args = [*args, os.path.join(tmp, "work")]
         flags = (_ORIG_XLA_FLAGS + " " + BACKGROUND_XLA_FLAGS.get(name, "")).strip()
         env = dict(os.environ, XLA_FLAGS=flags, JAX_PLATFORMS=os.environ.get("JAX_PLATFORMS", "cpu"))
         if name == "eval" and "parity" in JOBS:   # the eval check evaluates the parity check's converted checkpoint
@@ -79,7 +84,26 @@ def pytest_collection_finish(session):
         log = open(out + ".log", "w")
         proc = subprocess.Popen([sys.executable, "-m", module, *args, "--out", out], stdout=subprocess.DEVNULL,
                                 stderr=log, env=env, cwd=root)
-        JOBS[name] = {"proc": proc, "out": out}
+        JOBS[name] = {"proc": proc, "out": out, "tmp": tmp, "log": log}
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Stop any background check still running (a test selection that never read it) and remove each
+    check's temporary folder, unless COGVLA_KEEP_SELFCHECK is set (to read its logs and rollouts)."""
+    keep = bool(os.environ.get("COGVLA_KEEP_SELFCHECK"))
+    for job in JOBS.values():
+        if job["proc"].poll() is None:
+            job["proc"].terminate()
+            try:
+                job["proc"].wait(timeout=30)
+            except Exception:  # noqa: BLE001 - a check that ignores SIGTERM is killed
+                job["proc"].kill()
+                job["proc"].wait()
+        job["log"].close()
+        if keep:
+            print(f"\nbackground check kept: {job['tmp']}")
+        else:
+            shutil.rmtree(job["tmp"], ignore_errors=True)
 
 
 def background_result(name: str, timeout: float = 3600):
