@@ -237,6 +237,89 @@ def fit_offset(offset, obj_half, obj_frame, region_half, region_frame, margin: f
     return np.clip(np.asarray(offset, float), -lim, lim)
 
 
+@dataclasses.dataclass(frozen=True)
+class Mug:
+    """A LIBERO mug, measured where it stands: ``mid`` the ring's centre (world xy), ``radius`` the
+    wall's, ``handle`` the corners (8, 3) of each geom above the base that is not the wall."""
+
+    mid: np.ndarray
+    radius: float
+    handle: list
+
+
+def mug_geometry(m, d, obj: "_Part") -> Mug | None:
+    """The wall is the ring of geoms that stand most of the mug's height (at least 6); the handle,
+    the rest that start above a fifth of it. None for a body without such a ring."""
+    pos, _ = obj.pose(d)
+    H = float(obj.half[2])
+    ring, rest = [], []
+    for g in colliding_geoms(m, obj.body):
+        c = geom_corners(m, d, g)
+        (ring if c[:, 2].max() - c[:, 2].min() > 0.6 * H else rest).append(c)
+    if len(ring) < 6:
+        return None
+    centres = np.array([c.mean(0)[:2] for c in ring])
+    mid = centres.mean(0)
+    radius = float(np.mean(np.linalg.norm(centres - mid, axis=1)))
+    return Mug(mid, radius, [c for c in rest if c[:, 2].min() > pos[2] + 0.2 * H])
+
+
+@dataclasses.dataclass(frozen=True)
+class Cavity:
+    """The room inside a fixture with one open side (LIBERO's microwave), about a point inside it:
+    ``u`` the horizontal unit direction into it through the opening; ``mouth`` the opening's plane
+    (its distance along ``u`` from the world's origin); ``centre`` a world point midway between the
+    side walls' inner faces (any height); ``floor`` and ``ceiling`` heights; ``back`` the back wall's
+    inner face along ``u``."""
+
+    u: np.ndarray
+    mouth: float
+    centre: np.ndarray
+    floor: float
+    ceiling: float
+    back: float
+
+
+def cavity(m, d, body: int, inside) -> Cavity:
+    """Read off the fixture body's own colliding geoms (not its subtree's: a door is a child body) in
+    its yaw frame: the walls are the geoms that span ``inside`` in height and across, each wholly to
+    one side of it; the open side is the one of the four with no wall. Raises if not exactly one is
+    open or the floor or ceiling is missing."""
+    F = _yaw_frame(np.asarray(d.xmat[body]).reshape(3, 3))
+    p = np.asarray(inside, float)
+    boxes = []
+    for g in range(int(m.body_geomadr[body]), int(m.body_geomadr[body] + m.body_geomnum[body])):
+        if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
+            continue
+        c = (geom_corners(m, d, g) - p) @ F
+        boxes.append((c.min(0), c.max(0)))
+    sides = {}        # (axis, sign) -> the inner face's distance from ``inside``
+    for axis in (0, 1):
+        other = 1 - axis
+        for lo, hi in boxes:
+            if not (lo[2] < 0 < hi[2] and lo[other] < 0 < hi[other]):
+                continue
+            for sign, face in ((1, lo[axis]), (-1, -hi[axis])):
+                if face > 0:
+                    sides[(axis, sign)] = min(sides.get((axis, sign), np.inf), face)
+    open_ = [(a, s) for a in (0, 1) for s in (1, -1) if (a, s) not in sides]
+    if len(open_) != 1:
+        raise LiberoExpertError(f"body {body}: {len(open_)} open sides about {p.round(3).tolist()}, not one")
+    axis, sign = open_[0]
+    u = -sign * F[:, axis]
+    other = 1 - axis
+    lat = 0.5 * (sides[(other, 1)] - sides[(other, -1)])
+    below = [hi[2] for lo, hi in boxes if hi[2] < 0 and lo[0] < 0 < hi[0] and lo[1] < 0 < hi[1]]
+    above = [lo[2] for lo, hi in boxes if lo[2] > 0 and lo[0] < 0 < hi[0] and lo[1] < 0 < hi[1]]
+    if not below or not above:
+        raise LiberoExpertError(f"body {body}: no {'floor' if not below else 'ceiling'} about {p.round(3).tolist()}")
+    # the opening's plane: the farthest reach towards the open side of the geoms around it
+    reach = max(float((hi if sign > 0 else -lo)[axis]) for lo, hi in boxes
+                if (lo[2] < 0 < hi[2] and lo[other] < 0 < hi[other]) or (lo[0] < 0 < hi[0] and lo[1] < 0 < hi[1]))
+    return Cavity(u=u, mouth=float(p @ u) - reach, centre=p + lat * F[:, other], floor=float(p[2] + max(below)),
+                  ceiling=float(p[2] + min(above)), back=float(p @ u) + sides[(axis, -sign)])
+
+
 class _Site:
     """A region site as a virtual body: the site's centre, the site's upright yaw frame."""
 
@@ -402,21 +485,12 @@ class LiberoExpert:
         inside, ``MUG_DEPTH`` below the rim, on the wall nearest the hand of those at least 100
         degrees from the handle, closing across the wall as a bowl's rim grasp does. The wall is the
         ring of geoms that stand most of the mug's height; the handle, the rest above its base."""
-        m = self.m
+        mug = mug_geometry(self.m, d, obj)
+        if mug is None or 2 * mug.radius < MUG_SPAN:
+            return None
         pos, F = obj.pose(d)
-        H = float(obj.half[2])
-        ring, rest = [], []
-        for g in colliding_geoms(m, obj.body):
-            c = geom_corners(m, d, g)
-            (ring if c[:, 2].max() - c[:, 2].min() > 0.6 * H else rest).append(c)
-        if len(ring) < 6:
-            return None
-        centres = np.array([c.mean(0)[:2] for c in ring])
-        mid = centres.mean(0)
-        radius = float(np.mean(np.linalg.norm(centres - mid, axis=1)))
-        if 2 * radius < MUG_SPAN:
-            return None
-        up = [c.mean(0)[:2] for c in rest if c[:, 2].min() > pos[2] + 0.2 * H]
+        H, mid, radius = float(obj.half[2]), mug.mid, mug.radius
+        up = [c.mean(0)[:2] for c in mug.handle]
         tcp = np.asarray(d.site_xpos[self.eef_site][:2], float)
         toward = tcp - mid
         choices = [a for a in np.arange(8) * np.pi / 4]
@@ -454,6 +528,7 @@ class LiberoExpert:
         tab = X.zero_table(1)
         self.parts: list = []
         self.rims: dict[int, _Rim] = {}    # prim -> the rim grasp of its round object
+        self.handle_places: dict = {}      # prim -> (Mug, Cavity) of a place by the handle (_HandlePlace)
         for k, st in enumerate(self.program):
             base = 1 + PER_PRIM * k
             tab["kind"][0, k] = X.KINDS[st.kind]
@@ -497,6 +572,10 @@ class LiberoExpert:
                 root = _Part(m, d, self._body(root_name))
                 tab["root"][0, k] = base + ROOT
                 tab["root_h"][0, k] = root.half[2]
+            mug = mug_geometry(m, d, obj) if instance_kind(st.obj) in MUGS else None
+            if st.front and region and root is not None and mug is not None and mug.handle:
+                # into a fixture's side opening by the handle (_HandlePlace), not by the phase machine
+                self.handle_places[k] = (mug, cavity(m, d, root.body, tgt.pose(d)[0]))
             self.parts += [obj, tgt, root]
         tab["n_prims"] = np.array([len(self.program)], np.int32)
         self.fields = {k: jnp.asarray(v) for k, v in tab.items()}
@@ -567,10 +646,11 @@ class LiberoExpert:
         import jax.numpy as jnp
 
         k = int(self.state[0])
-        if k < len(self.program) and self.program[k].kind in HOST_PRIMS:
+        if k < len(self.program) and (self.program[k].kind in HOST_PRIMS or k in self.handle_places):
             if self.joint is None:
                 st = self.program[k]
-                self.joint = (_Pusher(self, k) if st.kind == "push" else _Puller(self, st) if st.kind == "open" else
+                self.joint = (_HandlePlace(self, k, *self.handle_places[k]) if k in self.handle_places else
+                              _Pusher(self, k) if st.kind == "push" else _Puller(self, st) if st.kind == "open" else
                               _Slider(self, st) if st.kind == "close" else _Sweeper(self, st))
             act, done = self.joint.act()
             if done:      # the phase machine takes the next primitive, from where the hand is now
@@ -776,6 +856,128 @@ class _Pusher(_Stroke):
 
     def finished(self) -> bool:
         return self._line()[2] < self.TOL
+
+
+class _HandlePlace:
+    """``pick_place`` of a mug into a fixture that opens on one side (long 9: the microwave), by the
+    handle, the mug ahead of the hand.
+
+    The microwave's inside is 14.4 cm high and the mug 10.3 cm: a hand above the mug (its body
+    starts 3.3 cm above the tool centre point and rises 7 cm more) meets the opening's top edge, and
+    a grasp on the wall puts the hand's 21 cm across the fingers into the opening. In every one of
+    LIBERO's init states the handle points away from the microwave, so the fingers close across the
+    handle's outer bar, ``BAR`` of the way up it, the hand's long side along the opening; the mug
+    then goes in ahead of the hand, and the hand stays ``MOUTH`` outside the opening's plane (half
+    its 6.4 cm thickness and 4 mm). Phases: above the bar (fingers open, until the hand has
+    turned), down to it, close, up until the mug clears the fixture's floor by ``CLEAR``, in front
+    of the opening (the mug's centre ``AHEAD`` out of it, between the side walls, the hand turned
+    so the handle points out), in (as deep as the hand's limit allows, the mug ``BACK`` from the
+    back wall), down to ``DROP`` above the floor, let go, back out along the way in, up. The
+    targets follow the mug's own centre, so a mug that swings in the fingers is still placed."""
+
+    BAR, MOUTH, CLEAR, AHEAD, BACK, DROP = 0.8, 0.036, 0.02, 0.03, 0.01, 0.004
+    GRIP, RELEASE, TURNED, EMPTY = 10, 8, 0.05, 0.005
+
+    def __init__(self, ex: "LiberoExpert", k: int, mug: "Mug", room: "Cavity"):
+        self.ex, self.d = ex, ex.env.env.sim.data._data
+        self.obj = ex.parts[PER_PRIM * k + OBJ]
+        self.room, self.radius = room, mug.radius
+        pos, _ = self.obj.pose(self.d)
+        body = self.obj.body
+        R, o = np.asarray(self.d.xmat[body]).reshape(3, 3), np.asarray(self.d.xpos[body])
+        self.bottom = float(pos[2])
+        h = np.mean([c.mean(0)[:2] for c in mug.handle], axis=0) - mug.mid
+        h = np.array([h[0], h[1], 0.0]) / np.linalg.norm(h)
+        bar = max(mug.handle, key=lambda c: float(c.mean(0) @ h))      # the handle's outer bar
+        out = float(np.max((bar - np.r_[mug.mid, 0.0]) @ h))
+        half_bar = 0.5 * float(np.ptp(bar @ h))
+        z0, z1 = float(bar[:, 2].min()), float(bar[:, 2].max())
+        grasp = np.r_[mug.mid, 0.0] + (out - half_bar) * h
+        grasp[2] = z0 + self.BAR * (z1 - z0)
+        # in the mug body's own frame, so that both follow the mug
+        self.grasp_local = R.T @ (grasp - o)
+        self.mid_local = R.T @ (np.r_[mug.mid, pos[2]] - o)
+        self.reach = out - half_bar                      # the grasp's distance from the mug's axis
+        self.lift = grasp[2] - pos[2]                    # the grasp's height above the mug's bottom
+        # the hand closes across the handle: of the two such yaws, the one nearer the hand's
+        tcp_R = ex.hand()[1]
+        now = float(np.arctan2(tcp_R[1, 1], tcp_R[0, 1]))
+        cands = [_yaw_of(h) + np.pi / 2, _yaw_of(h) - np.pi / 2]
+        self.psi_grasp = min(cands, key=lambda a: _angle_apart(a, now))
+        # at the place the handle points out of the opening (-u): the hand turns by as much
+        turn = (_yaw_of(-room.u) - _yaw_of(h) + np.pi) % (2 * np.pi) - np.pi
+        self.psi_place = self.psi_grasp + turn
+        self.phase, self.timer, self.anchor = 0, 0, ex.hand()[0]
+
+    def _world(self, local) -> np.ndarray:
+        b = self.obj.body
+        return np.asarray(self.d.xpos[b]) + np.asarray(self.d.xmat[b]).reshape(3, 3) @ local
+
+    def _mug_target(self, tcp, centre) -> np.ndarray:
+        """The hand's target that brings the mug's bottom centre to ``centre``."""
+        return tcp + (np.asarray(centre, float) - self._world(self.mid_local))
+
+    def finished(self) -> bool:
+        c = self._world(self.mid_local)
+        r = self.room
+        return bool(r.mouth < float(c @ r.u) < r.back and c[2] < r.ceiling)
+
+    def act(self) -> tuple[np.ndarray, bool]:
+        r, tcp = self.room, self.ex.hand()[0]
+        grip, psi, tol = X.CLOSE_G, self.psi_place, 0.01
+        low = r.floor + self.CLEAR                       # the mug's bottom on the way in
+        lateral = r.centre - (r.centre @ r.u) * r.u
+        if self.phase == 0:           # above the handle's bar, fingers open, turning the hand; across
+            # at no less than the height it starts at (the hand's 21 cm met the open door's top edge)
+            target, speed, grip, psi = self._world(self.grasp_local) + np.array([0, 0, 0.08]), X.FAST, X.OPEN_G, self.psi_grasp
+            target[2] = max(target[2], self.anchor[2])
+        elif self.phase == 1:         # down to it
+            target, grip, psi, tol = self._world(self.grasp_local), X.OPEN_G, self.psi_grasp, 0.006
+            speed = X.FAST if tcp[2] > target[2] + 0.04 else X.SLOW
+        elif self.phase == 2:         # close
+            target, speed, psi, tol = self.anchor, X.SLOW, self.psi_grasp, -1.0
+        elif self.phase == 3:         # up, the mug's bottom above the fixture's floor
+            target, speed, psi = tcp + np.array([0, 0, low - self._world(self.mid_local)[2]]), X.SLOW, self.psi_grasp
+            target[2] = max(target[2], tcp[2])
+        elif self.phase == 4:         # in front of the opening, the handle turned to point out
+            c = lateral + (r.mouth - self.radius - self.AHEAD) * r.u
+            c[2] = low
+            target, speed = self._mug_target(tcp, c), X.SLOW
+        elif self.phase == 5:         # in, the hand outside the opening's plane
+            depth = min(r.mouth - self.MOUTH + self.reach, r.back - self.radius - self.BACK)
+            c = lateral + depth * r.u
+            c[2] = low
+            target, speed, tol = self._mug_target(tcp, c), X.SLOW, 0.006
+            limit = r.mouth - self.MOUTH
+            if float(target @ r.u) > limit:
+                target = target - (float(target @ r.u) - limit) * r.u
+        elif self.phase == 6:         # down onto the floor
+            c = self._world(self.mid_local)
+            c[2] = r.floor + self.DROP
+            target, speed, tol = self._mug_target(tcp, c), X.SLOW, 0.004
+        elif self.phase == 7:         # let go
+            target, speed, grip, tol = self.anchor, X.SLOW, X.OPEN_G, -1.0
+        elif self.phase == 8:         # back out along the way in
+            target, speed, grip, tol = self.anchor - 0.08 * r.u, X.FAST, X.OPEN_G, 0.02
+        else:                         # up
+            target, speed, grip, tol = self.anchor + np.array([0, 0, 0.06]), X.FAST, X.OPEN_G, 0.02
+        act = self.ex.servo(target, psi, speed, grip)
+        self.timer += 1
+        if self.phase in (0, 4):      # turned, too
+            turned = float(np.linalg.norm(X.rot_error_np(X.down_frame_np(psi), self.ex.hand()[1])))
+            nxt = (float(np.linalg.norm(target - tcp)) < tol and turned < self.TURNED) or self.timer >= X.PHASE_TIMEOUT
+        elif self.phase in (2, 7):
+            nxt = self.timer >= (self.GRIP if self.phase == 2 else self.RELEASE)
+        else:
+            nxt = float(np.linalg.norm(target - tcp)) < tol or self.timer >= X.PHASE_TIMEOUT
+        done = False
+        if nxt:
+            self.phase, self.timer, self.anchor = self.phase + 1, 0, tcp
+            if self.phase == 3 and self.ex.finger_gap() < self.EMPTY:
+                self.phase = 0        # the fingers shut on nothing: again from above
+            if self.phase == 10:
+                done = True
+        return act, done
 
 
 def _lean(direction: np.ndarray, angle: float) -> np.ndarray:

@@ -296,6 +296,87 @@ def test_a_wide_mug_is_grasped_on_its_wall_away_from_the_handle():
     assert ex._mug_wall(part, d) is None
 
 
+# a microwave-like box open on its -y side (in its own frame) with a door on a child body in front of
+# the opening, and a mug (a ring of 12 wall boxes, a handle on +y) on the table beside it
+_OVEN = """
+      <body name="oven" pos="0.2 0.4 0.9" euler="0 0 {yaw}">
+        <geom type="box" size="0.01 0.09 0.09" pos="-0.11 0 0.09"/>
+        <geom type="box" size="0.01 0.09 0.09" pos="0.11 0 0.09"/>
+        <geom type="box" size="0.1 0.01 0.09" pos="0 0.08 0.09"/>
+        <geom type="box" size="0.1 0.09 0.01" pos="0 0 0.01"/>
+        <geom type="box" size="0.1 0.09 0.01" pos="0 0 0.17"/>
+        {extra}
+        <body name="door" pos="-0.12 -0.1 0.09"><geom type="box" size="0.005 0.09 0.08" pos="0 -0.09 0"/></body>
+      </body>"""
+
+
+def _oven_and_mug(yaw_deg: float = 0.0, closed: bool = False):
+    import mujoco
+
+    ring = "".join(f'<geom type="box" size="0.012 0.006 0.05" pos="{0.05 * math.cos(a):.4f} {0.05 * math.sin(a):.4f} 0.05" '
+                   f'euler="0 0 {a:.4f}"/>' for a in np.arange(12) * np.pi / 6)
+    extra = '<geom type="box" size="0.1 0.01 0.09" pos="0 -0.1 0.09"/>' if closed else ""
+    xml = f"""<mujoco><worldbody><site name="grip" pos="-0.4 0.0 1.2"/>{_OVEN.format(yaw=yaw_deg, extra=extra)}
+      <body name="mug" pos="0.0 -0.1 0.9"><freejoint/>{ring}
+        <geom type="box" size="0.006 0.02 0.025" pos="0 0.075 0.06"/></body></worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    return m, d
+
+
+def test_the_cavity_of_a_fixture_open_on_one_side():
+    """LIBERO's microwave, read off its geoms (long 9): the open side is the one of four with no wall
+    (the door, a child body, does not count), the centre lies midway between the side walls, the
+    floor and ceiling are the faces above and below, the mouth the geoms' farthest reach out."""
+    for yaw in (0.0, 30.0):
+        m, d = _oven_and_mug(yaw)
+        c = lx.cavity(m, d, m.body("oven").id, d.xpos[m.body("oven").id] + [0.0, 0.0, 0.09])
+        a = math.radians(yaw)
+        into = np.array([-math.sin(a), math.cos(a), 0.0])        # the body's +y
+        np.testing.assert_allclose(c.u, into, atol=1e-9)
+        o = np.asarray(d.xpos[m.body("oven").id])
+        assert abs(c.mouth - (o @ into - 0.09)) < 1e-9 and abs(c.back - (o @ into + 0.07)) < 1e-9
+        assert abs(c.floor - 0.92) < 1e-9 and abs(c.ceiling - 1.06) < 1e-9
+        np.testing.assert_allclose(c.centre[:2], o[:2], atol=1e-9)
+    m, d = _oven_and_mug(closed=True)
+    with pytest.raises(lx.LiberoExpertError, match="0 open sides"):
+        lx.cavity(m, d, m.body("oven").id, d.xpos[m.body("oven").id] + [0.0, 0.0, 0.09])
+
+
+def test_a_mug_goes_into_a_side_opening_by_its_handle():
+    """long 9: the fingers close across the handle's outer bar, BAR of the way up it, and the hand
+    turns so that at the place the handle points out of the opening; the place is done once the mug's
+    centre is past the mouth, short of the back wall and below the ceiling."""
+    from types import SimpleNamespace
+
+    import mujoco
+
+    m, d = _oven_and_mug(yaw_deg=90.0)          # the opening now faces +x: u = -x
+    ex = _bare_expert(m)
+    ex.env = SimpleNamespace(env=SimpleNamespace(sim=SimpleNamespace(data=SimpleNamespace(_data=d))))
+    ex.C = np.eye(3)
+    part = lx._Part(m, d, m.body("mug").id, round_=True)
+    ex.parts = [part, None, None]
+    mug = lx.mug_geometry(m, d, part)
+    np.testing.assert_allclose(mug.mid, [0.0, -0.1], atol=1e-3)
+    assert len(mug.handle) == 1
+    room = lx.cavity(m, d, m.body("oven").id, d.xpos[m.body("oven").id] + [0.0, 0.0, 0.09])
+    hp = lx._HandlePlace(ex, 0, mug, room)
+    grasp = hp._world(hp.grasp_local)
+    # the handle's box spans 0.055-0.095 from the axis, 0.035-0.085 up: the bar's centre, 0.8 of the way up
+    np.testing.assert_allclose(grasp, [0.0, -0.1 + 0.075, 0.9 + 0.035 + 0.8 * 0.05], atol=2e-3)
+    assert abs(hp.reach - 0.075) < 2e-3
+    # the closing axis across the handle (+y): along x; at the place the handle points out of the
+    # opening, +x: the hand turns a quarter turn clockwise
+    assert lx._angle_apart(hp.psi_grasp, 0.0) < 1e-6 or lx._angle_apart(hp.psi_grasp, np.pi) < 1e-6
+    assert abs(((hp.psi_place - hp.psi_grasp + np.pi) % (2 * np.pi) - np.pi) - (-np.pi / 2)) < 1e-6
+    assert not hp.finished()
+    d.qpos[:3] = [0.2 - 0.03, 0.4, 0.925]          # the mug's origin moved inside the oven
+    mujoco.mj_forward(m, d)
+    assert hp.finished()
+
+
 def test_a_place_offset_keeps_the_object_inside_a_basket():
     """long 7, state 0: our program puts the soup can 4 cm from the basket's centre; LIBERO's basket
     is 12.2 cm across inside, and the 6.2 cm can met the wall and tipped the basket over. The
