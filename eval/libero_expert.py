@@ -105,7 +105,15 @@ HAND_HALF_LENGTH, HAND_HALF_THICKNESS = 0.105, 0.032
 # LIBERO's mugs: the kinds whose wall is grasped where the fingers (about 8 cm open) cannot span them
 # (LiberoExpert._mug_wall), how far below the rim, and the widest ring the fingers span
 MUGS = ("white_mug", "yellow_white_mug", "red_mug")
-MUG_DEPTH, MUG_SPAN = 0.03, 0.075
+MUG_DEPTH, MUG_SPAN = 0.022, 0.075
+# pick_place's carry (envs.experts: lift, over, down to the place), during which the carry height is
+# raised over the objects already near the place (LiberoExpert._raise_carry), and how far over them (m)
+CARRY_PHASES, CARRY_ROOM, CARRY_NEAR = (3, 5), 0.03, 0.15
+# a pick's approach is held while the hand is farther than this from above the grasp (m), for up to
+# this many steps in all (the phase machine's own limit is X.PHASE_TIMEOUT)
+APPROACH_TOL, APPROACH_STEPS = 0.02, 120
+# the arm's last joint, which turns the hand's yaw while it points down, and the room a turn leaves it (rad)
+WRIST_JOINT, WRIST_ROOM = "robot0_joint7", 0.15
 # virtual bodies per primitive: the object, the target, the target's fixture
 OBJ, TGT, ROOT = 0, 1, 2
 PER_PRIM = 3
@@ -478,6 +486,23 @@ class LiberoExpert:
             return dataclasses.replace(st, grasp_turn=0.0)
         return st
 
+    def _wrist_allows(self, psi: float) -> bool:
+        """Whether the phase machine's turn of the hand to closing yaw ``psi`` (the nearer of psi and
+        psi + pi, as ``envs.experts`` turns it) keeps the wrist's last joint ``WRIST_ROOM`` inside its
+        range, the turn made by that joint alone. True where the model has no such joint."""
+        j = self._mj.mj_name2id(self.m, self._mj.mjtObj.mjOBJ_JOINT, WRIST_JOINT)
+        if j < 0 or not self.m.jnt_limited[j]:
+            return True
+        d = self.env.env.sim.data._data
+        R = self.hand()[1]
+        turn = (psi - np.arctan2(R[1, 1], R[0, 1]) + np.pi / 2) % np.pi - np.pi / 2
+        axis_z = float(d.xaxis[j][2])
+        if abs(axis_z) < 0.5:            # the hand is not pointing down: the yaw is not this joint's alone
+            return True
+        q = float(d.qpos[self.m.jnt_qposadr[j]]) + turn / axis_z
+        lo, hi = self.m.jnt_range[j]
+        return bool(lo + WRIST_ROOM < q < hi - WRIST_ROOM)
+
     def _mug_wall(self, obj: "_Part", d):
         """(grasp point in the object's frame, grasp yaw) on the wall of a LIBERO mug too wide for the
         fingers, or None for one they span. LIBERO's mugs are 9.6-10.6 cm across (ours 5.8), and a grasp
@@ -498,6 +523,9 @@ class LiberoExpert:
             hd = np.mean(up, axis=0) - mid
             hyaw = np.arctan2(hd[1], hd[0])
             choices = [a for a in choices if _angle_apart(a, hyaw) >= np.radians(100)]
+        # of those, the ones the wrist can turn to (long 4's second mug: the nearest side needed joint 7
+        # past its limit, and the hand stopped 4 cm short of it), unless none
+        choices = [a for a in choices if self._wrist_allows(a)] or choices
         a = min(choices, key=lambda a: _angle_apart(a, _yaw_of(toward)))
         v = np.array([np.cos(a), np.sin(a), 0.0])
         world = np.array([mid[0], mid[1], pos[2] + H - MUG_DEPTH]) + radius * v
@@ -525,10 +553,20 @@ class LiberoExpert:
         import jax.numpy as jnp
 
         m, d = self.m, self.env.env.sim.data._data
+        # the finger-closing axis in the grip site's frame (ours is the hand frame's y axis)
+        Rs = np.asarray(d.site_xmat[self.eef_site]).reshape(3, 3)
+        close = np.asarray(d.xpos[self.fingers[0]]) - np.asarray(d.xpos[self.fingers[1]])
+        y = Rs.T @ (close / np.linalg.norm(close))
+        y = np.round(y)
+        if np.abs(y).sum() != 1:
+            raise LiberoExpertError(f"the gripper's fingers close along {y} of the grip site's frame, not along an axis")
+        zc = np.array([0.0, 0.0, 1.0])
+        self.C = np.stack([np.cross(y, zc), y, zc], axis=1)    # grip site frame -> our hand frame
         tab = X.zero_table(1)
         self.parts: list = []
         self.rims: dict[int, _Rim] = {}    # prim -> the rim grasp of its round object
         self.handle_places: dict = {}      # prim -> (Mug, Cavity) of a place by the handle (_HandlePlace)
+        self.walls: set = set()            # prims whose mug is grasped on its wall (_mug_wall)
         for k, st in enumerate(self.program):
             base = 1 + PER_PRIM * k
             tab["kind"][0, k] = X.KINDS[st.kind]
@@ -551,6 +589,7 @@ class LiberoExpert:
                 if instance_kind(st.obj) in MUGS:
                     wall = self._mug_wall(obj, d)
                     if wall is not None:
+                        self.walls.add(k)
                         tab["grasp"][0, k], tab["grasp_yaw"][0, k] = wall
                 if obj.round:
                     self.rims[k] = _Rim(d, obj, tab["grasp"][0, k])
@@ -582,21 +621,14 @@ class LiberoExpert:
         # the support surface: where most of the scene's free objects rest at the start (one held up
         # by a stove or in a drawer does not move it)
         free = sorted({int(m.jnt_bodyid[j]) for j in range(m.njnt) if m.jnt_type[j] == self._mj.mjtJoint.mjJNT_FREE})
+        self.free = [b for b in free if colliding_geoms(m, b)]
         z = [_Part(m, d, b).pose(d)[0][2] for b in free]
         self.dz = float(np.median(z)) - TABLE_Z
-        # the finger-closing axis in the grip site's frame (ours is the hand frame's y axis)
-        Rs = np.asarray(d.site_xmat[self.eef_site]).reshape(3, 3)
-        close = np.asarray(d.xpos[self.fingers[0]]) - np.asarray(d.xpos[self.fingers[1]])
-        y = Rs.T @ (close / np.linalg.norm(close))
-        y = np.round(y)
-        if np.abs(y).sum() != 1:
-            raise LiberoExpertError(f"the gripper's fingers close along {y} of the grip site's frame, not along an axis")
-        zc = np.array([0.0, 0.0, 1.0])
-        self.C = np.stack([np.cross(y, zc), y, zc], axis=1)    # grip site frame -> our hand frame
         self.state = (jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32),
                       jnp.zeros(3, jnp.float32))
         self.joint = None        # the running joint primitive, if any
         self._gap = None         # the fingers' distance at the last step
+        self._approach = 0       # steps in the running pick's approach (phase 0)
 
     def view(self) -> dict:
         import jax.numpy as jnp
@@ -670,13 +702,53 @@ class LiberoExpert:
         if (closing and self.program[k].kind == "pick_place" and int(self.state[1]) == CLOSE_PHASE
                 and int(self.state[2]) < X.PHASE_TIMEOUT - 1):
             self.state = (self.state[0], self.state[1], jnp.minimum(self.state[2], CLOSE_WAIT - 1), self.state[3])
+        # OSC_POSE crosses the table more slowly than our servos: a pick's approach (phase 0) that
+        # ran out of its steps with the hand still beside the grasp came down on the diagonal and
+        # swept the fingers into the mug (long 4, state 4). Hold the approach while the hand is
+        # more than APPROACH_TOL from above the grasp, up to APPROACH_STEPS in all
+        approach = k < len(self.program) and self.program[k].kind == "pick_place" and int(self.state[1]) == 0
+        self._approach = self._approach + 1 if approach else 0
+        if self._approach == 1 and k > 0 and k in self.walls:    # the wrist has turned since reset
+            wall = self._mug_wall(self.parts[PER_PRIM * k + OBJ], d)
+            if wall is not None:
+                self.fields["grasp"] = self.fields["grasp"].at[0, k].set(np.asarray(wall[0], np.float32))
+                self.fields["grasp_yaw"] = self.fields["grasp_yaw"].at[0, k].set(np.float32(wall[1]))
+        if approach and self._approach < APPROACH_STEPS and int(self.state[2]) >= X.PHASE_TIMEOUT - 2:
+            pos, F = self.parts[PER_PRIM * k + OBJ].pose(d)
+            g = pos + F @ np.asarray(self.fields["grasp"][0, k], float)
+            if np.linalg.norm(self.hand()[0][:2] - g[:2]) > APPROACH_TOL:
+                self.state = (self.state[0], self.state[1], jnp.asarray(X.PHASE_TIMEOUT - 2, jnp.int32), self.state[3])
         if k in self.rims:
             self._retarget_rim(k, d)
+        if k < len(self.program) and self.program[k].kind == "pick_place" and CARRY_PHASES[0] <= int(self.state[1]) <= CARRY_PHASES[1]:
+            self._raise_carry(k, d)
         act, *state = _jitted_step()(self.fields, *self.state, self.view())
         self.state = tuple(state)
         act = np.array(act, np.float64)
         act[:6] = np.clip(act[:6] * self.gain, -1.0, 1.0)
         return act
+
+    def _raise_carry(self, k: int, d) -> None:
+        """Raise prim ``k``'s carry (its ``lift`` above the grasp) so that the held object's bottom
+        clears by ``CARRY_ROOM`` the top of every other free object within ``CARRY_NEAR`` of the place.
+        Long 8: the second moka pot, carried at the machine's height, met the first one already on the
+        stove and knocked it off (init states 5 and 7)."""
+        obj, tgt = self.parts[PER_PRIM * k + OBJ], self.parts[PER_PRIM * k + TGT]
+        place = tgt.pose(d)[0][:2] + np.asarray(self.fields["offset"][0, k], float)
+        top = -np.inf
+        for b in self.free:
+            if b == obj.body:
+                continue
+            pts = np.concatenate([geom_corners(self.m, d, g) for g in colliding_geoms(self.m, b)])
+            if np.linalg.norm(pts[:, :2].mean(0) - place) < CARRY_NEAR:
+                top = max(top, float(pts[:, 2].max()))
+        if not np.isfinite(top):
+            return
+        tcp = np.asarray(d.site_xpos[self.eef_site], float)
+        hang = tcp[2] - obj.pose(d)[0][2]              # the TCP above the held object's bottom
+        start = float(self.state[3][2]) + self.dz       # the TCP where the lift began (LIBERO's heights)
+        lift = max(float(self.program[k].lift), top + CARRY_ROOM + hang - start)
+        self.fields["lift"] = self.fields["lift"].at[0, k].set(np.float32(lift))
 
     def _retarget_rim(self, k: int, d) -> None:
         """Move prim ``k``'s rim grasp to where the rim is now, once its round object has tipped.
