@@ -28,8 +28,10 @@ the knob's ``turn_on`` and the microwave's ``close_door`` sweep a hinge (``_Swee
 ``close`` pushes its handle (``_Slider``). The push runs here too (``_Pusher``): the machine's push
 from behind the object meets LIBERO's cabinet behind goal 5's plate, so the fingers push the plate's
 front rim from inside. A drawer's ``open`` grasps the handle bar from the front, the hand leaning
-72 degrees towards the cabinet, and pulls (``_Puller``). ``LiberoExpert`` raises
-``NotImplementedError`` for a program with a primitive none of these implements.
+72 degrees towards the cabinet, and pulls (``_Puller``). A mug placed into a fixture's side opening
+(long 9's microwave, 14 cm high inside) goes in ahead of the hand, held by its handle
+(``_HandlePlace``). ``LiberoExpert`` raises ``NotImplementedError`` for a program with a primitive
+none of these implements.
 """
 
 from __future__ import annotations

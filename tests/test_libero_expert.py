@@ -348,14 +348,11 @@ def test_a_mug_goes_into_a_side_opening_by_its_handle():
     """long 9: the fingers close across the handle's outer bar, BAR of the way up it, and the hand
     turns so that at the place the handle points out of the opening; the place is done once the mug's
     centre is past the mouth, short of the back wall and below the ceiling."""
-    from types import SimpleNamespace
-
     import mujoco
 
     m, d = _oven_and_mug(yaw_deg=90.0)          # the opening now faces +x: u = -x
     ex = _bare_expert(m)
-    ex.env = SimpleNamespace(env=SimpleNamespace(sim=SimpleNamespace(data=SimpleNamespace(_data=d))))
-    ex.C = np.eye(3)
+    ex.env, ex.C = _sim(m, d), np.eye(3)
     part = lx._Part(m, d, m.body("mug").id, round_=True)
     ex.parts = [part, None, None]
     mug = lx.mug_geometry(m, d, part)
@@ -375,6 +372,72 @@ def test_a_mug_goes_into_a_side_opening_by_its_handle():
     d.qpos[:3] = [0.2 - 0.03, 0.4, 0.925]          # the mug's origin moved inside the oven
     mujoco.mj_forward(m, d)
     assert hp.finished()
+
+
+def _sim(m, d):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(env=SimpleNamespace(sim=SimpleNamespace(data=SimpleNamespace(_data=d))))
+
+
+def test_a_wall_side_is_refused_where_the_wrist_cannot_turn_to_it():
+    """long 4's second mug: the side nearest the hand needed joint 7 past its limit. A turn of the
+    closing yaw (the nearer of psi and psi + pi, as the phase machine turns) is allowed only where
+    the last joint, turning about the pointing-down axis, stays WRIST_ROOM inside its range."""
+    import mujoco
+
+    xml = f"""<mujoco><compiler angle="radian"/><worldbody><body name="hand" pos="0 0 1.2">
+      <joint name="{lx.WRIST_JOINT}" type="hinge" axis="0 0 -1" limited="true" range="-2.9 2.9"/>
+      <geom type="box" size="0.01 0.05 0.01"/><site name="grip"/></body></worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    d.qpos[0] = 2.6
+    mujoco.mj_forward(m, d)
+    ex = _bare_expert(m)
+    ex.env, ex.C = _sim(m, d), np.eye(3)
+    R = ex.hand()[1]
+    now = math.atan2(R[1, 1], R[0, 1])
+    assert abs(now - (math.pi / 2 - 2.6)) < 1e-9        # the closing (site y) axis turns with -q about z
+    assert not ex._wrist_allows(now - 0.3)               # joint 7 to 2.9: past 2.9 - WRIST_ROOM
+    assert not ex._wrist_allows(now - 0.3 + math.pi)     # the same turn, the fingers swapped
+    assert ex._wrist_allows(now + 0.3)                   # away from the limit
+    assert ex._wrist_allows(now + 0.1 - math.pi)
+
+
+def test_a_carry_rises_over_what_already_stands_at_the_place():
+    """long 8: the second moka pot, carried at the machine's height, met the first on the stove. The
+    carry's lift is raised so that the held object's bottom clears, by CARRY_ROOM, the top of every
+    other free object within CARRY_NEAR of the place; one farther away does not count."""
+    import jax.numpy as jnp
+    import mujoco
+    from types import SimpleNamespace
+
+    xml = """<mujoco><worldbody><site name="grip" pos="0.0 0.0 1.05"/>
+      <site name="place" pos="0.3 0.0 0.9" size="0.05 0.05 0.001" type="box"/>
+      <body name="held" pos="0.0 0.0 0.95"><freejoint/><geom type="box" size="0.03 0.03 0.05" pos="0 0 0.05"/></body>
+      <body name="first" pos="0.35 0.05 0.9"><freejoint/><geom type="box" size="0.04 0.04 0.08" pos="0 0 0.08"/></body>
+      <body name="far" pos="-0.3 0.0 0.9"><freejoint/><geom type="box" size="0.04 0.04 0.3" pos="0 0 0.3"/></body>
+      </worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    ex = _bare_expert(m)
+    ex.env, ex.C, ex.dz = _sim(m, d), np.eye(3), 0.0
+    ex.program = [SimpleNamespace(kind="pick_place", lift=0.06)]
+    ex.parts = [lx._Part(m, d, m.body("held").id), lx._Site(m, m.site("place").id), None]
+    ex.free = [m.body(n).id for n in ("held", "first", "far")]
+    ex.fields = {"offset": jnp.zeros((1, 1, 2)), "lift": jnp.full((1, 1), 0.06)}
+    start = 1.0                                         # the TCP where the lift began
+    ex.state = (jnp.asarray(0), jnp.asarray(3), jnp.asarray(0), jnp.asarray([0.0, 0.0, start]))
+    ex._raise_carry(0, d)
+    hang = 1.05 - 0.95                                  # the TCP above the held box's bottom
+    want = 0.9 + 0.16 + lx.CARRY_ROOM + hang - start    # the first box's top, not the far one's
+    assert abs(float(ex.fields["lift"][0, 0]) - want) < 1e-6
+    d.qpos[m.jnt_qposadr[m.body("first").jntadr[0]]] = 0.6     # moved away: the program's own lift
+    mujoco.mj_forward(m, d)
+    ex.fields["lift"] = jnp.full((1, 1), 0.06)
+    ex._raise_carry(0, d)
+    assert abs(float(ex.fields["lift"][0, 0]) - 0.06) < 1e-6
 
 
 def test_a_place_offset_keeps_the_object_inside_a_basket():
