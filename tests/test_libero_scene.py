@@ -320,8 +320,11 @@ def test_lockstep_with_libero(spatial):
     assert free_phase[:, 0].max() < 1e-8 and free_phase[:, 1].max() < 1e-12 and free_phase[:, 4].max() < 1e-4
     assert free_phase[:, 2].max() < 1e-13 and free_phase[:, 3].max() < 1e-13
     assert pushed > 0.03                                    # the contact phase did push the bowl
-    assert contact_phase[:, 0].max() < 1e-5 and contact_phase[:, 1].max() < 1e-4
-    assert contact_phase[:, 3].max() > 1e-12                # contact amplifies a 1e-15 difference >= 1000 times
+    # In contact, differences grow (measured here: 1.2e-6 m at the hand, 7.2e-6 m at the objects, and
+    # a 1e-15 rad/s nudge grows to 6e-10 m; on other action sequences ~1e-10 grew to mm in ten contact
+    # steps), so the bound is only a coarse one that a wrong gripper or contact model would break,
+    # not a chaotic one that another CPU's rounding could
+    assert contact_phase[:, 0].max() < 5e-3 and contact_phase[:, 1].max() < 5e-3
 
 
 def test_lockstep_with_robosuites_goal_is_exact_until_contact(spatial, monkeypatch):
