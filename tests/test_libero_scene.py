@@ -271,16 +271,22 @@ def _arm_touches_an_object(m, d, ts) -> bool:
     return False
 
 
+def _warm_start(spatial, i: int):
+    """LIBERO reset with the export's seed, init state ``i`` set and one no-op step taken (past
+    robosuite's stale first step): (scene, env, live model, live data)."""
+    ts, env = spatial.scene, spatial.env
+    env.seed(ts.seed)
+    env.reset()
+    env.set_init_state(ts.init_states[i])
+    env.step(OFF)
+    return (ts, env, *spatial.live)
+
+
 def test_lockstep_with_libero(spatial):
     """After one warm-up env.step, LIBERO's state copied in, then 45 steps of one action sequence: 5
     random steps while the objects land, a reach to 10 cm above the first bowl with random turns, down
     beside it with the gripper closing, a push sideways. A second stepper starts 1e-15 rad/s off."""
-    ts, env = spatial.scene, spatial.env
-    env.seed(ts.seed)
-    env.reset()
-    env.set_init_state(ts.init_states[0])
-    env.step(OFF)
-    live, ld = spatial.live
+    ts, env, live, ld = _warm_start(spatial, 0)
     ours, nudged = scene.CStepper(ts), scene.CStepper(ts)
     for st in (ours, nudged):
         _copy_state(live, ld, st.model, st.data)
@@ -329,12 +335,7 @@ def test_lockstep_with_libero(spatial):
 
 def test_lockstep_with_robosuites_goal_is_exact_until_contact(spatial, monkeypatch):
     """The stepper itself, without the float32 ulp of the orientation goal: robosuite's goal fed in."""
-    ts, env = spatial.scene, spatial.env
-    env.seed(ts.seed)
-    env.reset()
-    env.set_init_state(ts.init_states[1])
-    env.step(OFF)
-    live, ld = spatial.live
+    ts, env, live, ld = _warm_start(spatial, 1)
     ours = scene.CStepper(ts)
     _copy_state(live, ld, ours.model, ours.data)
     state = scene.control_state_from_robosuite(env)
