@@ -505,14 +505,15 @@ class LiberoExpert:
         lo, hi = self.m.jnt_range[j]
         return bool(lo + WRIST_ROOM < q < hi - WRIST_ROOM)
 
-    def _mug_wall(self, obj: "_Part", d):
+    def _mug_wall(self, obj: "_Part", d, mug: "Mug | None" = None):
         """(grasp point in the object's frame, grasp yaw) on the wall of a LIBERO mug too wide for the
         fingers, or None for one they span. LIBERO's mugs are 9.6-10.6 cm across (ours 5.8), and a grasp
         at the centre put a finger on the rim (long 4's second mug, long 9). Here one finger goes
         inside, ``MUG_DEPTH`` below the rim, on the wall nearest the hand of those at least 100
         degrees from the handle, closing across the wall as a bowl's rim grasp does. The wall is the
-        ring of geoms that stand most of the mug's height; the handle, the rest above its base."""
-        mug = mug_geometry(self.m, d, obj)
+        ring of geoms that stand most of the mug's height; the handle, the rest above its base
+        (``mug``: as ``mug_geometry`` measured it, measured here if not given)."""
+        mug = mug_geometry(self.m, d, obj) if mug is None else mug
         if mug is None or 2 * mug.radius < MUG_SPAN:
             return None
         pos, F = obj.pose(d)
@@ -577,6 +578,7 @@ class LiberoExpert:
                 continue
             spec = get_spec(instance_kind(st.obj))
             obj = _Part(m, d, self._body(st.obj), round_=_is_round(spec))
+            mug = mug_geometry(m, d, obj) if instance_kind(st.obj) in MUGS else None
             tab["obj"][0, k] = base + OBJ
             tab["offset"][0, k] = st.offset
             tab["lift"][0, k] = st.lift
@@ -588,8 +590,8 @@ class LiberoExpert:
                 if turned is st and obj.round:
                     turned = self._clear_rim_turn(st, spec, obj, d)
                 tab["grasp"][0, k], tab["grasp_yaw"][0, k] = scaled_grasp(spec, turned, obj.half)
-                if instance_kind(st.obj) in MUGS:
-                    wall = self._mug_wall(obj, d)
+                if mug is not None:
+                    wall = self._mug_wall(obj, d, mug)
                     if wall is not None:
                         self.walls.add(k)
                         tab["grasp"][0, k], tab["grasp_yaw"][0, k] = wall
@@ -613,7 +615,6 @@ class LiberoExpert:
                 root = _Part(m, d, self._body(root_name))
                 tab["root"][0, k] = base + ROOT
                 tab["root_h"][0, k] = root.half[2]
-            mug = mug_geometry(m, d, obj) if instance_kind(st.obj) in MUGS else None
             if st.front and region and root is not None and mug is not None and mug.handle:
                 # into a fixture's side opening by the handle (_HandlePlace), not by the phase machine
                 self.handle_places[k] = (mug, cavity(m, d, root.body, tgt.pose(d)[0]))
@@ -623,7 +624,8 @@ class LiberoExpert:
         # the support surface: where most of the scene's free objects rest at the start (one held up
         # by a stove or in a drawer does not move it)
         free = sorted({int(m.jnt_bodyid[j]) for j in range(m.njnt) if m.jnt_type[j] == self._mj.mjtJoint.mjJNT_FREE})
-        self.free = [b for b in free if colliding_geoms(m, b)]
+        # the free bodies' colliding geoms, walked once here for _raise_carry's every carry step
+        self.free = {b: geoms for b in free if (geoms := colliding_geoms(m, b))}
         z = [_Part(m, d, b).pose(d)[0][2] for b in free]
         self.dz = float(np.median(z)) - TABLE_Z
         self.state = (jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32), jnp.zeros((), jnp.int32),
@@ -738,10 +740,10 @@ class LiberoExpert:
         obj, tgt = self.parts[PER_PRIM * k + OBJ], self.parts[PER_PRIM * k + TGT]
         place = tgt.pose(d)[0][:2] + np.asarray(self.fields["offset"][0, k], float)
         top = -np.inf
-        for b in self.free:
+        for b, geoms in self.free.items():
             if b == obj.body:
                 continue
-            pts = np.concatenate([geom_corners(self.m, d, g) for g in colliding_geoms(self.m, b)])
+            pts = np.concatenate([geom_corners(self.m, d, g) for g in geoms])
             if np.linalg.norm(pts[:, :2].mean(0) - place) < CARRY_NEAR:
                 top = max(top, float(pts[:, 2].max()))
         if not np.isfinite(top):

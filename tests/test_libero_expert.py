@@ -425,7 +425,7 @@ def test_a_carry_rises_over_what_already_stands_at_the_place():
     ex.env, ex.C, ex.dz = _sim(m, d), np.eye(3), 0.0
     ex.program = [SimpleNamespace(kind="pick_place", lift=0.06)]
     ex.parts = [lx._Part(m, d, m.body("held").id), lx._Site(m, m.site("place").id), None]
-    ex.free = [m.body(n).id for n in ("held", "first", "far")]
+    ex.free = {m.body(n).id: lx.colliding_geoms(m, m.body(n).id) for n in ("held", "first", "far")}
     ex.fields = {"offset": jnp.zeros((1, 1, 2)), "lift": jnp.full((1, 1), 0.06)}
     start = 1.0                                         # the TCP where the lift began
     ex.state = (jnp.asarray(0), jnp.asarray(3), jnp.asarray(0), jnp.asarray([0.0, 0.0, start]))
