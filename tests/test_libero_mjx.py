@@ -1,0 +1,137 @@
+"""LIBERO's ``env.step`` in MJX-Warp on CPU (envs/libero/mjx_stepper.py): the arm reader against C
+MuJoCo's on a small arm without LIBERO; then, with real LIBERO, a batch of spatial task 0's init states
+stepped in lockstep with the C-MuJoCo stepper (scene.CStepper, itself matched to LIBERO's env.step in
+tests/test_libero_scene.py), the buffers' overflow and bad input.
+
+Measured (2-core x86-64 CPU, Warp's CPU device, float32): over 6 policy steps (2 in free motion, 4 with
+the objects settling and the gripper closing), the end effector within 6e-7 m of C MuJoCo's float64 and
+every qpos within 1e-6; a policy step of a batch of 2 takes ~0.7 s, the first ~4 s with Warp's kernel
+cache warm (25-50 s cold).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from envs.libero import osc
+from eval import libero as lib
+
+MISSING = lib.missing_libero()
+
+ARM = """
+<mujoco>
+  <option timestep="0.002"/>
+  <worldbody>
+    <body name="box" pos="0.5 0 0.1"><freejoint/><geom type="box" size="0.02 0.02 0.02" mass="0.1"/></body>
+    <body name="l1" pos="0 0 0.2">
+      <joint name="j1" type="hinge" axis="0 0 1"/>
+      <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.03" mass="1"/>
+      <body name="l2" pos="0.3 0 0">
+        <joint name="j2" type="hinge" axis="0 1 0"/>
+        <geom type="capsule" fromto="0 0 0 0.25 0 0" size="0.025" mass="0.7"/>
+        <body name="l3" pos="0.25 0 0">
+          <joint name="j3" type="hinge" axis="1 0 0"/>
+          <geom type="box" size="0.03 0.02 0.02" mass="0.3"/>
+          <site name="ee" pos="0.05 0.01 0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>
+"""
+
+
+def test_arm_reader_matches_c_mujoco_on_a_small_arm():
+    import jax
+    import mujoco
+    from mujoco import mjx
+
+    from envs.libero import mjx_stepper
+
+    m = mujoco.MjModel.from_xml_string(ARM)
+    joints = [m.joint(n).id for n in ("j1", "j2", "j3")]
+    site = m.site("ee").id
+    assert mjx_stepper._arm_chain(m, site).tolist() == [False] * 6 + [True] * 3   # the box's 6 dofs are not the arm's
+    init, rng = np.array([0.1, -0.2, 0.3]), (np.full(3, -5.0), np.full(3, 5.0))
+    reader = mjx_stepper.ArmReader(m, joints, site, init, rng)
+    d = mujoco.MjData(m)
+    d.qpos[7:], d.qvel[:] = [0.4, -0.7, 1.1], np.linspace(-1, 1, m.nv)
+    want = osc.robot_from_mujoco(m, d, joints, site, init, rng)
+    mx = mjx.put_model(m, impl="warp")
+    dx = mjx.make_data(m, impl="warp", naconmax=16, njmax=64).replace(qpos=d.qpos.astype(np.float32),
+                                                                      qvel=d.qvel.astype(np.float32))
+    got = jax.jit(lambda dd: reader(mjx.forward(mx, dd)))(dx)
+    for name, w, g in zip(osc.Robot._fields, want, got):
+        np.testing.assert_allclose(np.asarray(g), w, atol=2e-5, rtol=2e-5, err_msg=name)
+    with pytest.raises(ValueError, match="eef_site_id: expected a site id"):
+        mjx_stepper.ArmReader(m, joints, 5, init, rng)
+
+
+# ---------------------------------------------------------------------- with LIBERO
+
+ACTIONS = [np.r_[0.3, -0.2, -0.4, 0, 0, 0.1, -1.0], np.r_[0.5, 0.1, -0.2, 0.05, 0, 0, 1.0],
+           np.r_[0, 0, 0, 0, 0, 0, 1.0]] * 2
+
+
+@pytest.fixture(scope="module")
+def spatial(tmp_path_factory):
+    if MISSING is not None:
+        pytest.skip(f"real LIBERO checks skipped: {MISSING}")
+    from envs.libero import mjx_stepper, scene
+
+    ts = scene.export_task("spatial", 0, tmp_path_factory.mktemp("scenes"))
+    return ts, mjx_stepper.MjxStepper(ts)
+
+
+def test_warp_steps_a_batch_in_lockstep_with_c_mujoco(spatial):
+    import jax.numpy as jnp
+
+    from envs.libero import scene
+
+    ts, st = spatial
+    ids = [0, 7]
+    d, c = st.reset(np.array(ids))
+    cs = [scene.CStepper(ts, st.model) for _ in ids]
+    ccs = [s.reset(i) for s, i in zip(cs, ids)]
+    np.testing.assert_allclose(np.asarray(d.qpos), np.stack([s.data.qpos for s in cs]), atol=1e-6)
+    site = ts.arm.eef_site_id
+    worst_ee = worst_q = 0.0
+    for a in ACTIONS:
+        d, c, overflow = st.step(d, c, jnp.asarray(np.stack([a] * len(ids)), jnp.float32))
+        st.check(overflow)
+        ccs = [s.step(cc, a) for s, cc in zip(cs, ccs)]
+        worst_ee = max(worst_ee, np.abs(np.asarray(d.site_xpos[:, site]) - np.stack([s.data.site_xpos[site] for s in cs])).max())
+        worst_q = max(worst_q, np.abs(np.asarray(d.qpos) - np.stack([s.data.qpos for s in cs])).max())
+    print(f"\nWarp against C MuJoCo over {len(ACTIONS)} steps: EE {worst_ee:.2e} m, qpos {worst_q:.2e}")
+    assert worst_ee < 1e-5 and worst_q < 2e-5
+    assert not bool(np.asarray(c.stale).any())
+    np.testing.assert_allclose(np.asarray(c.gripper), np.stack([cc.gripper for cc in ccs]), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(c.goal_ori), np.stack([cc.goal_ori for cc in ccs]), atol=1e-5)
+    # the finger moved: the gripper's ctrl went through (opened by -1, closing since)
+    assert np.abs(np.asarray(d.qpos[:, list(ts.gripper.qpos_adr)]) - ts.gripper.reset_qpos).max() > 1e-3
+
+
+def test_overflow_is_reported_and_bad_input_refused(spatial):
+    import jax.numpy as jnp
+
+    from envs.libero import mjx_stepper, scene
+
+    ts, st = spatial
+    tight = mjx_stepper.MjxStepper(ts, contacts_per_env=4, model=st.model)   # the table alone has more
+    d, c = tight.reset(np.array([0]))
+    for _ in range(3):                     # the objects land on the table in the third step (nacon ~120)
+        d, c, overflow = tight.step(d, c, jnp.zeros((1, 7), jnp.float32))
+    assert np.asarray(overflow).tolist() == [True]
+    with pytest.raises(scene.SceneError, match=r"overflowed .* in episodes \[0\]: raise contacts_per_env \(4\)"):
+        tight.check(overflow)
+    with pytest.raises(ValueError, match=r"actions: expected a float array of shape \(1, 7\)"):
+        st.step(d, c, jnp.zeros((2, 7), jnp.float32))
+    with pytest.raises(ValueError, match=r"actions: expected a float array of shape \(1, 7\)"):
+        st.step(d, c, np.zeros((1, 7), np.int32))
+    with pytest.raises(ValueError, match=r"init_ids: libero_spatial task 0 has init states 0..49, got values in \[3, 50\]"):
+        st.reset(np.array([3, 50]))
+    with pytest.raises(ValueError, match="init_ids: expected a non-empty 1-D int array"):
+        st.reset(np.array([0.0]))
+    with pytest.raises(ValueError, match="contacts_per_env: expected a positive int"):
+        mjx_stepper.MjxStepper(ts, contacts_per_env=0, model=st.model)
