@@ -101,11 +101,11 @@ def replay_mjx(ts, inits, actions: np.ndarray) -> dict:
     site, free = ts.arm.eef_site_id, [st.model.body(b).id for b in ts.free_bodies]
     N, T, _ = actions.shape
     t0 = time.perf_counter()
-    d, c = st.reset(np.asarray(inits))
+    d, c, _ = st.reset(np.asarray(inits))
     ee, obj = np.zeros((N, T, 3)), np.zeros((N, T, len(free), 3))
     first = None
     for t in range(T):
-        d, c, overflow = st.step(d, c, jnp.asarray(actions[:, t], jnp.float32))
+        d, c, overflow, _ = st.step(d, c, jnp.asarray(actions[:, t], jnp.float32))
         st.check(overflow)
         ee[:, t], obj[:, t] = np.asarray(d.site_xpos[:, site]), np.asarray(d.xpos[:, free])
         if first is None:

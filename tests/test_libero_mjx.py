@@ -91,14 +91,14 @@ def test_warp_steps_a_batch_in_lockstep_with_c_mujoco(spatial):
 
     ts, st = spatial
     ids = [0, 7]
-    d, c = st.reset(np.array(ids))
+    d, c, _ = st.reset(np.array(ids))
     cs = [scene.CStepper(ts, st.model) for _ in ids]
     ccs = [s.reset(i) for s, i in zip(cs, ids)]
     np.testing.assert_allclose(np.asarray(d.qpos), np.stack([s.data.qpos for s in cs]), atol=1e-6)
     site = ts.arm.eef_site_id
     worst_ee = worst_q = 0.0
     for a in ACTIONS:
-        d, c, overflow = st.step(d, c, jnp.asarray(np.stack([a] * len(ids)), jnp.float32))
+        d, c, overflow, _ = st.step(d, c, jnp.asarray(np.stack([a] * len(ids)), jnp.float32))
         st.check(overflow)
         ccs = [s.step(cc, a) for s, cc in zip(cs, ccs)]
         worst_ee = max(worst_ee, np.abs(np.asarray(d.site_xpos[:, site]) - np.stack([s.data.site_xpos[site] for s in cs])).max())
@@ -119,9 +119,9 @@ def test_overflow_is_reported_and_bad_input_refused(spatial):
 
     ts, st = spatial
     tight = mjx_stepper.MjxStepper(ts, contacts_per_env=4, model=st.model)   # the table alone has more
-    d, c = tight.reset(np.array([0]))
+    d, c, _ = tight.reset(np.array([0]))
     for _ in range(3):                     # the objects land on the table in the third step (nacon ~120)
-        d, c, overflow = tight.step(d, c, jnp.zeros((1, 7), jnp.float32))
+        d, c, overflow, _ = tight.step(d, c, jnp.zeros((1, 7), jnp.float32))
     assert np.asarray(overflow).tolist() == [True]
     with pytest.raises(scene.SceneError, match=r"overflowed .* in episodes \[0\]: raise contacts_per_env \(4\)"):
         tight.check(overflow)
@@ -135,3 +135,36 @@ def test_overflow_is_reported_and_bad_input_refused(spatial):
         st.reset(np.array([0.0]))
     with pytest.raises(ValueError, match="contacts_per_env: expected a positive int"):
         mjx_stepper.MjxStepper(ts, contacts_per_env=0, model=st.model)
+
+
+def test_proprio_is_liberos_observation_of_the_same_state(spatial):
+    import jax.numpy as jnp
+
+    from envs.libero import scene
+    from envs.libero.env import LiberoMjxEnv
+
+    ts, st = spatial
+    assert ts.observed_substep == 23
+    env = LiberoMjxEnv(ts, model=st.model)
+    s = env.reset(np.array([3, 11]))
+    for a in ACTIONS[:2]:
+        s = env.step(s, jnp.asarray(np.stack([a, a]), jnp.float32))
+    env.check(s)
+    assert np.asarray(s.t).tolist() == [2, 2]
+    got = np.asarray(env.proprio(s))
+    assert got.shape == (2, 8) and got.dtype == np.float32
+    live = scene.build_env("spatial", 0)      # LIBERO's own observation after the same two steps
+    try:
+        for b, i in enumerate((3, 11)):
+            live.reset()
+            live.set_init_state(ts.init_states[i])
+            for a in ACTIONS[:2]:
+                obs, _, _, _ = live.step(list(map(float, a)))
+            # robosuite's observables sample after the 24th of 25 mj_steps (ts.observed_substep)
+            np.testing.assert_allclose(got[b], lib.proprio(obs), atol=1e-5)
+        end = np.asarray(s.data.site_xpos[:, ts.arm.eef_site_id])
+        assert np.abs(end - got[:, :3]).max() > 1e-4       # the step's end is not what LIBERO observes
+    finally:
+        live.close()
+    # the gripper opened (-1) then closed for a step: the fingers' qpos moved off the reset's
+    assert np.abs(got[:, 6:] - np.asarray(ts.gripper.reset_qpos)).max() > 5e-4

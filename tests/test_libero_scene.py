@@ -93,6 +93,19 @@ def test_unknown_suites_and_tasks_are_refused(tmp_path):
     assert not any(tmp_path.iterdir())
 
 
+def test_observed_substep_follows_robosuites_sampling_clock():
+    # LIBERO's clock after set_init_state (measured): 0.004 s in, already sampled -> the update after
+    # the 24th mj_step of every 25 (0-based 23), for as long as an episode runs
+    liberos = dict(sampling_timestep=0.05, timer=0.004, sampled=True, delay=0.0)
+    assert scene.observed_substep(liberos, 25, 0.002) == 23
+    assert scene.observed_substep(dict(liberos, timer=0.0), 25, 0.002) == 0
+    assert scene.observed_substep(dict(liberos, timer=0.0, sampled=False), 25, 0.002) == 0
+    with pytest.raises(NotImplementedError, match="observation delay 0.001"):
+        scene.observed_substep(dict(liberos, delay=0.001), 25, 0.002)
+    with pytest.raises(NotImplementedError, match="sampled at substeps .* of different policy steps"):
+        scene.observed_substep(dict(liberos, sampling_timestep=0.03), 25, 0.002)   # 3 samples in 2 steps
+
+
 # ---------------------------------------------------------------------- with LIBERO
 
 @dataclasses.dataclass
@@ -375,7 +388,10 @@ def test_damaged_sidecars_are_refused_by_file_and_field(spatial, tmp_path, monke
              (rows, r"field 'init_states.states': expected 50 lists of 92 finite numbers .*shape \(50, 91\)"),
              (lambda m: m.update(xml_file="../elsewhere.xml"), r"field 'xml_file': expected the name of an XML file"),
              (lambda m: m["controller"].update(type="IK_POSE"), r"field 'controller': .*only OSC_POSE is ported"),
-             (lambda m: m.update(hash="abc"), r"field 'hash': expected a sha256 hex digest")]
+             (lambda m: m.update(hash="abc"), r"field 'hash': expected a sha256 hex digest"),
+             (lambda m: m["observation"].update(sampled=1), r"field 'observation.sampled': expected true or false"),
+             (lambda m: m["observation"].update(delay=0.01), r"field 'observation': observation delay 0.01"),
+             (lambda m: m["arm"].update(hand_body_id=-1), r"field 'arm.hand_body_id': expected a body id >= 0")]
     for edit, match in cases:
         path = _damage(spatial, tmp_path, edit)
         with pytest.raises(scene.SceneError, match=rf"{path}: {match}"):

@@ -40,6 +40,19 @@ def _buffer_overflows() -> int:
 
 
 @struct.dataclass
+class Seen:
+    """What robosuite's observables sample in a policy step: the sim in the update after the
+    ``scene.observed_substep``'th ``mj_step`` (23 of 25 in LIBERO), not after the last one. Then the
+    kinematics (sites, bodies, what the cameras render) are those of that substep's start and qpos is
+    one integration further. After a reset: the init state's (``set_init_state``'s forced update)."""
+
+    eef_pos: jax.Array         # (B, 3) the grip site (robot0_eef_pos)
+    hand_quat: jax.Array       # (B, 4) the hand body's (w, x, y, z) (robot0_eef_quat, reordered)
+    qpos: jax.Array            # (B, nq) qpos at the sample (robot0_gripper_qpos reads it)
+    kin_qpos: jax.Array        # (B, nq) the qpos the sampled kinematics and frames are of
+
+
+@struct.dataclass
 class Control:
     """robosuite's controller and gripper memory, batched: what ``scene.ControlState`` is for one env."""
 
@@ -102,9 +115,9 @@ class ArmReader:
 class MjxStepper:
     """A task's policy steps for a batch of episodes in MJX-Warp.
 
-    ``reset(init_ids)`` gives (data, control) at LIBERO's init states; ``step(data, control, actions)``
-    advances every episode one policy step of a (B, 7) action (6 OSC_POSE deltas in [-1, 1], the
-    gripper's sign) and returns (data, control, overflow). Both are jitted once per batch size."""
+    ``reset(init_ids)`` gives (data, control, seen) at LIBERO's init states; ``step(data, control,
+    actions)`` advances every episode one policy step of a (B, 7) action (6 OSC_POSE deltas in [-1, 1],
+    the gripper's sign) and returns (data, control, overflow, seen). Both are jitted once per batch size."""
 
     def __init__(self, scene: TaskScene, *, contacts_per_env: int = 512, constraints_per_env: int = 2048,
                  model=None):
@@ -128,6 +141,7 @@ class MjxStepper:
         self._arm_act, self._grip_act = np.array(a.actuator_ids), np.array(g.actuator_ids)
         self._grip_range = (np.array(g.ctrl_low, np.float32), np.array(g.ctrl_high, np.float32))
         self._states = np.asarray(scene.init_states, np.float32)
+        self._site, self._hand = a.eef_site_id, a.hand_body_id
         self._reset = jax.jit(self._reset_impl)
         self._step = jax.jit(self._step_impl)
 
@@ -149,8 +163,12 @@ class MjxStepper:
                              f"got values in [{ids.min()}, {ids.max()}]")
         return ids
 
+    def _seen(self, d, kin_qpos) -> Seen:
+        return Seen(eef_pos=d.site_xpos[:, self._site], hand_quat=d.xquat[:, self._hand], qpos=d.qpos,
+                    kin_qpos=kin_qpos)
+
     def reset(self, init_ids):
-        """(data, control) of B episodes at LIBERO's init states ``init_ids`` (B,), robosuite's
+        """(data, control, seen) of B episodes at LIBERO's init states ``init_ids`` (B,), robosuite's
         ``env.reset()`` then ``set_init_state``: the controller's reset cache is read by the first step."""
         ids = self._check_ids(init_ids)
         return self._reset(self._blank(int(ids.size)), jnp.asarray(self._states[ids]))
@@ -163,11 +181,12 @@ class MjxStepper:
         d = blank.replace(time=states[:, 0], qpos=states[:, 1:1 + nq], qvel=states[:, 1 + nq:])
         d = jax.vmap(mjx.forward, (None, 0))(self.mx, d)
         ori = jnp.broadcast_to(jnp.asarray(self._cached.ee_ori_mat), (B, 3, 3))
-        return d, Control(goal_ori=ori, gripper=jnp.zeros((B, 2), jnp.float32), stale=jnp.ones((B,), bool))
+        control = Control(goal_ori=ori, gripper=jnp.zeros((B, 2), jnp.float32), stale=jnp.ones((B,), bool))
+        return d, control, self._seen(d, d.qpos)
 
     # ----- step -----
     def step(self, data, control: Control, actions):
-        """One policy step of (B, 7) actions for every episode: (data, control, overflow (B,) bool)."""
+        """One policy step of (B, 7) actions for every episode: (data, control, overflow (B,) bool, seen)."""
         B = int(control.stale.shape[0])
         shape, dtype = getattr(actions, "shape", None), getattr(actions, "dtype", None)
         if shape != (B, 7) or dtype is None or not jnp.issubdtype(dtype, jnp.floating):
@@ -203,15 +222,18 @@ class MjxStepper:
             return ctrl, goal_pos, goal_ori, grip
 
         def substep(carry, k):
-            d, goal_pos, goal_ori, grip = carry
+            d, goal_pos, goal_ori, grip, seen = carry
             d = forward(mx, d)                                   # robosuite: sim.forward()
             ctrl, goal_pos, goal_ori, grip = jax.vmap(one, (0, 0, 0, 0, 0, 0, None))(
                 d, goal_pos, goal_ori, grip, control.stale, actions, k == 0)
+            start = d.qpos
             d = physics(mx, d.replace(ctrl=ctrl))
-            return (d, goal_pos, goal_ori, grip), None
+            seen = jax.tree.map(lambda new, old: jnp.where(k == self.scene.observed_substep, new, old),
+                                self._seen(d, start), seen)  # robosuite's observables sample here
+            return (d, goal_pos, goal_ori, grip, seen), None
 
         B = actions.shape[0]
-        init = (data, jnp.zeros((B, 3), jnp.float32), control.goal_ori, control.gripper)
-        (d, _, goal_ori, grip), _ = jax.lax.scan(substep, init, jnp.arange(cfg.substeps))
+        init = (data, jnp.zeros((B, 3), jnp.float32), control.goal_ori, control.gripper, self._seen(data, data.qpos))
+        (d, _, goal_ori, grip, seen), _ = jax.lax.scan(substep, init, jnp.arange(cfg.substeps))
         overflow = (d._impl.overflow.reshape(B) & _buffer_overflows()) != 0
-        return d, Control(goal_ori=goal_ori, gripper=grip, stale=jnp.zeros((B,), bool)), overflow
+        return d, Control(goal_ori=goal_ori, gripper=grip, stale=jnp.zeros((B,), bool)), overflow, seen

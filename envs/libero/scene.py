@@ -46,7 +46,7 @@ import numpy as np
 from envs.libero import osc
 from envs.libero import real as lib
 
-FORMAT = 1
+FORMAT = 2                           # 2: arm.hand_body (robosuite's robot_model.eef_name, the eef_quat body)
 STATE_LAYOUT = "robosuite MjSimState.flatten(): [time, qpos (nq), qvel (nv)]; no act, ctrl or warmstart"
 GRIPPER_SIGNS = (-1.0, 1.0)          # PandaGripper.format_action: finger 1 closes down, finger 2 up
 
@@ -89,6 +89,8 @@ class ArmSpec:
     reset_qpos: tuple[float, ...]        # robot.init_qpos, set by env.reset()
     eef_site: str                        # the controller's eef_name
     eef_site_id: int
+    hand_body: str                       # robot_model.eef_name: the body whose xquat is LIBERO's robot0_eef_quat
+    hand_body_id: int
 
 
 @dataclasses.dataclass(frozen=True)
@@ -137,6 +139,7 @@ class TaskScene:
     free_bodies: tuple[str, ...]         # bodies on free joints (the movable objects)
     fixtures: tuple[Fixture, ...]
     assets: tuple[str, ...]              # absolute paths of the asset files the XML names
+    observed_substep: int                # the substep after whose mj_step robosuite samples the observation
     init_states: np.ndarray = dataclasses.field(compare=False, repr=False)   # (50, 1 + nq + nv)
 
     @property
@@ -371,7 +374,8 @@ def _sidecar(env, name, t, task, seed, states, source, xml_file, digest, assets,
                   actuators=tuple(m.actuator(i).name for i in acts), actuator_ids=tuple(acts),
                   torque_low=tuple(map(float, low)), torque_high=tuple(map(float, high)),
                   initial_joint=tuple(map(float, c.initial_joint)), reset_qpos=tuple(map(float, r.init_qpos)),
-                  eef_site=c.eef_name, eef_site_id=int(m.site(c.eef_name).id))
+                  eef_site=c.eef_name, eef_site_id=int(m.site(c.eef_name).id),
+                  hand_body=r.robot_model.eef_name, hand_body_id=int(m.body(r.robot_model.eef_name).id))
     free = [m.body(int(m.jnt_bodyid[j])).name for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
     fixtures = [dict(body=b, pos=m.body(b).pos.tolist(), quat=m.body(b).quat.tolist())
                 for b in sorted(set(baked.get("body_pos", [])) | set(baked.get("body_quat", [])))]
@@ -387,6 +391,43 @@ def _sidecar(env, name, t, task, seed, states, source, xml_file, digest, assets,
         export=dict(xml_source="env.env.model.get_xml() (the text robosuite compiled the live sim from)",
                     baked_edits=baked, live_model_differences=diffs),
         init_states=dict(layout=STATE_LAYOUT, shape=list(states.shape), states=states.tolist()))
+
+
+def _observation_timing(env, states: np.ndarray) -> dict:
+    """robosuite's observables' sampling clock after ``set_init_state`` (what an episode starts from):
+    every observable samples its sensor in the update after some substep's ``sim.step``, on one clock."""
+    env.set_init_state(states[0])
+    clocks = {(ob._sampling_timestep, ob._time_since_last_sample, ob._sampled, ob._current_delay)
+              for ob in env.env._observables.values() if ob.is_enabled()}
+    if len(clocks) != 1:
+        raise NotImplementedError(f"observables on {len(clocks)} different sampling clocks: only one is ported")
+    period, timer, sampled, delay = clocks.pop()
+    return dict(sampling_timestep=float(period), timer=float(timer), sampled=bool(sampled), delay=float(delay))
+
+
+def observed_substep(timing: dict, substeps: int, model_timestep: float, steps: int = 5000) -> int:
+    """The substep (0-based) after whose ``mj_step`` robosuite's observables sample, in every policy step:
+    robosuite's ``Observable.update`` clock (float64, as it runs) over ``steps`` policy steps. After that
+    ``mj_step`` the sim's kinematics (site and body poses, what a camera sees) are those of the substep's
+    start and qpos is one integration further. Raises NotImplementedError if the substep drifts."""
+    if timing["delay"] != 0.0:
+        raise NotImplementedError(f"observation delay {timing['delay']}: only undelayed sampling is ported")
+    period, t, sampled = timing["sampling_timestep"], timing["timer"], timing["sampled"]
+    seen = set()
+    for k in range(steps * substeps):
+        t += model_timestep
+        if not sampled and period >= t:
+            seen.add(k % substeps)
+            sampled = True
+        if t >= period:
+            if not sampled:
+                seen.add(k % substeps)
+            t %= period
+            sampled = False
+    if len(seen) != 1:
+        raise NotImplementedError(f"robosuite's observations are sampled at substeps {sorted(seen)} of different "
+                                  f"policy steps: only a fixed substep is ported")
+    return seen.pop()
 
 
 def export_task(suite: str, task: int, cache_dir, *, seed: int = 0, env=None) -> TaskScene:
@@ -430,6 +471,7 @@ def export_task(suite: str, task: int, cache_dir, *, seed: int = 0, env=None) ->
         xml_file = f"{stem}-{digest[:16]}.xml"
         meta = _sidecar(env, name, t, task, seed, states, source, xml_file, digest, assets, baked,
                         model_differences(live, exported))
+        meta["observation"] = _observation_timing(env, states)
     finally:
         if own:
             env.close()
@@ -514,9 +556,12 @@ def load_scene(sidecar_path) -> TaskScene:
     arm = ArmSpec(**{f.name: r.get(f"arm.{f.name}", kind, None if f.name == "joints" else n)
                      for f, kind in zip(dataclasses.fields(ArmSpec), (
                          "list of strs", "list of ints", "list of ints", "list of ints", "list of strs", "list of ints",
-                         "list of floats", "list of floats", "list of floats", "list of floats", "str", "int"))})
+                         "list of floats", "list of floats", "list of floats", "list of floats", "str", "int",
+                         "str", "int"))})
     if arm.eef_site_id < 0:
         r.fail("arm.eef_site_id", "a site id >= 0", arm.eef_site_id)
+    if arm.hand_body_id < 0:
+        r.fail("arm.hand_body_id", "a body id >= 0", arm.hand_body_id)
     k = len(r.get("gripper.actuators", "list of strs"))
     g = len(r.get("gripper.joints", "list of strs"))
     kinds = {"model_class": ("str", None), "joints": ("list of strs", g), "qpos_adr": ("list of ints", g),
@@ -544,6 +589,16 @@ def load_scene(sidecar_path) -> TaskScene:
         sub = _Reader(path, {f"fixtures[{i}]": f})
         fixtures.append(Fixture(sub.get(f"fixtures[{i}].body", "str"), sub.get(f"fixtures[{i}].pos", "list of floats", 3),
                                 sub.get(f"fixtures[{i}].quat", "list of floats", 4)))
+    timing = {f: r.get(f"observation.{f}", "float") for f in ("sampling_timestep", "timer", "delay")}
+    timing["sampled"] = meta["observation"].get("sampled")
+    if not isinstance(timing["sampled"], bool):
+        r.fail("observation.sampled", "true or false", timing["sampled"])
+    if not timing["sampling_timestep"] > 0:
+        r.fail("observation.sampling_timestep", "a period > 0 s", timing["sampling_timestep"])
+    try:
+        seen_at = observed_substep(timing, control["substeps"], control["model_timestep"])
+    except NotImplementedError as e:
+        raise SceneError(f"{path}: field 'observation': {e}") from None
     width = 1 + sizes["nq"] + sizes["nv"]
     count = r.get("init_states.shape", "list of ints", 2)[0]
     try:
@@ -566,7 +621,7 @@ def load_scene(sidecar_path) -> TaskScene:
         language=r.get("language", "str"), seed=r.get("seed", "int"), xml_path=xml_path, sidecar_path=path,
         hash=digest, **sizes, arm=arm, gripper=grip, osc_config=cfg, **control,
         free_bodies=r.get("free_bodies", "list of strs"), fixtures=tuple(fixtures),
-        assets=r.get("assets", "list of strs"), init_states=states)
+        assets=r.get("assets", "list of strs"), observed_substep=seen_at, init_states=states)
 
 
 # ---------------------------------------------------------------------- the gripper
@@ -615,7 +670,8 @@ class CStepper:
         for field, names, ids, kind in (("arm.joint_ids", a.joints, a.joint_ids, "joint"),
                                         ("arm.actuator_ids", a.actuators, a.actuator_ids, "actuator"),
                                         ("gripper.actuator_ids", g.actuators, g.actuator_ids, "actuator"),
-                                        ("arm.eef_site_id", (a.eef_site,), (a.eef_site_id,), "site")):
+                                        ("arm.eef_site_id", (a.eef_site,), (a.eef_site_id,), "site"),
+                                        ("arm.hand_body_id", (a.hand_body,), (a.hand_body_id,), "body")):
             try:
                 found = tuple(getattr(m, kind)(nm).id for nm in names)
             except KeyError:
