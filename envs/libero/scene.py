@@ -46,7 +46,7 @@ import numpy as np
 from envs.libero import osc
 from envs.libero import real as lib
 
-FORMAT = 2                           # 2: arm.hand_body (robosuite's robot_model.eef_name, the eef_quat body)
+FORMAT = 2                           # 2: arm.hand_body, the observation clock, the goal
 STATE_LAYOUT = "robosuite MjSimState.flatten(): [time, qpos (nq), qvel (nv)]; no act, ctrl or warmstart"
 GRIPPER_SIGNS = (-1.0, 1.0)          # PandaGripper.format_action: finger 1 closes down, finger 2 up
 
@@ -140,6 +140,7 @@ class TaskScene:
     fixtures: tuple[Fixture, ...]
     assets: tuple[str, ...]              # absolute paths of the asset files the XML names
     observed_substep: int                # the substep after whose mj_step robosuite samples the observation
+    goal: object                         # envs.libero.goals.GoalSpec: LIBERO's success check in model ids
     init_states: np.ndarray = dataclasses.field(compare=False, repr=False)   # (50, 1 + nq + nv)
 
     @property
@@ -471,6 +472,9 @@ def export_task(suite: str, task: int, cache_dir, *, seed: int = 0, env=None) ->
         xml_file = f"{stem}-{digest[:16]}.xml"
         meta = _sidecar(env, name, t, task, seed, states, source, xml_file, digest, assets, baked,
                         model_differences(live, exported))
+        from envs.libero import goals
+
+        meta["goal"] = goals.compile_goals(env).to_json()
         meta["observation"] = _observation_timing(env, states)
     finally:
         if own:
@@ -599,6 +603,12 @@ def load_scene(sidecar_path) -> TaskScene:
         seen_at = observed_substep(timing, control["substeps"], control["model_timestep"])
     except NotImplementedError as e:
         raise SceneError(f"{path}: field 'observation': {e}") from None
+    from envs.libero import goals
+
+    try:
+        goal = goals.GoalSpec.from_json(meta.get("goal"))
+    except goals.GoalSpecError as e:
+        raise SceneError(f"{path}: field 'goal': {e}") from None
     width = 1 + sizes["nq"] + sizes["nv"]
     count = r.get("init_states.shape", "list of ints", 2)[0]
     try:
@@ -621,7 +631,7 @@ def load_scene(sidecar_path) -> TaskScene:
         language=r.get("language", "str"), seed=r.get("seed", "int"), xml_path=xml_path, sidecar_path=path,
         hash=digest, **sizes, arm=arm, gripper=grip, osc_config=cfg, **control,
         free_bodies=r.get("free_bodies", "list of strs"), fixtures=tuple(fixtures),
-        assets=r.get("assets", "list of strs"), observed_substep=seen_at, init_states=states)
+        assets=r.get("assets", "list of strs"), observed_substep=seen_at, goal=goal, init_states=states)
 
 
 # ---------------------------------------------------------------------- the gripper
