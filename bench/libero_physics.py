@@ -36,6 +36,7 @@ from bench import emit
 from runtime.provenance import commit, device_name
 
 EE_TOL, OBJ_TOL = 0.01, 0.02          # the issue's targets, metres
+GRACE = 10                             # wait actions replayed after the longest episode ends
 
 
 def _place_fixtures(env, ts) -> None:
@@ -63,7 +64,7 @@ def record_libero(suite: str, task: int, inits, steps: int, cache) -> dict:
         m0 = env.sim.model._model
         site, free = ts.arm.eef_site_id, [m0.body(b).id for b in ts.free_bodies]
         T = NUM_WAIT_STEPS + steps
-        acts = np.tile(np.asarray(DUMMY_ACTION), (len(inits), T, 1))
+        acts = np.tile(np.asarray(DUMMY_ACTION), (len(inits), T + GRACE, 1))
         ee, obj = np.zeros((len(inits), T, 3)), np.zeros((len(inits), T, len(free), 3))
         length, success, wall = np.zeros(len(inits), int), np.zeros(len(inits), bool), []
         for n, i in enumerate(inits):
@@ -86,6 +87,8 @@ def record_libero(suite: str, task: int, inits, steps: int, cache) -> dict:
             wall.append(time.perf_counter() - t0)
     finally:
         env.close()
+    T = int(length.max())                       # the longest episode: shorter ones go on with the wait action
+    acts, ee, obj = acts[:, :T + GRACE], ee[:, :T], obj[:, :T]
     return dict(scene=ts, actions=acts, ee=ee, obj=obj, length=length, success=success,
                 libero_s=float(np.sum(wall)))
 
@@ -96,22 +99,29 @@ def replay_mjx(ts, inits, actions: np.ndarray) -> dict:
     import jax.numpy as jnp
 
     from envs.libero.mjx_stepper import MjxStepper
+    from eval.libero import NUM_WAIT_STEPS
+
+    from envs.libero import goals
 
     st = MjxStepper(ts)
     site, free = ts.arm.eef_site_id, [st.model.body(b).id for b in ts.free_bodies]
+    success = jax.jit(lambda d: goals.success(ts.goal, d))
     N, T, _ = actions.shape
     t0 = time.perf_counter()
     d, c, _ = st.reset(np.asarray(inits))
-    ee, obj = np.zeros((N, T, 3)), np.zeros((N, T, len(free), 3))
+    ee, obj = np.zeros((N, T, 3)), np.zeros((N, T, len(free), 3))      # T: the actions with the grace steps
+    solved = np.zeros(N, int)                   # the first step after which LIBERO's check holds, 0: never
     first = None
     for t in range(T):
         d, c, overflow, _ = st.step(d, c, jnp.asarray(actions[:, t], jnp.float32))
         st.check(overflow)
         ee[:, t], obj[:, t] = np.asarray(d.site_xpos[:, site]), np.asarray(d.xpos[:, free])
+        now = np.asarray(success(d)) & (solved == 0) & (t >= NUM_WAIT_STEPS)
+        solved[now] = t + 1
         if first is None:
             jax.block_until_ready(d.qpos)
             first = time.perf_counter() - t0
-    return dict(ee=ee, obj=obj, mjx_s=time.perf_counter() - t0, first_step_s=first)
+    return dict(ee=ee, obj=obj, solved=solved, mjx_s=time.perf_counter() - t0, first_step_s=first)
 
 
 def replay_c(ts, inits, actions: np.ndarray) -> dict:
@@ -147,6 +157,7 @@ def compare(rec: dict, rep: dict, inits, ref: dict | None = None) -> list[dict]:
         bad = np.flatnonzero((e > EE_TOL) | (o_step > OBJ_TOL))
         worst = np.unravel_index(np.argmax(o), o.shape) if o.size else None
         rows.append(dict(init=int(i), steps=L, libero_success=bool(rec["success"][n]),
+                         mjx_success=bool(rep["solved"][n] > 0), mjx_solved_step=int(rep["solved"][n]) or None,
                          ee_max_m=float(e.max()), ee_mean_m=float(e.mean()),
                          obj_max_m=float(o_step.max()), obj_mean_m=float(o.mean()) if o.size else 0.0,
                          obj_worst=dict(body=names[worst[1]], step=int(worst[0]) + 1) if worst else None,
@@ -158,16 +169,21 @@ def compare(rec: dict, rep: dict, inits, ref: dict | None = None) -> list[dict]:
     return rows
 
 
-def run(suites, tasks, inits, steps: int, cache, reference: bool = True, log=print) -> dict:
+def run(suites, tasks, inits, steps, cache, reference: bool = True, log=print) -> dict:
+    """``steps``: policy steps after the waits, an int or "max" (each suite's, eval.libero.MAX_STEPS)."""
+    from eval.libero import MAX_STEPS
+
     out = dict(bench="libero-physics", device=device_name(), commit=commit(), steps=steps, ee_tol_m=EE_TOL,
                obj_tol_m=OBJ_TOL, inits=list(map(int, inits)), tasks=[])
     for suite in suites:
         for task in tasks:
-            rec = record_libero(suite, task, inits, steps, cache)
+            rec = record_libero(suite, task, inits, MAX_STEPS[suite] if steps == "max" else int(steps), cache)
             rep = replay_mjx(rec["scene"], inits, rec["actions"])
             ref = replay_c(rec["scene"], inits, rec["actions"]) if reference else None
             rows = compare(rec, rep, inits, ref)
             entry = dict(suite=suite, task=int(task), episodes=rows, libero_s=round(rec["libero_s"], 1),
+                         libero_successes=sum(r["libero_success"] for r in rows),
+                         mjx_successes=sum(r["mjx_success"] for r in rows),
                          mjx_s=round(rep["mjx_s"], 1), mjx_first_step_s=round(rep["first_step_s"], 1),
                          within=sum(r["within"] for r in rows))
             if ref is not None:
@@ -179,6 +195,8 @@ def run(suites, tasks, inits, steps: int, cache, reference: bool = True, log=pri
                 f"{entry['mjx_s']} s MJX)")
     eps = [r for t in out["tasks"] for r in t["episodes"]]
     out["within"], out["episodes"] = sum(r["within"] for r in eps), len(eps)
+    out["libero_successes"] = sum(r["libero_success"] for r in eps)
+    out["mjx_successes"] = sum(r["mjx_success"] for r in eps)
     if reference:
         out["c_within"] = sum(r["c_within"] for r in eps)
     return out
@@ -189,16 +207,19 @@ def table(res: dict) -> str:
              f"{res['device']}, commit {res['commit']}; within = EE <= {res['ee_tol_m'] * 100:g} cm and every "
              f"object <= {res['obj_tol_m'] * 100:g} cm at every step",
              "The C columns: the same actions in C MuJoCo float64 (scene.CStepper) against LIBERO, for scale.",
+             f"MJX successes: LIBERO's check (envs/libero/goals.py) in MJX-Warp on the replayed actions, by the end of "
+             f"the longest episode and {GRACE} wait actions more (shorter episodes continue with the wait action).",
              "", "| suite | task | within | EE max (cm) | EE mean (cm) | objects max (cm) | C within | C objects max (cm) "
-             "| LIBERO successes |", "|---|---|---|---|---|---|---|---|---|"]
+             "| LIBERO successes | MJX successes |", "|---|---|---|---|---|---|---|---|---|---|"]
     cm = lambda rows, k: f"{max(r[k] for r in rows) * 100:.3f}" if k in rows[0] else "—"   # noqa: E731
     for t in res["tasks"]:
         e = t["episodes"]
         c_within = f"{t['c_within']}/{len(e)}" if "c_within" in t else "—"
         lines.append(f"| {t['suite']} | {t['task']} | {t['within']}/{len(e)} | {cm(e, 'ee_max_m')} "
                      f"| {np.mean([r['ee_mean_m'] for r in e]) * 100:.3f} | {cm(e, 'obj_max_m')} | {c_within} "
-                     f"| {cm(e, 'c_obj_max_m')} | {sum(r['libero_success'] for r in e)}/{len(e)} |")
-    lines.append(f"\nwithin: {res['within']}/{res['episodes']} episodes"
+                     f"| {cm(e, 'c_obj_max_m')} | {t['libero_successes']}/{len(e)} | {t['mjx_successes']}/{len(e)} |")
+    lines.append(f"\nsuccesses: LIBERO {res['libero_successes']}/{res['episodes']}, MJX {res['mjx_successes']}/{res['episodes']}")
+    lines.append(f"within: {res['within']}/{res['episodes']} episodes"
                  + (f" (C MuJoCo: {res['c_within']}/{res['episodes']})" if "c_within" in res else ""))
     return "\n".join(lines)
 
@@ -218,7 +239,8 @@ def main(argv=None) -> int:
     p.add_argument("--suites", default="spatial,object,goal,long")
     p.add_argument("--tasks", default="0:10")
     p.add_argument("--inits", default="0:10")
-    p.add_argument("--steps", type=int, default=100)
+    p.add_argument("--steps", default="100", help="policy steps after the waits, or 'max': the suite's max steps "
+                   "(the episode runs until LIBERO's success)")
     p.add_argument("--cache", default=None, help="scene cache directory (default: a temporary one)")
     p.add_argument("--no-c-reference", action="store_true", help="skip the C-MuJoCo replay (~7 s an episode)")
     p.add_argument("--json", action="store_true")
@@ -235,13 +257,13 @@ def main(argv=None) -> int:
         raise SystemExit(f"--tasks: expected task indices in 0..9, got {a.tasks!r}")
     if not inits or min(inits) < 0 or max(inits) > 49:
         raise SystemExit(f"--inits: expected init state indices in 0..49, got {a.inits!r}")
-    if a.steps < 1:
-        raise SystemExit(f"--steps: expected a positive int, got {a.steps}")
+    if a.steps != "max" and not (a.steps.isdigit() and int(a.steps) > 0):
+        raise SystemExit(f"--steps: expected a positive int or 'max', got {a.steps!r}")
     lib.require_libero()
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
-        res = run(suites, tasks, inits, a.steps, a.cache or tmp, reference=not a.no_c_reference, log=lambda s: print(s, file=sys.stderr, flush=True))
+        res = run(suites, tasks, inits, a.steps if a.steps == "max" else int(a.steps), a.cache or tmp, reference=not a.no_c_reference, log=lambda s: print(s, file=sys.stderr, flush=True))
     res["command"] = "python -m bench.libero_physics " + " ".join(argv if argv is not None else sys.argv[1:])
     return emit("libero-physics", res, a.out, a.json, table)
 
