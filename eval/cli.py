@@ -313,15 +313,20 @@ def cmd_eval(args) -> int:
     from eval.policy import PolicyError
     from train.checkpoint import CheckpointError
 
-    if args.sim == "libero":        # eval/libero.py's own parser: it refuses the MJX-only flags (--physics, --nenv, --devices)
+    if args.sim in ("libero", "libero-mjx"):   # eval/libero.py's own parser: it refuses the MJX-only flags
         from eval import libero
 
-        return libero.main(_without_sim(args.argv[1:]), prog="cogvla eval --sim libero")
+        rest = _without_sim(args.argv[1:])
+        if args.sim == "libero-mjx":
+            return libero.main(["--sim", "libero-mjx", *rest], prog="cogvla eval")
+        return libero.main(rest, prog="cogvla eval --sim libero")
     try:
-        libero_only = [f for f, v in (("--workers", args.workers), ("--jpeg", args.jpeg or None),
-                                      ("--random-chunk", args.random_chunk)) if v is not None]
-        if libero_only:
-            raise UsageError(f"{', '.join(libero_only)}: only with --sim libero (real LIBERO)")
+        for flag, value, sims in (("--workers", args.workers, "libero (real LIBERO)"),
+                                  ("--jpeg", args.jpeg or None, "libero (real LIBERO)"),
+                                  ("--random-chunk", args.random_chunk, "libero or --sim libero-mjx"),
+                                  ("--scene-cache", args.scene_cache, "libero-mjx (LIBERO's scenes in MJX)")):
+            if value is not None:
+                raise UsageError(f"{flag}: only with --sim {sims}")
         if args.ckpt and args.server:
             raise UsageError("give either --ckpt DIR or --server HOST:PORT, not both")
         policy = "ckpt" if args.ckpt else ("server" if args.server else (args.policy or "ckpt"))
@@ -531,10 +536,12 @@ def add_eval(sub) -> None:
     pev.add_argument("--overwrite", action="store_true", help="replace an earlier report in --out")
     pev.add_argument("--quiet", action="store_true", help="no progress bar")
     pev.add_argument("--json", action="store_true", help="print the results JSON instead of the table")
-    pev.add_argument("--sim", default="mjx", choices=["mjx", "libero"],
+    pev.add_argument("--sim", default="mjx", choices=["mjx", "libero", "libero-mjx"],
                      help="mjx: our MJX suites (default); libero: real LIBERO, its robosuite scenes, init states and "
                           "success checks with OpenVLA-OFT's protocol (pip install -e '.[libero]'; eval/libero.py, "
-                          "docs/fidelity.md)")
+                          "docs/fidelity.md); libero-mjx: LIBERO's scenes exported into MJX-Warp, the same protocol, "
+                          "batched (eval/libero_mjx.py)")
+    pev.add_argument("--scene-cache", default=None, help="with --sim libero-mjx: the exported scenes' cache")
     pev.add_argument("--workers", default=None, help="with --sim libero: LIBERO envs in parallel processes (auto: the CPU count)")
     pev.add_argument("--jpeg", action="store_true", help="with --sim libero: JPEG-round-trip the frames as OpenVLA-OFT's evaluation does")
     pev.add_argument("--random-chunk", type=int, default=None, help="with --sim libero: the random policy's chunk")

@@ -542,6 +542,35 @@ def _policy_for(policy, suite: str):
     return pol
 
 
+def prepare(policy, *, suites, tasks, episodes_per_task, resolution, workers, max_steps, replan, out, overwrite,
+            seed) -> tuple:
+    """An evaluation's arguments checked, before anything runs: (suites, tasks per suite, a policy per
+    suite, the task table, the init ids). Shared by ``evaluate_libero`` and eval/libero_mjx.py."""
+    suites, table = check_args(suites=suites, tasks=tasks, episodes_per_task=episodes_per_task,
+                               resolution=resolution, workers=workers, max_steps=max_steps)
+    if os.path.exists(os.path.join(out, "results.json")) and not overwrite:
+        raise LiberoError(f"--out {out}: holds results.json from an earlier evaluation; pass --overwrite to replace "
+                          f"it, or choose another --out")
+    policies = {s: _policy_for(policy, s) for s in suites}
+    for s, p in policies.items():
+        check_args(suites=(s,), tasks=table[s], episodes_per_task=episodes_per_task, resolution=resolution,
+                   workers=workers, max_steps=max_steps, replan=replan, chunk=p.chunk)
+    return suites, table, policies, task_table(suites), init_ids_for(episodes_per_task, seed)
+
+
+def suite_reports(results: list[dict], suites, table, names) -> dict:
+    """Per suite, ``eval.report.suite_results`` of the episodes' rows, with LIBERO's task names."""
+    from eval.report import suite_results
+
+    out = {}
+    for s in suites:
+        out[s] = suite_results(s, {t: _Task(names[s][t][1]) for t in table[s]},
+                               _EpisodeArrays([r for r in results if r["suite"] == s]))
+        for row in out[s]["tasks"]:
+            row["libero_name"] = names[s][row["index"]][0]
+    return out
+
+
 def evaluate_libero(policy, *, suites=("spatial",), tasks=None, episodes_per_task: int = NUM_INIT_STATES,
                     resolution: int = DEFAULT_RESOLUTION, workers: int = 2, out: str = "runs/eval-libero",
                     progress: bool = False, seed: int = 0, replan: int | None = None, max_steps: int | None = None,
@@ -556,7 +585,7 @@ def evaluate_libero(policy, *, suites=("spatial",), tasks=None, episodes_per_tas
 
     from eval.policy import PolicyError, PolicyInput
     from eval.remote import RemotePolicy
-    from eval.report import latency_stats, rate, suite_results, write_gif, write_report
+    from eval.report import latency_stats, rate, write_gif, write_report
     from eval.serve import buckets
     from train.metrics import Progress
 
@@ -564,18 +593,11 @@ def evaluate_libero(policy, *, suites=("spatial",), tasks=None, episodes_per_tas
     require_libero()
     if pool is not None:
         resolution, workers, jpeg = pool.resolution, pool.n, pool.jpeg
-    suites, table = check_args(suites=suites, tasks=tasks, episodes_per_task=episodes_per_task,
-                               resolution=resolution, workers=workers, max_steps=max_steps)
-    if os.path.exists(os.path.join(out, "results.json")) and not overwrite:
-        raise LiberoError(f"--out {out}: holds results.json from an earlier evaluation; pass --overwrite to replace "
-                          f"it, or choose another --out")
     t_all = time.perf_counter()
-    policies = {s: _policy_for(policy, s) for s in suites}
-    for s, p in policies.items():
-        check_args(suites=(s,), tasks=table[s], episodes_per_task=episodes_per_task, resolution=resolution,
-                   workers=workers, max_steps=max_steps, replan=replan, chunk=p.chunk)
-    names = task_table(suites)
-    init_ids = init_ids_for(episodes_per_task, seed)
+    suites, table, policies, names, init_ids = prepare(policy, suites=suites, tasks=tasks,
+                                                       episodes_per_task=episodes_per_task, resolution=resolution,
+                                                       workers=workers, max_steps=max_steps, replan=replan, out=out,
+                                                       overwrite=overwrite, seed=seed)
     queue = [_Episode(s, t, int(i), names[s][t][1], video=videos and j == 0, pos=j)
              for s in suites for t in table[s] for j, i in enumerate(init_ids)]
     total = len(queue)
@@ -705,13 +727,7 @@ def evaluate_libero(policy, *, suites=("spatial",), tasks=None, episodes_per_tas
     keys = [(s, t, int(i)) for s in suites for t in table[s] for i in init_ids]
     order = {key: k for k, key in enumerate(keys)}
     results.sort(key=lambda r: order[(r["suite"], r["task"], r["init"])])
-    res_suites = {}
-    for s in suites:
-        rs = [r for r in results if r["suite"] == s]
-        ep = _EpisodeArrays(rs)
-        res_suites[s] = suite_results(s, {t: _Task(names[s][t][1]) for t in table[s]}, ep)
-        for row in res_suites[s]["tasks"]:
-            row["libero_name"] = names[s][row["index"]][0]
+    res_suites = suite_reports(results, suites, table, names)
     tm = {k: sum(t[k] - b[k] for t, b in zip(timing, before)) for k in timing[0]}
     wall.update(sim=tm["step"] - tm["render"], render=tm["render"], setup=setup, total=time.perf_counter() - t_all)
     described = policies[suites[0]].describe()
@@ -804,6 +820,11 @@ def build_parser(prog: str = "python -m eval.libero") -> argparse.ArgumentParser
     p.add_argument("--jpeg", action="store_true", help="JPEG-round-trip the frames as OpenVLA-OFT's evaluation does "
                    "(for checkpoints trained on RLDS JPEG frames, e.g. converted OFT ones)")
     p.add_argument("--no-videos", action="store_true")
+    p.add_argument("--sim", default="libero", choices=["libero", "libero-mjx"],
+                   help="libero: robosuite in --workers processes (default); libero-mjx: LIBERO's scenes in MJX-Warp, "
+                        "every episode of a task in one batch (eval/libero_mjx.py)")
+    p.add_argument("--scene-cache", default=None,
+                   help="--sim libero-mjx: where the exported scenes are cached (default ~/.cache/cogvla/libero-scenes)")
     p.add_argument("--out", default="runs/eval-libero")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier report in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -883,6 +904,16 @@ def run(args, *, command: str, log=None) -> dict:
         else:
             policy = RandomPolicy(args.random_chunk, args.seed)
         res_px = resolution_for(kind, loaded, remote, args.resolution)
+        if getattr(args, "sim", "libero") == "libero-mjx":
+            from eval.libero_mjx import evaluate_libero_mjx
+
+            if args.jpeg or args.workers not in (None, "auto"):
+                raise LiberoError("--jpeg, --workers: only with --sim libero (real LIBERO's worker processes)")
+            out = args.out if args.out != "runs/eval-libero" else "runs/eval-libero-mjx"
+            return evaluate_libero_mjx(policy, suites=suites, tasks=tasks, episodes_per_task=args.episodes_per_task,
+                                       resolution=res_px, out=out, seed=args.seed, replan=args.replan,
+                                       max_steps=args.max_steps, videos=not args.no_videos, overwrite=args.overwrite,
+                                       command=command, scene_cache=args.scene_cache, log=log)
         return evaluate_libero(policy, suites=suites, tasks=tasks, episodes_per_task=args.episodes_per_task,
                                resolution=res_px, workers=workers, out=args.out, progress=not args.quiet,
                                seed=args.seed, replan=args.replan, max_steps=args.max_steps, videos=not args.no_videos,

@@ -597,6 +597,10 @@ CASES = [
     C("plot-train-out-is-a-directory", ["plot-train", "{run}", "--out", "{outdir}"], "--out"),
     # ---- eval --sim libero (eval/libero.py's own parser and checks; no LIBERO worker starts)
     C("eval-libero-only-flag-on-mjx", ["eval", "--policy", "random", "--workers", "2", "--out", "{new}"], "only with --sim libero"),
+    C("eval-scene-cache-on-mjx", ["eval", "--policy", "random", "--scene-cache", "{new}", "--out", "{new}"],
+      "--scene-cache: only with --sim libero-mjx"),
+    C("eval-libero-mjx-zero-episodes", ["eval", "--sim", "libero-mjx", "--policy", "random", "--episodes-per-task", "0",
+                                        "--out", "{new}"], "--episodes-per-task"),
     C("eval-libero-mjx-only-flag", ["eval", "--sim", "libero", "--policy", "random", "--physics", "mujoco", "--out", "{new}"],
       "unrecognized arguments: --physics"),
     C("eval-libero-zero-episodes", ["eval", "--sim", "libero", "--policy", "random", "--episodes-per-task", "0",

@@ -168,3 +168,25 @@ def test_proprio_is_liberos_observation_of_the_same_state(spatial):
         live.close()
     # the gripper opened (-1) then closed for a step: the fingers' qpos moved off the reset's
     assert np.abs(got[:, 6:] - np.asarray(ts.gripper.reset_qpos)).max() > 5e-4
+
+
+def test_eval_sim_libero_mjx_runs_the_protocol_and_reports(spatial, tmp_path, capsys):
+    import json
+
+    from eval import libero as evl
+
+    ts, _ = spatial
+    out = tmp_path / "ev"
+    args = ["--sim", "libero-mjx", "--policy", "random", "--suites", "spatial", "--tasks", "0",
+            "--episodes-per-task", "2", "--max-steps", "12", "--resolution", "64", "--out", str(out),
+            "--scene-cache", str(ts.sidecar_path.parent), "--quiet"]
+    assert evl.main(args) == 0
+    res = json.loads((out / "results.json").read_text())
+    assert res["sim"] == "libero-mjx" and res["episodes"] == 2 and res["resolution"] == 64
+    assert [(r["init"], r["success"], r["length"]) for r in res["per_episode"]] == [(0, False, 12), (1, False, 12)]
+    assert res["protocol"]["wait_steps"] == 10 and res["protocol"]["max_steps"] == {"spatial": 12}
+    assert res["videos"] == ["videos/spatial_task00.gif"] and (out / "videos" / "spatial_task00.gif").is_file()
+    assert res["policy_latency"]["queries"] == 2 and res["policy_latency"]["batch"] == 2   # 8-step chunks
+    capsys.readouterr()
+    assert evl.main(args + ["--workers", "2", "--overwrite"]) == 2
+    assert "--workers: only with --sim libero" in capsys.readouterr().err

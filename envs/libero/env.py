@@ -1,4 +1,4 @@
-"""One LIBERO task in MJX-Warp, batched: reset, step, proprio (issue 24).
+"""One LIBERO task in MJX-Warp, batched: reset, step, proprio, success, render (issue 24).
 
 ``LiberoMjxEnv(scene)`` wraps ``MjxStepper`` with the episode's bookkeeping in a ``State`` (a
 ``flax.struct`` dataclass, like envs/env.py's) and LIBERO's observation of the robot:
@@ -7,7 +7,10 @@
 and ``robot0_gripper_qpos`` (the two finger joints), as robosuite's observables sample them: in the
 update after substep 23 of 25 (``scene.observed_substep``, from the sampling clock LIBERO's
 ``set_init_state`` leaves), so an observation lags the step's end by 1-2 substeps (measured: equal
-to the sim after the 24th ``mj_step`` in 300 of 300 steps).
+to the sim after the 24th ``mj_step`` in 300 of 300 steps). ``render`` shows the cameras at the
+same sample (envs/libero/render.py's ``WarpRenderer`` at ``seen.kin_qpos``), in eval/libero.py's
+orientation; ``success`` is LIBERO's ``_check_success`` (envs/libero/goals.py) on the data the step
+left, as LIBERO checks it after ``env.step``.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from envs.libero import goals
 from envs.libero.mjx_stepper import Control, MjxStepper, Seen
 from envs.libero.scene import TaskScene
 
@@ -44,12 +48,16 @@ def quat_to_axisangle(quat_wxyz):
 class LiberoMjxEnv:
     """A LIBERO task's episodes in MJX-Warp. All methods are batched over B episodes."""
 
-    def __init__(self, scene: TaskScene, **stepper_kw):
+    def __init__(self, scene: TaskScene, *, resolution: int = 128, **stepper_kw):
         self.scene = scene
         self.stepper = MjxStepper(scene, **stepper_kw)
         self.model = self.stepper.model
+        scene.goal.check_model(self.model)
+        self.resolution = int(resolution)
         self._fingers = np.array(scene.gripper.qpos_adr)
         self._proprio = jax.jit(self._proprio_impl)
+        self._success = jax.jit(lambda d: goals.success(scene.goal, d))
+        self._renderers: dict[int, object] = {}
 
     def reset(self, init_ids) -> State:
         """Episodes at LIBERO's init states ``init_ids`` (B,)."""
@@ -75,3 +83,17 @@ class LiberoMjxEnv:
     def _proprio_impl(self, seen: Seen):
         return jnp.concatenate([seen.eef_pos, quat_to_axisangle(seen.hand_quat), seen.qpos[:, self._fingers]],
                                axis=-1).astype(jnp.float32)
+
+    def success(self, state: State) -> jax.Array:
+        """(B,) bool: LIBERO's ``_check_success()`` on each episode's data."""
+        return self._success(state.data)
+
+    def render(self, state: State) -> jax.Array:
+        """(B, 2, H, W, 3) uint8 agentview and wrist frames as LIBERO's observation after the step holds
+        them (at ``scene.observed_substep``), in the orientation eval/libero.py hands a policy."""
+        from envs.libero.render import WarpRenderer
+
+        B = int(state.t.shape[0])
+        if B not in self._renderers:
+            self._renderers[B] = WarpRenderer(self.scene, B, self.resolution, model=self.model, mx=self.stepper.mx)
+        return self._renderers[B](state.data, qpos=state.seen.kin_qpos)
