@@ -81,6 +81,62 @@ def run(suite: str, nenvs: list[int], steps: int, render_every: int, resolution:
             "steps_timed": steps, "rows": rows}
 
 
+LIBERO_MJX = ("libero-spatial", "libero-object", "libero-goal", "libero-10")
+
+
+def run_libero(suite: str, nenvs: list[int], steps: int, render_every: int, resolution: int,
+               render: bool = True, task: int = 0, cache: str | None = None) -> dict:
+    """MJX-LIBERO's rows (``--suite libero-spatial`` ...): task ``task``'s scene exported from LIBERO
+    (envs/libero/, the ``libero`` extra), ``nenv`` episodes from its init states in one batch, random
+    actions in [-1, 1], policy steps of 25 physics substeps; with ``render``, both cameras every
+    ``render_every`` steps at the observation substep."""
+    from envs.libero.env import LiberoMjxEnv
+    from envs.libero.scene import export_task
+    from eval.libero_mjx import default_scene_cache
+
+    ours = {"libero-spatial": "spatial", "libero-object": "object", "libero-goal": "goal", "libero-10": "long"}[suite]
+    scene = export_task(ours, task, cache or default_scene_cache())
+    env = LiberoMjxEnv(scene, resolution=resolution)
+    rows = []
+    for n in nenvs:
+        key = jax.random.PRNGKey(n)
+        ids = np.arange(n) % scene.num_init_states
+
+        def timed(state, k, with_frames: bool):
+            frames = None
+            for t in range(steps):
+                state = env.step(state, jax.random.uniform(jax.random.fold_in(k, t), (n, 7), minval=-1.0, maxval=1.0))
+                if with_frames and (t + 1) % render_every == 0:
+                    frames = env.render(state)
+            jax.block_until_ready(state.t)
+            return state, frames
+
+        t0 = time.perf_counter()
+        state = env.step(env.reset(ids), jnp.zeros((n, 7), jnp.float32))
+        jax.block_until_ready(state.t)
+        row = {"nenv": n, "compile_s": round(time.perf_counter() - t0, 2)}
+        t0 = time.perf_counter()
+        state, _ = timed(state, key, False)
+        row["steps_per_s"] = round(n * steps / (time.perf_counter() - t0), 1)
+        if render:
+            t0 = time.perf_counter()
+            jax.block_until_ready(env.render(state))
+            row["render_compile_s"] = round(time.perf_counter() - t0, 2)
+            t0 = time.perf_counter()
+            state, frames = timed(state, jax.random.fold_in(key, 1), True)
+            row["steps_per_s_render"] = round(n * steps / (time.perf_counter() - t0), 1)
+            row["frames"] = list(frames.shape) if frames is not None else None
+        env.check(state)
+        row["diverged"] = int((~np.isfinite(np.asarray(state.data.qpos)).all(axis=1)).sum())
+        rows.append(row)
+        print(_fmt_row(row), file=sys.stderr, flush=True)
+    return {"bench": "sim", "suite": suite, "task": task, "device": _device_name(), "commit": commit(),
+            "platform": jax.devices()[0].platform, "physics": "warp (LIBERO's exported scene)",
+            "render_backend": "warp", "substeps": scene.substeps, "control_hz": scene.control_freq,
+            "render_every": render_every, "resolution": resolution, "cameras": 2, "steps_timed": steps,
+            "contacts_per_env": env.stepper.contacts_per_env, "rows": rows}
+
+
 def probe_backends(suite: str, nenv: int = 8, steps: int = 50) -> dict:
     """Physics steps/s of one suite's model under each MJX backend that can run here (CPU: jax,
     warp, cpp), or the error that stops it. ``mjx.step`` is what the environment calls."""
@@ -118,6 +174,10 @@ def probe_backends(suite: str, nenv: int = 8, steps: int = 50) -> dict:
 def run_all(suite: str, nenvs: list[int], steps: int, render_every: int, resolution: int, physics: list[str],
             render: bool = True) -> dict:
     """Every backend in ``physics`` in turn; a single one gives ``run``'s result unchanged."""
+    if suite in LIBERO_MJX:
+        if physics not in (["auto"], ["warp"]):
+            raise ValueError(f"--physics: MJX-LIBERO runs on warp only, got {','.join(physics)}")
+        return run_libero(suite, nenvs, steps, render_every, resolution, render=render)
     runs = [run(suite, nenvs, steps, render_every, resolution, p, render=render) for p in physics]
     if len(runs) == 1:
         return runs[0]
@@ -169,8 +229,10 @@ def main(argv=None, quiet_stdout=None) -> int:
     from envs.tasks import SUITES
     bad = [f"{flag} expects a positive int; got {v}"
            for flag, v in (("--steps", a.steps), ("--render-every", a.render_every), ("--resolution", a.resolution)) if v < 1]
-    if a.suite not in SUITES:
-        bad.insert(0, f"--suite expects one of {list(SUITES)}; got {a.suite!r}")
+    if a.suite not in SUITES and a.suite not in LIBERO_MJX:
+        bad.insert(0, f"--suite expects one of {list(SUITES) + list(LIBERO_MJX)}; got {a.suite!r}")
+    if a.suite in LIBERO_MJX and (a.backends or a.physics not in ("auto", "warp")):
+        bad.insert(0, f"--suite {a.suite}: MJX-LIBERO runs on warp only (no --backends, --physics auto or warp)")
     if bad:          # before any environment is built or anything compiles
         print(f"cogvla bench sim: {bad[0]}", file=sys.stderr)
         return 2

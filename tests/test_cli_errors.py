@@ -410,6 +410,8 @@ CASES = [
     C("bench-sim-zero-nenv", ["bench", "sim", "--nenv", "0,64"], "--nenv expects positive ints"),
     C("bench-sim-unknown-physics", ["bench", "sim", "--physics", "gpu"], "--physics expects"),
     C("bench-sim-unknown-suite", ["bench", "sim", "--suite", "kitchen", "--out", "{new}"], "--suite"),
+    C("bench-sim-libero-mjx-jax", ["bench", "sim", "--suite", "libero-spatial", "--physics", "jax", "--out", "{new}"],
+      "MJX-LIBERO runs on warp only"),
     C("bench-sim-zero-steps", ["bench", "sim", "--steps", "0", "--out", "{new}"], "--steps"),
     C("bench-sim-zero-resolution", ["bench", "sim", "--resolution", "0", "--out", "{new}"], "--resolution"),
     C("bench-sim-zero-render-every", ["bench", "sim", "--render-every", "0", "--out", "{new}"], "--render-every"),
