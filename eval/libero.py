@@ -558,6 +558,15 @@ def prepare(policy, *, suites, tasks, episodes_per_task, resolution, workers, ma
     return suites, table, policies, task_table(suites), init_ids_for(episodes_per_task, seed)
 
 
+def protocol(*, seed, init_ids, table, replan, steps, max_steps, frames, fixture_rng) -> dict:
+    """The report's ``protocol``: what the episodes ran under."""
+    return {"seed": seed, "episodes_per_task": len(init_ids), "init_ids": np.asarray(init_ids).tolist(),
+            "tasks": dict(table), "wait_steps": NUM_WAIT_STEPS, "replan": replan, "max_steps": steps,
+            "libero_max_steps": max_steps is None, "init_states": "LIBERO's (benchmark.get_task_init_states)",
+            "suites": {s: LIBERO_SUITES[s] for s in table}, "frames": frames, "dummy_action": list(DUMMY_ACTION),
+            "fixture_rng": fixture_rng}
+
+
 def suite_reports(results: list[dict], suites, table, names) -> dict:
     """Per suite, ``eval.report.suite_results`` of the episodes' rows, with LIBERO's task names."""
     from eval.report import suite_results
@@ -739,14 +748,10 @@ def evaluate_libero(policy, *, suites=("spatial",), tasks=None, episodes_per_tas
         "physics": f"robosuite {versions()['robosuite']} (MuJoCo {versions()['mujoco']})",
         "render": f"MuJoCo offscreen ({os.environ.get('MUJOCO_GL', 'egl')})", "resolution": resolution,
         "episodes": len(results),
-        "protocol": {"seed": seed, "episodes_per_task": episodes_per_task, "init_ids": init_ids.tolist(),
-                     "tasks": {s: table[s] for s in suites}, "wait_steps": NUM_WAIT_STEPS,
-                     "replan": replan or described["chunk"], "max_steps": steps, "libero_max_steps": max_steps is None,
-                     "init_states": "LIBERO's (benchmark.get_task_init_states)",
-                     "suites": {s: LIBERO_SUITES[s] for s in suites},
-                     "frames": "agentview + wrist, img[::-1, ::-1]" + (", JPEG round trip (95)" if jpeg else ""),
-                     "dummy_action": list(DUMMY_ACTION),
-                     "fixture_rng": "np.random.seed(0) per task, then one env.reset() per episode in order"},
+        "protocol": protocol(seed=seed, init_ids=init_ids, table=table, replan=replan or described["chunk"],
+                             steps=steps, max_steps=max_steps,
+                             frames="agentview + wrist, img[::-1, ::-1]" + (", JPEG round trip (95)" if jpeg else ""),
+                             fixture_rng="np.random.seed(0) per task, then one env.reset() per episode in order"),
         "success_rate": allr["success_rate"], "ci95": allr["ci95"], "successes": allr["successes"],
         "diverged": int(sum(r["diverged"] for r in results)),
         "suites": res_suites,

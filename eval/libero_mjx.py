@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from envs.libero.real import LIBERO_SUITES, require_libero, versions
+from envs.libero.real import require_libero, versions
 
 
 def default_scene_cache() -> str:
@@ -38,7 +38,7 @@ def evaluate_libero_mjx(policy, *, suites=("spatial",), tasks=None, episodes_per
 
     from envs.libero.env import LiberoMjxEnv
     from envs.libero.scene import export_task
-    from eval.libero import DUMMY_ACTION, MAX_STEPS, NUM_WAIT_STEPS, prepare, suite_reports
+    from eval.libero import DUMMY_ACTION, MAX_STEPS, NUM_WAIT_STEPS, prepare, protocol, suite_reports
     from eval.policy import PolicyError, PolicyInput
     from eval.report import latency_stats, rate, write_gif, write_report
 
@@ -132,14 +132,10 @@ def evaluate_libero_mjx(policy, *, suites=("spatial",), tasks=None, episodes_per
         "physics": "MJX-Warp (float32) on LIBERO's exported scenes, robosuite's OSC_POSE in JAX",
         "render": "MJX-Warp ray tracer (envs/libero/render.py)", "resolution": resolution,
         "episodes": len(results),
-        "protocol": {"seed": seed, "episodes_per_task": episodes_per_task, "init_ids": init_ids.tolist(),
-                     "tasks": {s: table[s] for s in suites}, "wait_steps": NUM_WAIT_STEPS,
-                     "replan": replan or described["chunk"], "max_steps": steps, "libero_max_steps": max_steps is None,
-                     "init_states": "LIBERO's (benchmark.get_task_init_states)",
-                     "suites": {s: LIBERO_SUITES[s] for s in suites},
-                     "frames": "agentview + wrist, img[::-1, ::-1], at robosuite's observation substep",
-                     "dummy_action": list(DUMMY_ACTION),
-                     "fixture_rng": "the export's fixtures (env.seed(0), one env.reset()) in every episode",
+        "protocol": {**protocol(seed=seed, init_ids=init_ids, table=table, replan=replan or described["chunk"],
+                                steps=steps, max_steps=max_steps,
+                                frames="agentview + wrist, img[::-1, ::-1], at robosuite's observation substep",
+                                fixture_rng="the export's fixtures (env.seed(0), one env.reset()) in every episode"),
                      "scene_cache": cache},
         "success_rate": allr["success_rate"], "ci95": allr["ci95"], "successes": allr["successes"],
         "diverged": int(sum(r["diverged"] for r in results)),
