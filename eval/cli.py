@@ -318,7 +318,9 @@ def cmd_eval(args) -> int:
 
         rest = _without_sim(args.argv[1:])
         if args.sim == "libero-mjx":
-            return libero.main(["--sim", "libero-mjx", *rest], prog="cogvla eval")
+            from eval import libero_mjx
+
+            return libero_mjx.main(rest, prog="cogvla eval")
         return libero.main(rest, prog="cogvla eval --sim libero")
     try:
         for flag, value, sims in (("--workers", args.workers, "libero (real LIBERO)"),

@@ -846,8 +846,10 @@ def _parse_tasks(text):
         raise LiberoError(f"--tasks: expected comma-separated task indices like 0,4,9, got {text!r}") from None
 
 
-def run(args, *, command: str, log=None) -> dict:
-    """The evaluation an argparse namespace of ``build_parser`` asks for."""
+def run(args, *, command: str, log=None, evaluate_mjx=None) -> dict:
+    """The evaluation an argparse namespace of ``build_parser`` asks for. ``--sim libero-mjx`` runs
+    ``evaluate_mjx`` (eval/libero_mjx.py's ``evaluate_libero_mjx``, which its ``main`` passes: that
+    module builds on this one)."""
     from eval.policy import PolicyError, RandomPolicy
 
     if args.ckpt and args.server:
@@ -910,12 +912,12 @@ def run(args, *, command: str, log=None) -> dict:
             policy = RandomPolicy(args.random_chunk, args.seed)
         res_px = resolution_for(kind, loaded, remote, args.resolution)
         if getattr(args, "sim", "libero") == "libero-mjx":
-            from eval.libero_mjx import evaluate_libero_mjx
-
+            if evaluate_mjx is None:
+                raise LiberoError("--sim libero-mjx: run `cogvla eval --sim libero-mjx` or `python -m eval.libero_mjx`")
             if args.jpeg or args.workers not in (None, "auto"):
                 raise LiberoError("--jpeg, --workers: only with --sim libero (real LIBERO's worker processes)")
             out = args.out if args.out != "runs/eval-libero" else "runs/eval-libero-mjx"
-            return evaluate_libero_mjx(policy, suites=suites, tasks=tasks, episodes_per_task=args.episodes_per_task,
+            return evaluate_mjx(policy, suites=suites, tasks=tasks, episodes_per_task=args.episodes_per_task,
                                        resolution=res_px, out=out, seed=args.seed, replan=args.replan,
                                        max_steps=args.max_steps, videos=not args.no_videos, overwrite=args.overwrite,
                                        command=command, scene_cache=args.scene_cache, log=log)
@@ -930,7 +932,7 @@ def run(args, *, command: str, log=None) -> dict:
             remote.close()
 
 
-def main(argv=None, prog: str = "python -m eval.libero") -> int:
+def main(argv=None, prog: str = "python -m eval.libero", evaluate_mjx=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser(prog).parse_args(argv)
     from eval.evaluate import EvalError
@@ -939,7 +941,8 @@ def main(argv=None, prog: str = "python -m eval.libero") -> int:
     command = f"{prog} " + " ".join(shlex.quote(a) for a in argv)
     try:
         with contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext():
-            res = run(args, command=command, log=lambda m: print(m, file=sys.stderr, flush=True))
+            res = run(args, command=command, log=lambda m: print(m, file=sys.stderr, flush=True),
+                      evaluate_mjx=evaluate_mjx)
     except (LiberoError, EvalError, CheckpointError) as e:
         first, _, rest = str(e).partition("\n")
         print(f"{prog}: {first}", file=sys.stderr)

@@ -15,6 +15,7 @@ those of the first reset after ``env.seed(0)``, which is real LIBERO's first epi
 from __future__ import annotations
 
 import os
+import sys
 import time
 
 import numpy as np
@@ -145,3 +146,15 @@ def evaluate_libero_mjx(policy, *, suites=("spatial",), tasks=None, episodes_per
     }
     res["files"] = write_report(res, out)
     return res
+
+
+def main(argv=None, prog: str = "python -m eval.libero_mjx") -> int:
+    """eval/libero.py's command line (its parser and policies) with ``--sim libero-mjx``."""
+    from eval import libero
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    return libero.main(["--sim", "libero-mjx", *argv], prog=prog, evaluate_mjx=evaluate_libero_mjx)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -303,7 +303,7 @@ def test_region_geometry_matches_libero(libero):
 
 def test_every_task_goal_is_covered(libero, tmp_path):
     """The 40 tasks' goals parsed (``check_bddl``): 24 on, 20 in, 1 open, 2 close, 3 turnon atoms,
-    every one ported. ``python -m envs.libero.goals`` compiles all 40 from live envs (~65 s)."""
+    every one ported. ``python -m envs.libero.check_goals`` compiles all 40 from live envs (~65 s)."""
     import collections
 
     from envs.libero import scene

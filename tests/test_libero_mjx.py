@@ -173,14 +173,14 @@ def test_proprio_is_liberos_observation_of_the_same_state(spatial):
 def test_eval_sim_libero_mjx_runs_the_protocol_and_reports(spatial, tmp_path, capsys):
     import json
 
-    from eval import libero as evl
+    from eval import libero_mjx
 
     ts, _ = spatial
     out = tmp_path / "ev"
-    args = ["--sim", "libero-mjx", "--policy", "random", "--suites", "spatial", "--tasks", "0",
+    args = ["--policy", "random", "--suites", "spatial", "--tasks", "0",
             "--episodes-per-task", "2", "--max-steps", "12", "--resolution", "64", "--out", str(out),
             "--scene-cache", str(ts.sidecar_path.parent), "--quiet"]
-    assert evl.main(args) == 0
+    assert libero_mjx.main(args) == 0
     res = json.loads((out / "results.json").read_text())
     assert res["sim"] == "libero-mjx" and res["episodes"] == 2 and res["resolution"] == 64
     assert [(r["init"], r["success"], r["length"]) for r in res["per_episode"]] == [(0, False, 12), (1, False, 12)]
@@ -188,5 +188,5 @@ def test_eval_sim_libero_mjx_runs_the_protocol_and_reports(spatial, tmp_path, ca
     assert res["videos"] == ["videos/spatial_task00.gif"] and (out / "videos" / "spatial_task00.gif").is_file()
     assert res["policy_latency"]["queries"] == 2 and res["policy_latency"]["batch"] == 2   # 8-step chunks
     capsys.readouterr()
-    assert evl.main(args + ["--workers", "2", "--overwrite"]) == 2
+    assert libero_mjx.main(args + ["--workers", "2", "--overwrite"]) == 2
     assert "--workers: only with --sim libero" in capsys.readouterr().err

@@ -67,7 +67,7 @@ basket), 65 states over 5 steps (init states settling; objects dropped onto, int
 targets; joints set across their thresholds): all 430 atom evaluations and 335 successes agree with
 LIBERO's predicate functions and ``_check_success()``. Run to 12 steps (156 states, 1032 atoms),
 one atom differs: a wine bottle tipping on the wine rack, touching it 7.6e-6 m deep in C MuJoCo, in
-no contact in Warp. ``python -m envs.libero.goals`` compiles all 40 tasks' specs from live envs (65 s).
+no contact in Warp. ``python -m envs.libero.check_goals`` compiles all 40 tasks' specs from live envs (65 s).
 """
 
 from __future__ import annotations
@@ -77,7 +77,6 @@ import json
 import math
 import operator
 import os
-import sys
 from typing import ClassVar, Union
 
 import numpy as np
@@ -651,49 +650,3 @@ def atoms_mujoco(spec: GoalSpec, d) -> np.ndarray:
                 under = size[2] - a.below < delta[2] < size[2] + a.height and bool(np.all(np.abs(delta[:2]) < size[:2]))
                 out.append(under and (a.parent_geoms is None or contact(a.parent_geoms, a.geoms)))
     return np.array(out, bool)
-
-
-# ---------------------------------------------------------------------- every task
-
-def _main(argv=None) -> int:
-    """Compile the goal spec of every task of the four suites from live envs; print them and the time."""
-    import argparse
-    import time
-
-    from envs.libero import real as lib
-    from envs.libero import scene
-
-    p = argparse.ArgumentParser(prog="python -m envs.libero.goals", description=_main.__doc__)
-    p.add_argument("--suites", nargs="*", default=list(lib.LIBERO_SUITES))
-    p.add_argument("--out", help="write {suite/task: spec JSON} here")
-    args = p.parse_args(argv)
-    specs, t0, failed = {}, time.perf_counter(), []
-    for suite in args.suites:
-        with lib.quiet_stdout():
-            from libero.libero import benchmark
-
-            n = benchmark.get_benchmark_dict()[lib.LIBERO_SUITES[lib.suite_name(suite)]]().n_tasks
-        for task in range(n):
-            t = time.perf_counter()
-            env = scene.build_env(suite, task)
-            try:
-                env.reset()
-                spec = compile_goals(env)
-                assert GoalSpec.from_json(json.loads(json.dumps(spec.to_json()))) == spec
-                specs[f"{suite}/{task}"] = spec.to_json()
-                kinds = ", ".join(f"{a.kind}{a.args}" for a in spec.atoms)
-                print(f"{suite} {task}: {kinds}  ({time.perf_counter() - t:.1f} s)", flush=True)
-            except NotImplementedError as e:
-                failed.append((suite, task, str(e)))
-                print(f"{suite} {task}: NOT PORTED: {e}", flush=True)
-            finally:
-                env.close()
-    print(f"{len(specs)} specs compiled, {len(failed)} not ported, in {time.perf_counter() - t0:.1f} s")
-    if args.out:
-        with open(args.out, "w") as f:
-            json.dump(specs, f, indent=1)
-    return 1 if failed else 0
-
-
-if __name__ == "__main__":
-    sys.exit(_main())
