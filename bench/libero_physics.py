@@ -72,10 +72,12 @@ def record_libero(suite: str, task: int, inits, steps: int, cache) -> dict:
             env.reset()
             _place_fixtures(env, ts)
             env.set_init_state(ts.init_states[i])
-            ex = LiberoExpert(env, suite, task)
-            ex.reset()
+            ex = None
             for t in range(T):
-                a = np.asarray(DUMMY_ACTION) if t < NUM_WAIT_STEPS else ex.act()
+                if t == NUM_WAIT_STEPS:          # as eval.libero's Worker.expert: the expert starts after the waits
+                    ex = LiberoExpert(env, suite, task)
+                    ex.reset()
+                a = np.asarray(DUMMY_ACTION) if ex is None else ex.act()
                 acts[n, t] = a
                 _, _, done, _ = env.step(list(map(float, a)))
                 m, d = env.sim.model._model, env.sim.data._data
