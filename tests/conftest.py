@@ -19,6 +19,12 @@ if shutil.which("nvidia-smi") is None and "xla_backend_optimization_level" not i
 # this one test process an earlier test may import TensorFlow first, so set it here, before JAX's
 # import sets it to 1 (setdefault), to give every test the level the command line runs with.
 os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+# Headless OpenGL for every renderer the tests start (mujoco.Renderer, robosuite's, envs/libero/render.py's
+# reference): `import mujoco` fixes its GL backend, and PyOpenGL its platform, at their first import, so
+# this is set before anything imports them (without it, GLFW: no DISPLAY here or on CI).
+os.environ.setdefault("MUJOCO_GL", "egl")
+if os.environ["MUJOCO_GL"] in ("egl", "osmesa"):
+    os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 import jax
 import numpy as np
