@@ -100,25 +100,23 @@ def replay_mjx(ts, inits, actions: np.ndarray) -> dict:
     import jax
     import jax.numpy as jnp
 
-    from envs.libero.mjx_stepper import MjxStepper
+    from envs.libero.env import LiberoMjxEnv
     from eval.libero import NUM_WAIT_STEPS
 
-    from envs.libero import goals
-
-    st = MjxStepper(ts)
-    site, free = ts.arm.eef_site_id, [st.model.body(b).id for b in ts.free_bodies]
-    success = jax.jit(lambda d: goals.success(ts.goal, d))
+    env = LiberoMjxEnv(ts)
+    site, free = ts.arm.eef_site_id, [env.model.body(b).id for b in ts.free_bodies]
     N, T, _ = actions.shape
     t0 = time.perf_counter()
-    d, c, _ = st.reset(np.asarray(inits))
+    state = env.reset(np.asarray(inits))
     ee, obj = np.zeros((N, T, 3)), np.zeros((N, T, len(free), 3))      # T: the actions with the grace steps
     solved = np.zeros(N, int)                   # the first step after which LIBERO's check holds, 0: never
     first = None
     for t in range(T):
-        d, c, overflow, _ = st.step(d, c, jnp.asarray(actions[:, t], jnp.float32))
-        st.check(overflow)
+        state = env.step(state, jnp.asarray(actions[:, t], jnp.float32))
+        env.check(state)
+        d = state.data
         ee[:, t], obj[:, t] = np.asarray(d.site_xpos[:, site]), np.asarray(d.xpos[:, free])
-        now = np.asarray(success(d)) & (solved == 0) & (t >= NUM_WAIT_STEPS)
+        now = np.asarray(env.success(state)) & (solved == 0) & (t >= NUM_WAIT_STEPS)
         solved[now] = t + 1
         if first is None:
             jax.block_until_ready(d.qpos)

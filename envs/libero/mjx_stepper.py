@@ -130,8 +130,7 @@ class MjxStepper:
         self.model = scene.model() if model is None else model
         # the reset's cached arm (CStepper's: the arm at reset_qpos, the rest at qpos0, at rest), the
         # same for every init state of the task, so it is read once in C MuJoCo
-        self._c = CStepper(scene, self.model)
-        cached = self._c.reset(0).stale
+        cached = CStepper(scene, self.model).reset(0).stale
         self._cached = osc.Robot(*(np.asarray(x, np.float32) for x in cached))
         m, a, g = self.model, scene.arm, scene.gripper
         self.cfg = scene.osc_config
