@@ -88,7 +88,34 @@ def _log_seconds(folder: str) -> dict:
     return out
 
 
-def assemble(suite: str, train_dirs: list[str], eval_dir: str, command: str, commit: str) -> dict:
+def selection(val_dir: str, suite: str, chosen: dict) -> dict:
+    """How the scored checkpoint was chosen: every ``val-<step>[-<weights>].json`` (``cogvla eval
+    --split val --json``) in ``val_dir``, and whether the chosen one (the eval's policy step and
+    weights) has the best validation score among them (ties: the later step)."""
+    if not os.path.isdir(val_dir):
+        raise LearnInputError(f"--val: {val_dir} is not a folder")
+    cands = []
+    for name in sorted(os.listdir(val_dir)):
+        m = re.fullmatch(r"val-(\d+)(?:-(ema|raw))?\.json", name)
+        if not m:
+            continue
+        r = _read_json(os.path.join(val_dir, name), "--val")
+        if r.get("protocol", {}).get("split") != "val" or suite not in r.get("suites", {}):
+            raise LearnInputError(f"--val: {val_dir}/{name} is not a validation-split report of {suite!r} "
+                                  f"(protocol.split {r.get('protocol', {}).get('split')!r})")
+        s = r["suites"][suite]
+        cands.append({"step": int(m.group(1)), "weights": r.get("policy", {}).get("weights") or m.group(2) or "auto",
+                      "success_rate": s["success_rate"], "ci95": s["ci95"], "successes": s["successes"],
+                      "episodes": s["episodes"], "episodes_per_task": r.get("protocol", {}).get("episodes_per_task")})
+    if not cands:
+        raise LearnInputError(f"--val: {val_dir} holds no val-<step>[-<weights>].json")
+    best = max(cands, key=lambda c: (c["success_rate"], c["step"]))
+    pick = {"step": chosen.get("step"), "weights": chosen.get("weights") or "auto"}
+    return {"split": "val", "candidates": sorted(cands, key=lambda c: (c["step"], c["weights"])), "chosen": pick,
+            "chosen_is_best_on_val": (best["step"], best["weights"]) == (pick["step"], pick["weights"])}
+
+
+def assemble(suite: str, train_dirs: list[str], eval_dir: str, command: str, commit: str, val_dir: str | None = None) -> dict:
     if suite not in TARGETS:
         raise LearnInputError(f"--suite must be one of {sorted(TARGETS)}; got {suite!r}")
     if not train_dirs:
@@ -134,6 +161,8 @@ def assemble(suite: str, train_dirs: list[str], eval_dir: str, command: str, com
         "tasks": [{k: t[k] for k in ("index", "instruction", "success_rate", "ci95", "successes", "episodes", "mean_length")}
                   for t in s["tasks"]],
     }
+    if val_dir is not None:
+        res["selection"] = selection(val_dir, suite, ev.get("policy", {}))
     return res
 
 
@@ -175,6 +204,8 @@ def main(argv=None) -> int:
     ap.add_argument("--suite")
     ap.add_argument("--train", action="append", default=[], help="a train/resume device call's returned folder (in order)")
     ap.add_argument("--eval", dest="eval_dir", help="the eval device call's returned folder")
+    ap.add_argument("--val", dest="val_dir", default=None,
+                    help="the folder of the validation-split reports the checkpoint was chosen on (val-<step>[-<weights>].json)")
     ap.add_argument("--command", default="", help="the device commands that produced the folders")
     ap.add_argument("--commit", default="", help="the commit the device ran (tools/gpu_learn.sh runs a frozen tarball)")
     ap.add_argument("--out", default=None, help="default bench/results/learn-<card>.json")
@@ -187,7 +218,7 @@ def main(argv=None) -> int:
             return 0
         if not (a.suite and a.eval_dir and a.commit):
             raise LearnInputError("give --suite, --train (one or more), --eval and --commit (or --table JSON)")
-        res = assemble(a.suite, a.train, a.eval_dir, a.command, a.commit)
+        res = assemble(a.suite, a.train, a.eval_dir, a.command, a.commit, a.val_dir)
     except LearnInputError as e:
         print(f"bench.learn: {e}", file=sys.stderr)
         return 2

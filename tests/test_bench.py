@@ -203,6 +203,33 @@ def test_learn_names_what_is_missing(tmp_path, capsys):
     assert not (tmp_path / "x.json").exists()
 
 
+def test_learn_records_the_validation_choice(tmp_path):
+    """--val: the checkpoints scored on the validation split, the one the eval scored, and whether it
+    is the best of them; a report of another split is refused by name."""
+    from bench import learn
+
+    tr, ev = _learn_folders(tmp_path)            # the eval scored step 8500 (weights unnamed: auto)
+    val = tmp_path / "val"
+    val.mkdir()
+
+    def report(name, step, weights, k, split="val"):
+        (val / name).write_text(json.dumps({
+            "policy": {"step": step, "weights": weights}, "protocol": {"split": split, "episodes_per_task": 20},
+            "suites": {"spatial": {"success_rate": k / 200, "ci95": [0.0, 1.0], "successes": k, "episodes": 200}}}))
+
+    report("val-4000-ema.json", 4000, "ema", 150)
+    report("val-8500.json", 8500, None, 160)
+    sel = learn.assemble("spatial", [tr], ev, "", "c", str(val))["selection"]
+    assert sel["chosen"] == {"step": 8500, "weights": "auto"} and [c["step"] for c in sel["candidates"]] == [4000, 8500]
+    assert sel["candidates"][1]["weights"] == "auto" and sel["candidates"][0]["episodes_per_task"] == 20
+    assert sel["chosen_is_best_on_val"]
+    report("val-9000-raw.json", 9000, "raw", 199)       # a better one on val than the one scored
+    assert not learn.assemble("spatial", [tr], ev, "", "c", str(val))["selection"]["chosen_is_best_on_val"]
+    report("val-9000-raw.json", 9000, "raw", 100, split="eval")
+    with pytest.raises(learn.LearnInputError, match="val-9000-raw.json is not a validation-split report"):
+        learn.assemble("spatial", [tr], ev, "", "c", str(val))
+
+
 def test_loader_benchmark_times_the_loader_apart_from_the_step(tmp_path, capsys):
     """bench/loader.py on a small store and the tiny config: the three loader times and the loop
     around a stand-in step, in the table and the JSON (no timing asserted beyond being measured)."""
