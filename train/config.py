@@ -172,10 +172,11 @@ PRESETS: dict[str, dict[str, Any]] = {
     # from scratch on a CPU: every parameter trained, a short warm-up, small batches
     "tiny": {"mode": "full", "batch_size": 8, "steps": 2000, "ckpt_every": 500,
              "optim": {"lr": 1e-3, "warmup_steps": 50, "weight_decay": 0.0}},
-    # from scratch on one GPU: the recipe of the shipped checkpoints/small-spatial (docs/eval.md, run 5),
-    # whose checkpoint is step 3000 of this schedule (73.2% on spatial, one H200; batch 64 for about 6
-    # passes gave 38.2%); the schedule's own end has not been scored
-    "small": {"mode": "full", "batch_size": 256, "steps": 4500, "ckpt_every": 1500, "ema_decay": 0.999,
+    # from scratch on one GPU: the recipe of the shipped checkpoints/small-spatial (docs/eval.md, run 7):
+    # a 4,299-step cosine (train.time_budget_s fitted it to a 700 s stage on an H200) run to its end, its
+    # step-4000 raw weights chosen on the validation split (81.8% on spatial); keep both the raw weights
+    # and the moving average and choose on validation (tools/gpu_learn.sh curve, SELECT=val WEIGHTS="ema raw")
+    "small": {"mode": "full", "batch_size": 256, "steps": 4300, "ckpt_every": 1000, "ema_decay": 0.999,
               "optim": {"lr": 5e-4, "warmup_steps": 500, "weight_decay": 0.01}},
     # the state policy (ladder rung 2): an MLP, trained in a few minutes on a CPU; no images to augment
     "state-mlp": {"mode": "full", "batch_size": 256, "steps": 20000, "ckpt_every": 5000, "augment": False,
