@@ -24,7 +24,9 @@ from envs.libero.real import require_libero, versions
 
 
 def default_scene_cache() -> str:
-    return os.path.join(os.path.expanduser("~"), ".cache", "cogvla", "libero-scenes")
+    from envs.libero.scene import default_cache
+
+    return default_cache()
 
 
 def evaluate_libero_mjx(policy, *, suites=("spatial",), tasks=None, episodes_per_task: int = 50,

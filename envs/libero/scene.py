@@ -163,6 +163,11 @@ class TaskScene:
         return s[1:1 + self.nq].copy(), s[1 + self.nq:].copy()
 
 
+def default_cache() -> str:
+    """Where exports are cached unless a command says otherwise: ~/.cache/cogvla/libero-scenes."""
+    return os.path.join(os.path.expanduser("~"), ".cache", "cogvla", "libero-scenes")
+
+
 def _sha256_file(path: str) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
