@@ -409,6 +409,45 @@ def cmd_demo(args) -> int:
     return main_args(args)
 
 
+GRID_DEFAULTS = {"base": "tiny", "variants": "base,1x8,8x1,2x4,4x2,2x2,4x4", "seeds": "0", "steps": 2000,
+                 "eval_suites": None, "eval_episodes_per_task": 50, "in_memory": None, "episodes_per_task": 2,
+                 "resolution": None}
+
+
+def grid_preset(args) -> None:
+    """Fill the grid's flags from ``--preset`` (eval.grid.PRESETS) or the defaults; a flag given beside a
+    preset that differs from it is refused, naming both. ``args.seeds`` becomes a tuple of ints."""
+    from eval.grid import PRESETS
+
+    given = {k: getattr(args, k) for k in GRID_DEFAULTS if getattr(args, k) is not None}
+    if args.seed is not None:
+        if "seeds" in given:
+            raise UsageError("give --seed N or --seeds A,B,..., not both")
+        given["seeds"] = args.seeds = str(args.seed)
+    fill = dict(GRID_DEFAULTS)
+    if args.preset is not None:
+        if args.preset not in PRESETS:
+            raise UsageError(f"--preset: expected one of {', '.join(PRESETS)}; got {args.preset!r}")
+        p = PRESETS[args.preset]
+        want = {"base": p["base"], "variants": ",".join(p["variants"]), "seeds": ",".join(map(str, p["seeds"])),
+                "steps": p["steps"], "eval_suites": ",".join(p["eval_suites"]),
+                "eval_episodes_per_task": p["eval_episodes_per_task"], **p["data"]}
+        for k, v in given.items():
+            if str(v) != str(want[k]):
+                raise UsageError(f"--{k.replace('_', '-')} {v}: the preset {args.preset} fixes it at {want[k]} "
+                                 f"(drop the flag, or leave out --preset)")
+        if args.data:
+            raise UsageError(f"--data: the preset {args.preset} trains on --in-memory {want['in_memory']}")
+        fill.update(want)
+    for k, v in fill.items():
+        if getattr(args, k) is None:
+            setattr(args, k, v)
+    try:
+        args.seeds = tuple(int(x) for x in str(args.seeds).split(",") if x != "")
+    except ValueError:
+        raise UsageError(f"--seeds: expected comma-separated ints like 0,1; got {args.seeds!r}") from None
+
+
 def cmd_grid(args) -> int:
     from cogvla_jax.config import ConfigError
     from envs.env import EnvInputError
@@ -419,6 +458,7 @@ def cmd_grid(args) -> int:
     from train.trainer import RunDirError
 
     try:
+        grid_preset(args)
         if bool(args.data) == bool(args.in_memory):
             raise UsageError("give exactly one of --data DIR[:weight],... and --in-memory SUITE")
         tasks = parse_tasks(args.eval_tasks)
@@ -426,7 +466,7 @@ def cmd_grid(args) -> int:
                          batch_size=args.batch_size, eval_suites=tuple(args.eval_suites.split(",")) if args.eval_suites else None,
                          eval_tasks=None if tasks is None else tuple(tasks),
                          eval_episodes_per_task=args.eval_episodes_per_task, eval_max_steps=args.eval_max_steps,
-                         seed=args.seed, sets=tuple(parse_sets(args.set).items()), out=args.out)
+                         seeds=args.seeds, sets=tuple(parse_sets(args.set).items()), out=args.out)
         info = {"in_memory": {"suite": args.in_memory, "split": "train"}} if args.in_memory else {"data": args.data}
         use_compile_cache()
         with stdout_to_stderr():
@@ -595,23 +635,27 @@ def add_demo(sub) -> None:
 
 def add_grid(sub) -> None:
     pg = sub.add_parser("grid", help="train and evaluate ablation / sparsity-allocation variants with the same data and seeds")
-    pg.add_argument("--base", default="tiny", help="the base config (tiny, cogvla-7b, ...)")
-    pg.add_argument("--variants", default="base,1x8,8x1,2x4,4x2,2x2,4x4",
-                    help="comma-separated: base, S1xS2 allocations, no-stage1, no-stage2, no-tg, no-catten, or any config variant")
+    pg.add_argument("--preset", default=None, help="a named grid (eval.grid.PRESETS: paper-small), fixing the base, "
+                    "variants, seeds, steps, data and evaluation")
+    pg.add_argument("--base", default=None, help="the base config (tiny, cogvla-7b, ...); default tiny")
+    pg.add_argument("--variants", default=None,
+                    help="comma-separated: base, S1xS2 allocations, no-stage1, no-stage2, no-tg, no-catten, or any config "
+                         "variant; default base,1x8,8x1,2x4,4x2,2x2,4x4")
     pg.add_argument("--data", default=None, help="RLDS datasets, as for cogvla train")
     pg.add_argument("--data-dir", default=None)
     pg.add_argument("--in-memory", default=None, metavar="SUITE", help="expert rollouts of this suite, generated once")
-    pg.add_argument("--episodes-per-task", type=int, default=2, help="with --in-memory")
+    pg.add_argument("--episodes-per-task", type=int, default=None, help="with --in-memory (default 2)")
     pg.add_argument("--tasks", default=None, help="with --in-memory: task indices to train on")
     pg.add_argument("--resolution", type=int, default=None, help="with --in-memory: frame size")
     pg.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"])
-    pg.add_argument("--steps", type=int, default=2000)
+    pg.add_argument("--steps", type=int, default=None, help="training steps per cell (default 2000)")
     pg.add_argument("--batch-size", type=int, default=None)
-    pg.add_argument("--seed", type=int, default=0)
+    pg.add_argument("--seeds", default=None, help="comma-separated training seeds; a cell per variant and seed (default 0)")
+    pg.add_argument("--seed", type=int, default=None, help="one seed: --seeds N")
     pg.add_argument("--set", action="append", metavar="KEY=VALUE", help="an override for every variant")
     pg.add_argument("--eval-suites", default=None, help="default: the --in-memory suite, else spatial")
     pg.add_argument("--eval-tasks", default=None)
-    pg.add_argument("--eval-episodes-per-task", type=int, default=50)
+    pg.add_argument("--eval-episodes-per-task", type=int, default=None, help="default 50")
     pg.add_argument("--eval-max-steps", type=int, default=None, help="smoke runs only")
     pg.add_argument("--out", default="runs/grid")
     pg.add_argument("--quiet", action="store_true")

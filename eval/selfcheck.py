@@ -192,7 +192,7 @@ def check_grid(root: str, ckpt: str) -> dict:
     from eval.grid import GridConfig, run_grid
 
     out = os.path.join(root, "grid")
-    shutil.copytree(ckpt, os.path.join(out, "base", "run"))
+    shutil.copytree(ckpt, os.path.join(out, "base", "seed0", "run"))
     cfg = GridConfig(base="tiny", variants=("base",), steps=2, eval_suites=("spatial",), eval_tasks=SAMPLE["spatial"],
                      eval_episodes_per_task=1, eval_max_steps=16, sets=tuple(MODEL.items()), out=out)
     logs: list[str] = []
@@ -203,7 +203,8 @@ def check_grid(root: str, ckpt: str) -> dict:
     first = run_grid(cfg, no_data, {"in_memory": {"suite": "spatial"}}, log=logs.append, progress=False)
     again = run_grid(cfg, no_data, {"in_memory": {"suite": "spatial"}}, log=logs.append, progress=False)
     return {"first": first, "again": again, "logs": logs, "files": sorted(os.listdir(out)),
-            "eval_files": sorted(os.listdir(os.path.join(out, "base", "eval")))}
+            "eval_files": sorted(os.listdir(os.path.join(out, "base", "seed0", "eval"))),
+            "cells": sorted(os.listdir(os.path.join(out, "cells")))}
 
 
 def main(argv=None) -> int:

@@ -225,13 +225,14 @@ def test_converted_oft_checkpoint_evaluates(eval_report):
 @pytestmark_bg
 def test_grid_evaluates_finished_variants_then_skips_them(eval_report):
     g = eval_report["grid"]
-    assert any("base (tiny): evaluating" in m for m in g["logs"])
-    assert any("evaluated already, skipped" in m for m in g["logs"])
+    assert any("base (tiny), seed 0: evaluating" in m for m in g["logs"])
+    assert any("done already" in m and "skipped" in m for m in g["logs"])
     row = g["first"]["rows"][0]
-    assert row["variant"] == "base" and row["config"] == "tiny" and row["episodes"] == 2
+    assert row["variant"] == "base" and row["config"] == "tiny" and row["episodes"] == 2 and row["seeds"] == [0]
     assert row["flops_per_sample"] > 0 and 0 < row["mean_kept_fraction"] <= 1
-    assert g["again"]["rows"] == g["first"]["rows"]
-    assert {"grid.json", "grid.md", "grid.png", "base"} <= set(g["files"])
+    assert row["paper_spatial"] == 98.6 and row["seed_spread"] == 0.0
+    assert g["again"]["rows"] == g["first"]["rows"] and g["cells"] == ["base-seed0.json"]
+    assert {"grid.json", "grid.md", "grid.png", "base", "cells"} <= set(g["files"])
     assert "results.json" in g["eval_files"]
 
 
