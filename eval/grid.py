@@ -73,6 +73,8 @@ class GridConfig:
     eval_episodes_per_task: int = 50
     eval_max_steps: int | None = None
     seeds: tuple[int, ...] = (0,)
+    latency_batches: tuple[int, ...] = (1, 32)     # the trained policy's forward timed at these batches
+    latency_iters: int = 20
     sets: tuple[tuple[str, str], ...] = ()        # extra --set overrides, for every variant
     out: str = "runs/grid"
 
@@ -165,6 +167,8 @@ def run_grid(cfg: GridConfig, sources_fn, data_info: dict, *, log=print, progres
         with open(os.path.join(ecfg.out, "results.json")) as f:
             res = json.load(f)
         info = report(run.model)
+        log(f"{tag}: timing the policy at batch {', '.join(map(str, cfg.latency_batches))}")
+        lat = latency(run_dir, cfg.latency_batches, cfg.latency_iters)
         cell = {"variant": v, "config": name, "seed": seed, "steps": cfg.steps, "device": res["device"],
                 "commit": commit(), "flops_per_sample": info["flops_per_sample"],
                 "visual_tokens": info.get("visual_tokens_llm"), "mean_kept_fraction": info.get("mean_keep_fraction"),
@@ -175,6 +179,7 @@ def run_grid(cfg: GridConfig, sources_fn, data_info: dict, *, log=print, progres
                 # seconds spent in this process (a cell trained or evaluated by an earlier, interrupted
                 # run counts only what this one did)
                 "train_s": round(train_s, 1), "eval_s": round(eval_s, 1),
+                "weights": res.get("policy", {}).get("weights"), "latency_ms_p50": lat,
                 "policy_latency_ms": {"median": res["policy_latency"].get("median_ms"),
                                       "batch": res["policy_latency"].get("batch")} if res.get("policy_latency") else None}
         write_json(cell_file, cell)
@@ -188,6 +193,32 @@ def run_grid(cfg: GridConfig, sources_fn, data_info: dict, *, log=print, progres
 
     write_text(os.path.join(cfg.out, "grid.md"), markdown(out))
     plot(out, os.path.join(cfg.out, "grid.png"))
+    return out
+
+
+def latency(run_dir: str, batches, iters: int) -> dict[str, float]:
+    """The median milliseconds of one chunk's forward pass of the trained checkpoint in ``run_dir``, at
+    each batch size, on this process's device (random frames and prompts; the compile and three warm
+    calls are not counted)."""
+    import jax
+
+    from cogvla_jax.model import CogVLA, random_observation
+    from train.checkpoint import load
+
+    ld = load(run_dir)
+    model = CogVLA(ld.config)
+    fwd = jax.jit(lambda p, o: model.apply({"params": p}, o))
+    out = {}
+    for b in batches:
+        obs = jax.device_put(random_observation(ld.config, b, seed=b))
+        for _ in range(3):
+            jax.block_until_ready(fwd(ld.params, obs))
+        times = []
+        for _ in range(iters):
+            t0 = time.perf_counter()
+            jax.block_until_ready(fwd(ld.params, obs))
+            times.append(time.perf_counter() - t0)
+        out[str(b)] = round(1e3 * float(np.median(times)), 3)
     return out
 
 
@@ -222,6 +253,10 @@ def pool(cells: list[dict], variants) -> list[dict]:
                      "success_rate": k / n, "ci95": list(wilson(k, n)), "successes": k, "episodes": n,
                      "per_seed": per_seed, "seed_spread": max(per_seed) - min(per_seed),
                      "cell_s": [round(c.get("train_s", 0.0) + c.get("eval_s", 0.0), 1) for c in cs],
+                     # each batch's median over the cells (the same config on the same card)
+                     "latency_ms_p50": {b: float(np.median([c["latency_ms_p50"][b] for c in cs]))
+                                        for b in (cs[0].get("latency_ms_p50") or {})
+                                        if all(b in (c.get("latency_ms_p50") or {}) for c in cs)},
                      "paper_spatial": paper[0] if paper else None, "paper_source": paper[1] if paper else None})
     return rows
 
@@ -250,15 +285,16 @@ def markdown(g: dict) -> str:
     lines = [f"# Ablation grid: {g['base']}, {g['steps']} steps, seeds {seeds} ({g['device']})", "",
              "Success pooled over the seeds, with a Wilson 95% interval over the pooled episodes; the spread",
              "is the largest minus the smallest seed's rate. FLOPs: the analytic forward pass for one chunk.", "",
-             "| variant | config | FLOPs / chunk | mean kept fraction | SR % [Wilson 95%] | per seed % (spread) | episodes | "
-             "cell time (s) | paper SR % (spatial) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| variant | config | FLOPs / chunk | latency ms (p50, by batch) | mean kept fraction | SR % [Wilson 95%] | "
+             "per seed % (spread) | episodes | cell time (s) | paper SR % (spatial) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in g["rows"]:
         lo, hi = r["ci95"]
         kept = "—" if r["mean_kept_fraction"] is None else f"{r['mean_kept_fraction']:.3f}"
         seeds_txt = ", ".join(f"{100 * x:.1f}" for x in r["per_seed"]) + f" ({100 * r['seed_spread']:.1f})"
         paper = "—" if r["paper_spatial"] is None else f"{r['paper_spatial']:.1f}"
-        lines.append(f"| {r['variant']} | {r['config']} | {r['flops_per_sample'] / 1e9:.3f} G | {kept} | "
+        lat = ", ".join(f"b{b}: {ms:.2f}" for b, ms in r.get("latency_ms_p50", {}).items()) or "—"
+        lines.append(f"| {r['variant']} | {r['config']} | {r['flops_per_sample'] / 1e9:.3f} G | {lat} | {kept} | "
                      f"{100 * r['success_rate']:.1f} [{100 * lo:.0f}, {100 * hi:.0f}] | {seeds_txt} | {r['episodes']} | "
                      f"{' + '.join(f'{x:.0f}' for x in r['cell_s'])} | {paper} |")
     total = sum(sum(r["cell_s"]) for r in g["rows"])

@@ -13,7 +13,8 @@ import pytest
 
 def _cell(v, seed, k, n=50, flops=1e9, device="cpu-test", config=None):
     return {"variant": v, "config": config or f"small-{v}", "seed": seed, "successes": k, "episodes": n,
-            "flops_per_sample": flops, "device": device, "train_s": 100.0, "eval_s": 20.0}
+            "flops_per_sample": flops, "device": device, "train_s": 100.0, "eval_s": 20.0,
+            "latency_ms_p50": {"1": 2.0 + seed, "32": 10.0 + seed}}
 
 
 def test_rows_pool_seeds_and_set_the_paper_beside_them():
@@ -27,6 +28,7 @@ def test_rows_pool_seeds_and_set_the_paper_beside_them():
     assert (base["successes"], base["episodes"], base["seeds"]) == (85, 100, [0, 1])
     assert base["ci95"] == list(wilson(85, 100)) and base["per_seed"] == [0.9, 0.8]
     assert s1["seed_spread"] == pytest.approx(0.4) and s1["cell_s"] == [120.0, 120.0]
+    assert s1["latency_ms_p50"] == {"1": 2.5, "32": 10.5} and agg["latency_ms_p50"] == {"1": 2.0, "32": 10.0}
     assert (base["paper_spatial"], s1["paper_spatial"], a81["paper_spatial"], agg["paper_spatial"]) == (98.6, 91.2, 92.0, None)
     ag = {a["variant"]: a for a in grid.agreement(rows)["rows"]}
     assert set(ag) == {"no-stage1", "8x1"}                       # no-agg: the paper has no number
@@ -34,7 +36,7 @@ def test_rows_pool_seeds_and_set_the_paper_beside_them():
     assert not ag["8x1"]["same_sign"] and ag["8x1"]["paper_delta"] == pytest.approx(-0.066)
     md = grid.markdown({"command": "cogvla grid", "base": "small", "steps": 10, "seeds": [0, 1], "device": "cpu-test",
                         "rows": rows, "agreement": grid.agreement(rows)})
-    assert "| no-stage1 | small-no-stage1 | 1.000 G |" in md and "| 98.6 |" in md and "20.0, 60.0 (40.0)" in md
+    assert "| no-stage1 | small-no-stage1 | 1.000 G | b1: 2.50, b32: 10.50 |" in md and "| 98.6 |" in md and "20.0, 60.0 (40.0)" in md
     assert "- 8x1: paper -6.6 points, ours +11.0: disagrees in sign" in md
     assert grid.agreement([r for r in rows if r["variant"] != "base"]) is None
 
@@ -123,4 +125,5 @@ def test_a_two_variant_grid_resumes_after_its_first_cell(tmp_path, monkeypatch, 
     g = json.loads((out / "grid.json").read_text())
     assert [r["variant"] for r in g["rows"]] == ["base", "no-gate"] and all(r["episodes"] == 1 for r in g["rows"])
     assert sorted(os.listdir(out / "cells")) == ["base-seed0.json", "no-gate-seed0.json"]
+    assert all(set(r["latency_ms_p50"]) == {"1", "32"} and min(r["latency_ms_p50"].values()) > 0 for r in g["rows"])
     assert (out / "grid.md").is_file() and (out / "grid.png").is_file() and g["agreement"]["rows"][0]["variant"] == "no-gate"
