@@ -148,8 +148,13 @@ def run_grid(cfg: GridConfig, sources_fn, data_info: dict, *, log=print, progres
     for i, (v, name, seed, run, run_dir, ecfg, cell_file, done, evaluated, resume) in enumerate(plan):
         tag = f"[{i + 1}/{len(plan)}] {v} ({name}), seed {seed}"
         if done:
+            cell = read_cell(cell_file)
+            if (cell.get("config"), cell.get("steps"), cell.get("seed")) != (name, cfg.steps, seed):
+                raise ValueError(f"grid cell {cell_file}: it holds {cell.get('config')} trained {cell.get('steps')} steps "
+                                 f"with seed {cell.get('seed')}, but this grid asks for {name}, {cfg.steps} steps, seed "
+                                 f"{seed}; move it aside (or use another --out) to rerun that cell")
             log(f"{tag}: done already ({cell_file}), skipped")
-            cells.append(read_cell(cell_file))
+            cells.append(cell)
             continue
         train_s = eval_s = 0.0
         if not evaluated:
@@ -185,8 +190,10 @@ def run_grid(cfg: GridConfig, sources_fn, data_info: dict, *, log=print, progres
         write_json(cell_file, cell)
         log(f"{tag}: {res['successes']}/{res['episodes']} -> {cell_file}")
         cells.append(cell)
+    devices = sorted({c["device"] for c in cells})
     out = {"command": command, "base": cfg.base, "steps": cfg.steps, "seeds": list(cfg.seeds), "data": data_info,
-           "device": cells[-1]["device"], "rows": pool(cells, cfg.variants), "cells": cells}
+           "device": devices[0] if len(devices) == 1 else "several", "devices": devices,
+           "rows": pool(cells, cfg.variants), "cells": cells}
     out["agreement"] = agreement(out["rows"])
     write_json(os.path.join(cfg.out, "grid.json"), out)
     from runtime.atomic import write_text
@@ -298,7 +305,10 @@ def markdown(g: dict) -> str:
                      f"{100 * r['success_rate']:.1f} [{100 * lo:.0f}, {100 * hi:.0f}] | {seeds_txt} | {r['episodes']} | "
                      f"{' + '.join(f'{x:.0f}' for x in r['cell_s'])} | {paper} |")
     total = sum(sum(r["cell_s"]) for r in g["rows"])
-    lines += ["", f"Measured time of the cells in this process: {total / 60:.1f} min ({g['device']})."]
+    lines += ["", f"Measured time of the cells where they ran: {total / 60:.1f} min ({g['device']})."]
+    if len(g.get("devices", [])) > 1:
+        lines += ["", f"**The cells ran on {len(g['devices'])} devices ({', '.join(g['devices'])}): their latencies and "
+                      "times do not compare across rows.**"]
     ag = g.get("agreement")
     if ag:
         lines += ["", "Against the full model (`base`), the paper's difference and ours:", ""]

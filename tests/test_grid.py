@@ -38,6 +38,9 @@ def test_rows_pool_seeds_and_set_the_paper_beside_them():
                         "rows": rows, "agreement": grid.agreement(rows)})
     assert "| no-stage1 | small-no-stage1 | 1.000 G | b1: 2.50, b32: 10.50 |" in md and "| 98.6 |" in md and "20.0, 60.0 (40.0)" in md
     assert "- 8x1: paper -6.6 points, ours +11.0: disagrees in sign" in md
+    two = grid.markdown({"command": "c", "base": "small", "steps": 10, "seeds": [0], "device": "several",
+                         "devices": ["A", "B"], "rows": rows, "agreement": None})
+    assert "The cells ran on 2 devices (A, B)" in two
     assert grid.agreement([r for r in rows if r["variant"] != "base"]) is None
 
 
@@ -127,3 +130,7 @@ def test_a_two_variant_grid_resumes_after_its_first_cell(tmp_path, monkeypatch, 
     assert sorted(os.listdir(out / "cells")) == ["base-seed0.json", "no-gate-seed0.json"]
     assert all(set(r["latency_ms_p50"]) == {"1", "32"} and min(r["latency_ms_p50"].values()) > 0 for r in g["rows"])
     assert (out / "grid.md").is_file() and (out / "grid.png").is_file() and g["agreement"]["rows"][0]["variant"] == "no-gate"
+    # a cell file from another grid (other steps) is refused by name, not silently pooled
+    cell = json.loads((out / "cells" / "base-seed0.json").read_text())
+    (out / "cells" / "base-seed0.json").write_text(json.dumps({**cell, "steps": 3}))
+    assert main(argv) == 2 and "base-seed0.json: it holds tiny trained 3 steps" in capsys.readouterr().err
