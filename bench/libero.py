@@ -31,13 +31,6 @@ import numpy as np
 TARGET_MIN = 15.0
 
 
-def _load() -> list[float] | None:
-    try:
-        return [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        return None
-
-
 def micro(resolution: int, suite: str, task: int, steps: int = 40) -> dict:
     from eval import libero as lib
 
@@ -151,9 +144,9 @@ def main(argv=None) -> int:
         print(f"bench.libero: {e}", file=sys.stderr)
         return 2
     from bench import emit
-    from runtime.provenance import commit, device_name
+    from runtime.provenance import commit, device_name, load_average
 
-    load0 = _load()
+    load0 = load_average()
     rows = [micro(r, suite, a.task) for r in res_list]
     steps = lib.MAX_STEPS[suite]
     res = {"bench": "libero", "device": device_name(), "cpus": os.cpu_count(), "commit": commit(),
@@ -163,7 +156,7 @@ def main(argv=None) -> int:
            "estimate_50_episodes": {str(m["resolution"]): estimate(m, a.episodes, a.workers, steps) for m in rows}}
     if not a.skip_eval:
         res["evaluation"] = evaluation(suite, a.task, a.episodes, a.workers, res_list[-1])
-    res["loadavg_after"] = _load()
+    res["loadavg_after"] = load_average()
 
     def table(r):
         lines = [f"real LIBERO on {r['device']} ({r['cpus']} CPUs, MUJOCO_GL={r['mujoco_gl']}), commit {r['commit']}, "

@@ -32,16 +32,9 @@ import time
 import numpy as np
 
 from bench import emit
-from runtime.provenance import commit, device_name
+from runtime.provenance import commit, device_name, load_average
 
 DIFF_LEVEL = 16
-
-
-def _load() -> list[float] | None:
-    try:
-        return [round(x, 2) for x in os.getloadavg()]
-    except OSError:
-        return None
 
 
 def _mae(a, b) -> float:
@@ -197,14 +190,14 @@ def main(argv=None) -> int:
                command="python -m bench.libero_frames " + " ".join(argv if argv is not None else sys.argv[1:]),
                versions={**lib.versions(), "mujoco": mujoco.__version__, "warp": warp.__version__},
                mujoco_gl=os.environ.get("MUJOCO_GL"), cameras=list(render.CAMERAS), task=a.task, init=a.init,
-               resolutions=resolutions, out=os.path.abspath(out), diff_level=DIFF_LEVEL, loadavg_before=_load(),
+               resolutions=resolutions, out=os.path.abspath(out), diff_level=DIFF_LEVEL, loadavg_before=load_average(),
                rows=[])
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as tmp:
         for s in suites:
             res["rows"] += run_suite(s, a.task, a.init, resolutions, a.cache or tmp, out, libero=not a.no_libero,
                                      unedited=not a.no_unedited, log=log)
-    res["wall_s"], res["loadavg_after"] = round(time.perf_counter() - t0, 1), _load()
+    res["wall_s"], res["loadavg_after"] = round(time.perf_counter() - t0, 1), load_average()
     return emit("libero-frames", res, a.results, a.json, table)
 
 

@@ -580,6 +580,17 @@ def suite_reports(results: list[dict], suites, table, names) -> dict:
     return out
 
 
+def check_chunk(pol, chunk: np.ndarray, batch: int, n: int, rows: int | None = None) -> None:
+    """A policy's returned chunk is (batch, K >= n, 7), its first ``rows`` rows' (default all) first
+    ``n`` actions finite; else ``PolicyError`` naming the policy."""
+    from eval.policy import PolicyError
+
+    if chunk.ndim != 3 or chunk.shape[0] != batch or chunk.shape[1] < n or chunk.shape[2] != 7:
+        raise PolicyError(f"policy {pol.name!r} returned actions of shape {chunk.shape}; expected (B={batch}, K>={n}, 7)")
+    if not np.isfinite(chunk[:batch if rows is None else rows, :n]).all():
+        raise PolicyError(f"policy {pol.name!r} returned non-finite actions")
+
+
 def evaluate_libero(policy, *, suites=("spatial",), tasks=None, episodes_per_task: int = NUM_INIT_STATES,
                     resolution: int = DEFAULT_RESOLUTION, workers: int = 2, out: str = "runs/eval-libero",
                     progress: bool = False, seed: int = 0, replan: int | None = None, max_steps: int | None = None,
@@ -592,7 +603,7 @@ def evaluate_libero(policy, *, suites=("spatial",), tasks=None, episodes_per_tas
     and ``jpeg`` win)."""
     import jax
 
-    from eval.policy import PolicyError, PolicyInput
+    from eval.policy import PolicyInput
     from eval.remote import RemotePolicy
     from eval.report import latency_stats, rate, write_gif, write_report
     from eval.serve import buckets
@@ -719,11 +730,7 @@ def evaluate_libero(policy, *, suites=("spatial",), tasks=None, episodes_per_tas
                 latency.append(dt)
                 batch_max = max(batch_max, size)
                 n = replan or pol.chunk
-                if chunk.ndim != 3 or chunk.shape[0] != size or chunk.shape[1] < n or chunk.shape[2] != 7:
-                    raise PolicyError(f"policy {pol.name!r} returned actions of shape {chunk.shape}; expected "
-                                      f"(B={size}, K>={n}, 7)")
-                if not np.isfinite(chunk[:b, :n]).all():
-                    raise PolicyError(f"policy {pol.name!r} returned non-finite actions")
+                check_chunk(pol, chunk, size, n, rows=b)
                 for (w, _, _), a in zip(items, chunk[:b, :n]):
                     pool.send(w, ("act", a, pol.needs_frames or running[w].video))
         if queue:

@@ -23,12 +23,6 @@ import numpy as np
 from envs.libero.real import require_libero, versions
 
 
-def default_scene_cache() -> str:
-    from envs.libero.scene import default_cache
-
-    return default_cache()
-
-
 def evaluate_libero_mjx(policy, *, suites=("spatial",), tasks=None, episodes_per_task: int = 50,
                         resolution: int = 128, out: str = "runs/eval-libero-mjx", seed: int = 0,
                         replan: int | None = None, max_steps: int | None = None, videos: bool = True,
@@ -40,9 +34,9 @@ def evaluate_libero_mjx(policy, *, suites=("spatial",), tasks=None, episodes_per
     import jax.numpy as jnp
 
     from envs.libero.env import LiberoMjxEnv
-    from envs.libero.scene import export_task
-    from eval.libero import DUMMY_ACTION, MAX_STEPS, NUM_WAIT_STEPS, prepare, protocol, suite_reports
-    from eval.policy import PolicyError, PolicyInput
+    from envs.libero.scene import default_cache, export_task
+    from eval.libero import DUMMY_ACTION, MAX_STEPS, NUM_WAIT_STEPS, check_chunk, prepare, protocol, suite_reports
+    from eval.policy import PolicyInput
     from eval.report import latency_stats, rate, write_gif, write_report
 
     log = log or (lambda m: None)
@@ -52,7 +46,7 @@ def evaluate_libero_mjx(policy, *, suites=("spatial",), tasks=None, episodes_per
                                                        episodes_per_task=episodes_per_task, resolution=resolution,
                                                        workers=1, max_steps=max_steps, replan=replan, out=out,
                                                        overwrite=overwrite, seed=seed)
-    cache = scene_cache or default_scene_cache()
+    cache = scene_cache or default_cache()
     steps = {s: max_steps or MAX_STEPS[s] for s in suites}
     dummy = np.asarray(DUMMY_ACTION, np.float32)
     B = len(init_ids)
@@ -94,11 +88,7 @@ def evaluate_libero_mjx(policy, *, suites=("spatial",), tasks=None, episodes_per
                 dt = time.perf_counter() - t0
                 wall["policy"] += dt
                 latency.append(dt)
-                if chunk.ndim != 3 or chunk.shape[0] != B or chunk.shape[1] < n or chunk.shape[2] != 7:
-                    raise PolicyError(f"policy {pol.name!r} returned actions of shape {chunk.shape}; expected "
-                                      f"(B={B}, K>={n}, 7)")
-                if not np.isfinite(chunk[:, :n]).all():
-                    raise PolicyError(f"policy {pol.name!r} returned non-finite actions")
+                check_chunk(pol, chunk, B, n)
                 t0 = time.perf_counter()
                 for j in range(n):
                     act = np.where(done[:, None], dummy, chunk[:, j])

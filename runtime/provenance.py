@@ -16,6 +16,15 @@ def device_name() -> str:
     return d.device_kind if d.platform != "cpu" else f"cpu-{platform.processor() or platform.machine()}-{os.cpu_count()}c"
 
 
+def load_average() -> list[float] | None:
+    """The machine's 1, 5 and 15 minute load averages (None where the OS has none): how contended a
+    CPU timing was."""
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return None
+
+
 def commit() -> str | None:
     """The checkout's short commit hash (None outside a git checkout), with ``+dirty`` when
     tracked files have uncommitted changes."""

@@ -206,7 +206,7 @@ def test_a_bundled_scene_unpacks_to_the_same_model_with_no_file_outside_it(spati
     ts, _ = spatial
     b = tmp_path / "spatial0.tar"
     m = bundle.pack(ts, b, compression=None)
-    assert len(m["assets"]) == len(ts.assets) and m["scene_hash"] == ts.hash and not list(tmp_path.glob(".*.tmp"))
+    assert len(m["assets"]) == len(ts.assets) and m["scene_hash"] == ts.hash and not list(tmp_path.glob(".tmp-*"))
     dest = tmp_path / "cache"
     got = bundle.unpack(b, dest)
     assert all(p.startswith(str(dest.resolve()) + "/") for p in got.assets) and len(got.assets) == len(ts.assets)

@@ -28,11 +28,11 @@ import os
 import re
 import sys
 import tarfile
-import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from envs.libero import scene as S
+from runtime.atomic import atomic_path, write_bytes
 
 FORMAT = 1
 TOKEN = "@COGVLA_BUNDLE_ASSETS@"
@@ -63,18 +63,6 @@ def _tokenized(xml_text: str, assets: dict[str, str]) -> str:
     return out
 
 
-def _atomic_bytes(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def pack(scene: S.TaskScene, out, *, compression: str | None = "xz", preset: int = 1) -> dict:
     """Write ``scene`` and the asset files it names to the tar ``out`` (``compression``: "xz", "gz" or
     None), atomically; returns the manifest. Asset bytes are read once and hashed as they go in."""
@@ -85,16 +73,12 @@ def pack(scene: S.TaskScene, out, *, compression: str | None = "xz", preset: int
     names = {src: f"assets/{i:03d}-{re.sub(r'[^A-Za-z0-9._-]', '_', os.path.basename(src))}"
              for i, src in enumerate(sorted(scene.assets))}
     bundled_xml = _tokenized(xml_text, names)
-    sidecar = json.loads(scene.sidecar_path.read_text())
     manifest = {"format": FORMAT, "suite": scene.suite, "task": scene.task, "seed": scene.seed,
                 "scene_hash": scene.hash, "sidecar": scene.sidecar_path.name, "xml": scene.xml_path.name,
                 "token": TOKEN, "assets": []}
     mode = "w" if compression is None else f"w:{compression}"
     kw = {"preset": preset} if compression == "xz" else {}
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    with atomic_path(str(out)) as tmp:
         with tarfile.open(tmp, mode, **kw) as tar:
             def add(name: str, data: bytes) -> None:
                 info = tarfile.TarInfo(name)
@@ -108,13 +92,8 @@ def pack(scene: S.TaskScene, out, *, compression: str | None = "xz", preset: int
                 manifest["assets"].append({"name": name, "source": src, "sha256": _sha256(data), "bytes": len(data)})
                 add(name, data)
             add("scene.xml", bundled_xml.encode())
-            add("sidecar.json", json.dumps(sidecar, indent=1).encode())
+            add("sidecar.json", scene.sidecar_path.read_bytes())
             add(MANIFEST, json.dumps(manifest, indent=1).encode())     # last: a cut-off pack has none
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return manifest
 
 
@@ -177,7 +156,7 @@ def unpack(bundle, dest) -> S.TaskScene:
                 raise BundleError(f"{path}: asset {a['name']} does not match its sha256 in {MANIFEST} (damaged bundle)")
             target = adir / a["name"].split("/", 1)[1]
             if not (target.is_file() and _sha256(target.read_bytes()) == a["sha256"]):
-                _atomic_bytes(target, data)
+                write_bytes(str(target), data)
             relocated[a["name"]] = str(target.resolve())
         try:
             xml_text = tar.extractfile("scene.xml").read().decode()
@@ -201,8 +180,8 @@ def unpack(bundle, dest) -> S.TaskScene:
     sidecar.update(xml_file=xml_file, assets=list(assets), hash=digest,
                    bundle={"format": FORMAT, "scene_hash": m["scene_hash"], "from": str(path.resolve())})
     dest.mkdir(parents=True, exist_ok=True)
-    _atomic_bytes(dest / xml_file, xml_text.encode())       # the XML before the sidecar that names it
-    _atomic_bytes(dest / f"{stem}.json", json.dumps(sidecar, indent=1).encode())
+    write_bytes(str(dest / xml_file), xml_text.encode())       # the XML before the sidecar that names it
+    write_bytes(str(dest / f"{stem}.json"), json.dumps(sidecar, indent=1).encode())
     return S.load_scene(dest / f"{stem}.json")
 
 
