@@ -155,6 +155,11 @@ _, step, _, weights = max(key(f) for f in glob.glob('$OUT/$select-*.json')); pri
   btag=$bstep; [[ $bw == auto ]] || btag=$bstep-$bw
   echo "chosen on the $select split: step $bstep, weights $bw"
   [[ $select == val && ! -f $OUT/eval-$btag.json ]] && score_one eval "$btag" "$bstep" "$bw" "${EVAL_EPISODES:-50}"
+  # a call returns 8 files at most: with WEIGHTS="ema raw" and KEEP=3 the validation reports alone
+  # are six, so they travel as one tarball (val-reports.tar) beside the export's pieces
+  if [[ $select == val ]] && (( $(ls "$OUT"/val-*.json | wc -l) > 3 )); then
+    tar cf "$OUT/val-reports.tar" -C "$OUT" $(cd "$OUT" && ls val-*.json) && rm "$OUT"/val-*.json
+  fi
   # EXPORT=best: that checkpoint (and weights) as a bf16 parameter checkpoint, in pieces under the
   # 16 MiB a returned file may have, as the eval stage does for the newest
   if [[ ${EXPORT:-} == best ]]; then
