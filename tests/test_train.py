@@ -601,6 +601,46 @@ def test_a_time_budget_ends_the_schedule_where_the_time_is_up(tmp_path, monkeypa
         np.testing.assert_array_equal(x[k], y[k], err_msg=k)
 
 
+def test_a_time_budget_retimes_the_pace_within_the_warmup(tmp_path, monkeypatch):
+    """The first 40 timed steps run slower than the rest (run 8: 118 ms against a median of 106):
+    where the warm-up is long enough, a second timing REFINE_STEPS later sets the end anew, here
+    later, and the run is still the one told that length from its start (no step ran at a rate
+    that depended on the first end), and it ends within its budget."""
+    from conftest import state_store
+
+    B = trainer._TimeBudget
+    clock = _Clock(0.15)
+    monkeypatch.setattr(B, "clock", clock)
+    first = B.after
+    h = B.MEASURE_FROM + B.MEASURE_STEPS
+
+    def after(self, step_no, metrics, checkpoint_step):
+        if step_no > h:
+            clock.tick = 0.1
+        return first(self, step_no, metrics, checkpoint_step)
+
+    monkeypatch.setattr(B, "after", after)
+    over = {**BUDGET_RUN, "train.optim.warmup_steps": "300", "train.steps": "2000", "train.time_budget_s": "60"}
+    a, logs = str(tmp_path / "a"), []
+    got = trainer.train(tc.get("state-mlp", over), state_store(4, 16), a, progress=False, log=logs.append)
+    sched = json.load(open(os.path.join(a, "run.json")))["schedule"]
+    assert sched["decided_at_step"] == h and len(sched["revisions"]) == 1, sched
+    rev = sched["revisions"][0]
+    assert rev["step"] == h + B.REFINE_STEPS and rev["within_warmup"] and abs(rev["step_time_s"] - 0.1) < 1e-3
+    assert got["steps"] == sched["horizon"] == rev["horizon"]
+    assert any("still in the warm-up" in m for m in logs), logs
+    assert clock.t <= 60 and got["interrupted_at"] is None
+    first_end = [m for m in logs if m.startswith("time budget 60 s")][0]
+    assert int(first_end.split("ends at step ")[1].split(" ")[0]) < rev["horizon"]      # lengthened
+    rows = [json.loads(line) for line in open(os.path.join(a, "metrics.jsonl"))]
+    monkeypatch.undo()
+    b = str(tmp_path / "b")
+    trainer.train(tc.get("state-mlp", {**over, "train.time_budget_s": "none", "train.steps": str(rev["horizon"])}),
+                  state_store(4, 16), b, progress=False, log=lambda m: None)
+    fixed = [json.loads(line) for line in open(os.path.join(b, "metrics.jsonl"))]
+    np.testing.assert_allclose([r["lr"] for r in rows], [r["lr"] for r in fixed], rtol=1e-5, atol=1e-12)
+
+
 def test_trace_steps_saves_a_trace_that_bench_profile_reads(tmp_path, capsys):
     """--trace-steps FIRST:N: the loop's steps FIRST+1..FIRST+N under jax.profiler, saved with the
     compiled step's HLO and an index that ``bench.profile --from`` summarizes; a window the run

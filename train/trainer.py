@@ -326,7 +326,10 @@ class _TimeBudget:
     cosine ends: the schedule is then the one a run told that many steps from the start would have
     had. The horizon is the last step that fits in the time left, less ``RESERVE_S`` for the last
     checkpoint, at ``SAFETY`` of the measured pace and ``CKPT_COST_S`` per periodic checkpoint, at
-    most ``train.steps``. At each checkpoint at least ``MEASURE_STEPS`` after the last measurement,
+    most ``train.steps``. The first steps run slower than the rest (run 8, an H100: 118 ms over
+    the 40 timed, a median of 106 over the run, which ended 83 s before its budget), so where the
+    warm-up is long enough the pace is timed again over ``REFINE_STEPS`` more and the horizon set
+    anew, longer or shorter: no step has yet run at a rate that depends on it. At each checkpoint at least ``MEASURE_STEPS`` after the last measurement,
     the pace since then is measured again and the horizon only ever shortened (the cosine then
     steps down a little); where the time left
     falls below ``RESERVE_S`` the run stops and checkpoints, as on SIGINT. A resumed run keeps the
@@ -337,14 +340,17 @@ class _TimeBudget:
     SAFETY = 0.97
     CKPT_COST_S = 3.0       # an asynchronous checkpoint's pause of the loop (about 2 s for small on an H200, run 6)
     RESERVE_S = 10.0        # the last checkpoint (written before the call returns) and the run's closing
+    REFINE_STEPS = 200      # the second timing, where it ends within the warm-up
     clock = staticmethod(time.perf_counter)
 
-    def __init__(self, budget_s, start: int, steps: int, ckpt_every: int, record: dict | None):
-        """Created when the training call begins (its data are made later): the budget runs from here."""
-        self.budget, self.start, self.steps, self.ckpt_every = budget_s, start, steps, ckpt_every
+    def __init__(self, budget_s, start: int, steps: int, ckpt_every: int, record: dict | None, warmup: int = 0):
+        """Created when the training call begins (its data are made later): the budget runs from here.
+        ``warmup``: the schedule's warm-up steps, whose rates do not depend on where it ends."""
+        self.budget, self.start, self.steps, self.ckpt_every, self.warmup = budget_s, start, steps, ckpt_every, warmup
         self.t0 = self.clock()
         self.record = dict(record) if record else None      # run.json's "schedule", once decided
         self.mark = None        # (step, time) the pace is measured from
+        self.refine_at = None   # the step of the second timing, where this call decided the horizon
 
     @property
     def horizon(self) -> int | None:
@@ -360,8 +366,8 @@ class _TimeBudget:
         return max(step + 1, min(self.steps, step + n))
 
     def after(self, step_no: int, metrics, checkpoint_step: bool) -> str | None:
-        """After step ``step_no`` was dispatched: -> a log line where the horizon was set or
-        shortened (``self.record``), else None."""
+        """After step ``step_no`` was dispatched: -> a log line where the horizon was set, refined
+        within the warm-up or shortened at a checkpoint (``self.record``), else None."""
         if self.budget is None:
             return None
         if step_no == self.start + self.MEASURE_FROM:
@@ -371,8 +377,11 @@ class _TimeBudget:
         if self.mark is None:
             return None
         decide = self.horizon is None and step_no == self.mark[0] + self.MEASURE_STEPS
-        if not decide and not (checkpoint_step and self.horizon is not None
-                               and step_no >= self.mark[0] + self.MEASURE_STEPS):
+        # steps 0 .. step_no - 1 have run; the schedule's end changes none of their rates while
+        # step_no is at most the warm-up's length
+        refine = step_no == self.refine_at and step_no <= self.warmup
+        if not decide and not refine and not (checkpoint_step and self.horizon is not None
+                                              and step_no >= self.mark[0] + self.MEASURE_STEPS):
             return None
         jax.block_until_ready(metrics)
         now = self.clock()
@@ -384,10 +393,21 @@ class _TimeBudget:
         if decide:
             self.record = {"time_budget_s": self.budget, "horizon": h, "decided_at_step": step_no,
                            "step_time_s": dt, "revisions": []}
+            if step_no + self.REFINE_STEPS <= self.warmup:
+                self.refine_at = step_no + self.REFINE_STEPS
             return (f"time budget {self.budget:g} s: {step_no - since} steps timed at {dt * 1e3:.1f} ms; the "
                     f"schedule ends at step {h}" + (f" (train.steps {self.steps})" if h < self.steps else "")
                     + f", {self.left(now):.0f} s left")
-        if h >= self.horizon:
+        # (the warm-up is min(warmup, horizon) steps long: both ends at least the warm-up keep it)
+        if refine and min(h, self.horizon) >= self.warmup:
+            self.refine_at, old = None, self.horizon
+            self.record["horizon"] = h
+            self.record["revisions"].append({"step": step_no, "horizon": h, "step_time_s": dt, "within_warmup": True})
+            return (f"time budget: {step_no - since} more steps timed at {dt * 1e3:.1f} ms; the schedule ends at step "
+                    f"{h} (was {old}; still in the warm-up, so no step ran at rates that depend on it)")
+        if refine:
+            self.refine_at = None
+        if h >= self.horizon or not checkpoint_step:
             return None
         old = self.horizon
         self.record["horizon"] = h
@@ -490,7 +510,7 @@ def train(run: RunConfig, sources, out: str, resume: bool = False, progress: boo
     # onto re-rolled demonstrations so far, and the schedule's end a time-budgeted run decided
     previous = ckpt_lib.read_json(os.path.join(out, ckpt_lib.RUN_FILE), "training run") if start else {}
     schedule = previous.get("schedule")
-    budget = _TimeBudget(tcfg.time_budget_s, start, tcfg.steps, tcfg.ckpt_every, schedule)
+    budget = _TimeBudget(tcfg.time_budget_s, start, tcfg.steps, tcfg.ckpt_every, schedule, tcfg.optim.warmup_steps)
     end = budget.horizon or tcfg.steps
     _, frozen_dtype = precision_dtypes(tcfg, platform)
     # shapes and shardings of the train state, from the config alone (every source of parameters
