@@ -417,6 +417,8 @@ CASES = [
     C("bench-sim-missing-bundle", ["bench", "sim", "--suite", "libero-spatial", "--scene-bundle", "{new}", "--out", "{new}"],
       "--scene-bundle: expected a bundle file"),
     C("bench-sim-zero-steps", ["bench", "sim", "--steps", "0", "--out", "{new}"], "--steps"),
+    C("bench-sim-buffer-states-without-libero", ["bench", "sim", "--buffer-states", "3", "--out", "{new}"],
+      "--buffer-states: expected an int >= 0, with --suite libero-"),
     C("bench-sim-zero-resolution", ["bench", "sim", "--resolution", "0", "--out", "{new}"], "--resolution"),
     C("bench-sim-zero-render-every", ["bench", "sim", "--render-every", "0", "--out", "{new}"], "--render-every"),
     C("bench-model-unknown-variant", ["bench", "model", "--variants", "tiny-nope", "--out", "{new}"], "tiny-nope"),

@@ -727,8 +727,9 @@ class CStepper:
         mujoco.mj_forward(m, d)
         return ControlState(goal_ori=np.array(cached.ee_ori_mat), gripper=np.zeros(2), stale=cached)
 
-    def step(self, state: ControlState, action) -> ControlState:
-        """One policy step of a 7-D action (6 OSC_POSE deltas in [-1, 1], the gripper's sign)."""
+    def step(self, state: ControlState, action, after_substep=None) -> ControlState:
+        """One policy step of a 7-D action (6 OSC_POSE deltas in [-1, 1], the gripper's sign).
+        ``after_substep(data)``, if given, sees the data after each of its ``mj_step`` calls."""
         import mujoco
 
         action = np.asarray(action, np.float64)
@@ -751,7 +752,34 @@ class CStepper:
                 grip = np.asarray(gripper_format_action(grip, action[6], self.scene.gripper.speed))
                 d.ctrl[self._grip_act] = np.asarray(gripper_ctrl(grip, *self._grip_range))
                 mujoco.mj_step(m, d)
+                if after_substep is not None:
+                    after_substep(d)
         return ControlState(goal_ori=goal_ori, gripper=grip, stale=None)
+
+
+def buffer_peaks(scene: TaskScene, init_ids, steps: int, seed: int = 0) -> dict:
+    """The most contacts (``ncon``) and constraint rows (``nefc``) C MuJoCo holds after any substep
+    of ``steps`` policy steps of uniform random actions in [-1, 1] (``bench sim``'s), from each of
+    ``init_ids``: what MJX-Warp's per-episode buffers (``MjxStepper``'s ``contacts_per_env`` and
+    ``constraints_per_env``) must hold for that motion. -> {"ncon", "nefc", "per_state": [[ncon,
+    nefc], ...], ...}."""
+    ids = [int(i) for i in init_ids]
+    if not ids or min(ids) < 0 or max(ids) >= scene.num_init_states:
+        raise ValueError(f"init_ids: expected ids in 0..{scene.num_init_states - 1}, got {ids!r}")
+    if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
+        raise ValueError(f"steps: expected a positive int, got {steps!r}")
+    stepper, rng, per = CStepper(scene), np.random.default_rng(seed), []
+    for i in ids:
+        peak = [0, 0]
+
+        def seen(d):
+            peak[0], peak[1] = max(peak[0], int(d.ncon)), max(peak[1], int(d.nefc))
+        state = stepper.reset(i)
+        for _ in range(steps):
+            state = stepper.step(state, rng.uniform(-1.0, 1.0, 7), after_substep=seen)
+        per.append(peak)
+    return {"engine": "C MuJoCo", "actions": "uniform in [-1, 1]", "seed": seed, "init_ids": ids, "steps": steps,
+            "ncon": max(p[0] for p in per), "nefc": max(p[1] for p in per), "per_state": per}
 
 
 def control_state_from_robosuite(env) -> ControlState:
