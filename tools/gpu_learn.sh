@@ -3,7 +3,7 @@
 # each fit one call, on the same warm machine:
 #   train:  SUITE expert demonstrations in memory from *training* initial states (EPISODES per
 #           task, 128x128) -> CONFIG trained from scratch for STEPS at batch BATCH into
-#           /tmp/learn/run (kept on the warm machine); the logs, metrics and run.json into $OUT
+#           $LEARN/run (kept on the warm machine); the logs, metrics and run.json into $OUT
 #   eval:   the newest checkpoint on all 50 *evaluation* initial states of every task of SUITE
 #           (cogvla eval, no videos), the report into $OUT, and the checkpoint exported in bf16 as
 #           parameters, tarred and split into $OUT/ckpt.tar.part-* (at most 8 files come back)
@@ -40,7 +40,7 @@
 #           $OUT/NAME-eval.json)
 #   tools/gpu_learn.sh resume [SECONDS [CONFIG [SUITE [EPISODES [STEPS [BATCH]]]]]]  (a later call on the
 #           same warm machine: the demonstrations are rolled out again from the same training states,
-#           and training continues from the newest checkpoint in /tmp/learn/run)
+#           and training continues from the newest checkpoint in $LEARN/run)
 # The train stage stops itself after SECONDS (default 500): the trainer checkpoints the step it
 # reached on that SIGINT (and every 500 steps), so the newest one is evaluated even when the steps
 # do not fit one call. Before the first step nothing is saved: on 2026-12-22 Warp's kernel compile
@@ -49,16 +49,24 @@
 # a resume call after it (the demonstrations then take about 35 s, the step's compile comes from
 # XLA's persistent cache only if the first call finished compiling).
 set -u
+# LEARN=/tmp/learn-b: a second run beside the first on the same card, its run, reports and background
+# stage under $LEARN and $LEARN-out (default /tmp/learn). Two at once, each started with
+# XLA_PYTHON_CLIENT_MEM_FRACTION=0.4 so that both fit, share a card that one small run keeps a tenth
+# busy (docs/training.md, *Measured*); `wait` then returns a named run's stage files as one
+# $OUT/<name>-stage.tar, and each run's `curve` goes to OUT=$OUT/<name> (8 files a call in all).
+export LEARN=${LEARN:-/tmp/learn}
+[[ $LEARN == /tmp/?* && $LEARN != *[[:space:]]* ]] || { echo "gpu_learn.sh: LEARN must be a folder under /tmp, got '$LEARN'" >&2; exit 2; }
+[[ -n ${OUT:-} ]] && mkdir -p "$OUT"
 case ${1:-train} in
 train|resume)
   config=${3:-small} suite=${4:-spatial} resume=()
   if [[ $1 == resume ]]; then
-    [[ -d /tmp/learn/run/checkpoints ]] || { echo "gpu_learn.sh resume: no run in /tmp/learn/run (the machine was given back?)" >&2; exit 1; }
+    [[ -d $LEARN/run/checkpoints ]] || { echo "gpu_learn.sh resume: no run in $LEARN/run (the machine was given back?)" >&2; exit 1; }
     resume=(--resume)
   else
-    rm -rf /tmp/learn && mkdir -p /tmp/learn
+    rm -rf $LEARN && mkdir -p $LEARN
   fi
-  echo "$config $suite" > /tmp/learn/what
+  echo "$config $suite" > $LEARN/what
   # SETS="train.ema_decay=0.999 train.seed=1": more --set overrides (a resume call must repeat them)
   sets=(); for kv in ${SETS:-}; do sets+=(--set "$kv"); done
   t0=$(date +%s.%N)
@@ -71,7 +79,7 @@ train|resume)
   # train-trace.tar (python -m bench.profile --from its trace/ folder)
   tracing=(); [[ -n ${TRACE:-} ]] && tracing=(--trace-steps "$TRACE")
   timeout -s INT "${2:-500}" python3 -m cli train --config "$config" --in-memory "$suite" \
-    --episodes-per-task "${5:-50}" --resolution 128 --steps "${6:-4500}" --batch-size "${7:-256}" --out /tmp/learn/run \
+    --episodes-per-task "${5:-50}" --resolution 128 --steps "${6:-4500}" --batch-size "${7:-256}" --out $LEARN/run \
     --set train.keep="${KEEP:-1}" --set train.ckpt_every="${CKPT_EVERY:-500}" "${budget[@]}" "${tracing[@]}" "${sets[@]}" "${resume[@]}" \
     --json > "$OUT/train-summary.json" 2> "$OUT/train.log"
   rc=$?; t1=$(date +%s.%N)
@@ -80,8 +88,8 @@ train|resume)
   # the stage's wall time for bench/learn.py (python -m bench.learn --train <this call's folder>)
   python3 -c "import json;json.dump({'stage':'$1','rc':$rc,'wall_s':round($t1-$t0,1),'config':'$config','suite':'$suite'},open('$OUT/stage.json','w'))"
   grep -v "^Module" "$OUT/train.log" | tr '\r' '\n' | grep -v "train:" | tail -6
-  cp /tmp/learn/run/metrics.jsonl /tmp/learn/run/run.json "$OUT/" 2>/dev/null; ls /tmp/learn/run/checkpoints
-  [[ -d /tmp/learn/run/trace ]] && tar cf "$OUT/train-trace.tar" -C /tmp/learn/run trace
+  cp $LEARN/run/metrics.jsonl $LEARN/run/run.json "$OUT/" 2>/dev/null; ls $LEARN/run/checkpoints
+  [[ -d $LEARN/run/trace ]] && tar cf "$OUT/train-trace.tar" -C $LEARN/run trace
   python3 -c "import json;s=json.load(open('$OUT/train-summary.json'));print({k:s.get(k) for k in ('wall_s','compile_s','first_loss','final_loss','device','steps')})" 2>/dev/null
   tail -1 "$OUT/metrics.jsonl" 2>/dev/null
   # Warp compiles its CUDA kernels once per fresh machine (268 s on an H200 on 2026-12-21, more
@@ -93,23 +101,23 @@ train|resume)
     f=${d##*/}-cache.tar.xz
     # one staged by gpu_install.sh is not returned again (the call's files are 8 at most)
     [[ -f /tmp/gpu-stage/.${f%.tar.xz}.restored ]] && continue
-    tar cf - -C ~/.cache "$d" | xz -1 -T0 > "/tmp/$f"
-    sz=$(stat -c %s "/tmp/$f"); echo "$f: $sz bytes"
+    tar cf - -C ~/.cache "$d" | xz -1 -T0 > "$LEARN/$f"
+    sz=$(stat -c %s "$LEARN/$f"); echo "$f: $sz bytes"
     # a returned file may have 16 MiB (16,777,216 bytes); Warp's cache was 15,898,528 bytes on an H200
-    (( sz < 16000000 )) && cp "/tmp/$f" "$OUT/" || echo "$f: $sz bytes, over the 16 MB a returned file may have: not returned"
+    (( sz < 16000000 )) && cp "$LEARN/$f" "$OUT/" || echo "$f: $sz bytes, over the 16 MB a returned file may have: not returned"
   done
   ;;
 eval)
   suite=${2:-spatial}
   t0=$(date +%s)
-  python3 -m cli eval --ckpt /tmp/learn/run --suites "$suite" --episodes-per-task 50 --out /tmp/learn/eval \
-    --no-videos --quiet --json > "$OUT/eval.json" 2> /tmp/learn/eval.log
-  echo "eval rc=$? $(( $(date +%s) - t0 )) s"; grep -v "^Module" /tmp/learn/eval.log | tail -3
-  grep -v "^Module" /tmp/learn/eval.log | tail -40 > "$OUT/eval-log-tail.txt"; cp /tmp/learn/eval/results.md "$OUT/" 2>/dev/null
+  python3 -m cli eval --ckpt $LEARN/run --suites "$suite" --episodes-per-task 50 --out $LEARN/eval \
+    --no-videos --quiet --json > "$OUT/eval.json" 2> $LEARN/eval.log
+  echo "eval rc=$? $(( $(date +%s) - t0 )) s"; grep -v "^Module" $LEARN/eval.log | tail -3
+  grep -v "^Module" $LEARN/eval.log | tail -40 > "$OUT/eval-log-tail.txt"; cp $LEARN/eval/results.md "$OUT/" 2>/dev/null
   python3 -c "import json;r=json.load(open('$OUT/eval.json'));print(r['success_rate'],r['ci95'],r['wall_s'],r['policy'],[round(t['success_rate'],2) for t in r['suites']['$suite']['tasks']])"
   # the newest checkpoint as a parameter checkpoint, in pieces under the 16 MiB a returned file may have
-  rm -rf /tmp/learn/export && python3 -m cli export --ckpt /tmp/learn/run --dtype bfloat16 --out /tmp/learn/export > /dev/null \
-    && tar cf - -C /tmp/learn export | split -b 15M - "$OUT/ckpt.tar.part-" && ls -la "$OUT"
+  rm -rf $LEARN/export && python3 -m cli export --ckpt $LEARN/run --dtype bfloat16 --out $LEARN/export > /dev/null \
+    && tar cf - -C $LEARN export | split -b 15M - "$OUT/ckpt.tar.part-" && ls -la "$OUT"
   ;;
 curve)
   # every kept checkpoint of the run (train with KEEP=4 CKPT_EVERY=2000, say) on the 500 evaluation
@@ -125,14 +133,14 @@ curve)
   score_one() {  # split tag step weights episodes
     local t0; t0=$(date +%s)
     local name=$1-$2
-    python3 -m cli eval --ckpt /tmp/learn/run --step "$3" --weights "$4" --suites "$suite" --split "$1" --episodes-per-task "$5" \
-      --out "/tmp/learn/$name" --no-videos --quiet --json > "$OUT/$name.json" 2> "/tmp/learn/$name.log"
+    python3 -m cli eval --ckpt $LEARN/run --step "$3" --weights "$4" --suites "$suite" --split "$1" --episodes-per-task "$5" \
+      --out "$LEARN/$name" --no-videos --quiet --json > "$OUT/$name.json" 2> "$LEARN/$name.log"
     echo "step $3, weights $4, split $1: eval rc=$? $(( $(date +%s) - t0 )) s"
     python3 -c "import json;r=json.load(open('$OUT/$name.json'));print(r['success_rate'],r['ci95'],[round(t['success_rate'],2) for t in r['suites']['$suite']['tasks']])"
   }
   select=${SELECT:-eval}
   [[ $select == eval || $select == val ]] || { echo "gpu_learn.sh curve: SELECT must be eval or val, got $select" >&2; exit 2; }
-  for step in $(ls /tmp/learn/run/checkpoints | grep -E '^[0-9]+$' | sort -n); do
+  for step in $(ls $LEARN/run/checkpoints | grep -E '^[0-9]+$' | sort -n); do
     for w in ${WEIGHTS:-auto}; do
       tag=$step; [[ $w == auto ]] || tag=$step-$w
       if [[ $select == val ]]; then
@@ -164,16 +172,16 @@ _, step, _, weights = max(key(f) for f in glob.glob('$OUT/$select-*.json')); pri
   # 16 MiB a returned file may have, as the eval stage does for the newest
   if [[ ${EXPORT:-} == best ]]; then
     echo "export: step $bstep, weights $bw"
-    rm -rf /tmp/learn/export && python3 -m cli export --ckpt /tmp/learn/run --step "$bstep" --weights "$bw" --dtype bfloat16 \
-      --out /tmp/learn/export > /dev/null && tar cf - -C /tmp/learn export | split -b 15M - "$OUT/ckpt.tar.part-" && ls -la "$OUT"
+    rm -rf $LEARN/export && python3 -m cli export --ckpt $LEARN/run --step "$bstep" --weights "$bw" --dtype bfloat16 \
+      --out $LEARN/export > /dev/null && tar cf - -C $LEARN export | split -b 15M - "$OUT/ckpt.tar.part-" && ls -la "$OUT"
   fi
   ;;
 score)
   suite=${2:?gpu_learn.sh score SUITE CKPT NAME} ckpt=${3:?gpu_learn.sh score SUITE CKPT NAME} name=${4:?gpu_learn.sh score SUITE CKPT NAME}
   t0=$(date +%s)
-  python3 -m cli eval --ckpt "$ckpt" --suites "$suite" --episodes-per-task 50 --out "/tmp/learn/score-$name" \
-    --no-videos --quiet --json > "$OUT/$name-eval.json" 2> "/tmp/learn/score-$name.log"
-  echo "score $name rc=$? $(( $(date +%s) - t0 )) s"; grep -v "^Module" "/tmp/learn/score-$name.log" | tail -3
+  python3 -m cli eval --ckpt "$ckpt" --suites "$suite" --episodes-per-task 50 --out "$LEARN/score-$name" \
+    --no-videos --quiet --json > "$OUT/$name-eval.json" 2> "$LEARN/score-$name.log"
+  echo "score $name rc=$? $(( $(date +%s) - t0 )) s"; grep -v "^Module" "$LEARN/score-$name.log" | tail -3
   python3 -c "import json;r=json.load(open('$OUT/$name-eval.json'));print(r['success_rate'],r['ci95'],r['wall_s'],[round(t['success_rate'],2) for t in r['suites']['$suite']['tasks']])"
   ;;
 bg|wait)
@@ -181,20 +189,25 @@ bg|wait)
   # call: a device machine ends a call's processes when it returns, except those of a new session.
   # It runs on until its SECONDS are up, with no resume and no second rollout of the demonstrations,
   # while later `wait` calls on the same warm machine (each within 30 s of the one before) follow it.
-  # Its files go to /tmp/learn-out; each call copies them into its $OUT.
+  # Its files go to $LEARN-out; each call copies them into its $OUT.
   # wait: until that stage ends or WAIT seconds (default 540) pass.
   if [[ $1 == bg ]]; then
-    shift; rm -rf /tmp/learn-out && mkdir -p /tmp/learn-out
-    OUT=/tmp/learn-out setsid bash -c 'echo $$ > /tmp/learn-out/pid; exec "$0" train "$@"' "$0" "$@" \
-      > /tmp/learn-out/stage.log 2>&1 < /dev/null &
-    sleep 2; echo "gpu_learn.sh bg: train stage started, pid $(cat /tmp/learn-out/pid)"
+    shift; rm -rf $LEARN-out && mkdir -p $LEARN-out
+    OUT=$LEARN-out setsid bash -c 'echo $$ > $LEARN-out/pid; exec "$0" train "$@"' "$0" "$@" \
+      > $LEARN-out/stage.log 2>&1 < /dev/null &
+    sleep 2; echo "gpu_learn.sh bg: train stage started, pid $(cat $LEARN-out/pid)"
   fi
-  [[ -f /tmp/learn-out/pid ]] || { echo "gpu_learn.sh wait: no background stage (bg first, on this warm machine)" >&2; exit 1; }
+  [[ -f $LEARN-out/pid ]] || { echo "gpu_learn.sh wait: no background stage (bg first, on this warm machine)" >&2; exit 1; }
   deadline=$(( $(date +%s) + ${WAIT:-540} ))
-  while kill -0 "$(cat /tmp/learn-out/pid)" 2> /dev/null && (( $(date +%s) < deadline )); do sleep 5; done
-  if kill -0 "$(cat /tmp/learn-out/pid)" 2> /dev/null; then echo "gpu_learn.sh wait: still training"; else echo "gpu_learn.sh wait: the train stage ended"; cat /tmp/learn-out/stage.log; fi
-  tr '\r' '\n' < /tmp/learn-out/train.log 2> /dev/null | grep -E "expert rollouts|rendering|train:|compil" | tail -4
-  for f in /tmp/learn-out/*; do [[ $f == *xla-cache.tar.xz || $f == */pid ]] || cp "$f" "$OUT/"; done
+  while kill -0 "$(cat $LEARN-out/pid)" 2> /dev/null && (( $(date +%s) < deadline )); do sleep 5; done
+  if kill -0 "$(cat $LEARN-out/pid)" 2> /dev/null; then echo "gpu_learn.sh wait: still training"; else echo "gpu_learn.sh wait: the train stage ended"; cat $LEARN-out/stage.log; fi
+  tr '\r' '\n' < $LEARN-out/train.log 2> /dev/null | grep -E "expert rollouts|rendering|train:|compil" | tail -4
+  files=(); for f in "$LEARN"-out/*; do [[ $f == *xla-cache.tar.xz || $f == */pid ]] || files+=("${f##*/}"); done
+  if [[ $LEARN == /tmp/learn ]]; then
+    for f in "${files[@]}"; do cp "$LEARN-out/$f" "$OUT/"; done
+  else
+    tar cf "$OUT/${LEARN##*/}-stage.tar" -C "$LEARN-out" "${files[@]}"
+  fi
   ;;
 plan)
   # plan PROBE_JSON [SECONDS [PREP_S]]: the schedule that fits a train stage of SECONDS (default 875)
