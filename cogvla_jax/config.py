@@ -19,6 +19,7 @@ ATTENTION_IMPLS = ("auto", "xla", "cudnn")
 TOKENIZERS = ("byte", "sentencepiece")
 T_TOKENS = ("prompt", "prompt+special")
 FILM_POOLS = ("prompt", "proprio+prompt")
+LFP_SELECTORS = ("router", "fastv")
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 SIGLIP_MEAN = (0.5, 0.5, 0.5)
@@ -168,11 +169,23 @@ class LFPConfig:
     # paper's f_FP = Prune((1+g)Z+b) -> Self-Att). False: the FiLM only shapes the keep scores and the
     # layer reads the unmodulated states (the released code; imported CogVLA checkpoints).
     film_into_layer: bool = True
+    # Who picks the kept visual tokens. "router": LFP's learned router, FiLM-conditioned on the
+    # prompt, in every pruning layer of the schedule above. "fastv": FastV's rule (Chen et al. 2024),
+    # the paper's Table 9 baseline (configs' "fastv" variant, with Stage 1 off too): no router and
+    # no FiLM. Layer fastv_layer - 1 runs densely, and the visual tokens that its later queries
+    # attend to most (softmax weights averaged over heads and over the valid tokens after the
+    # visual group) are kept, fastv_keep of them, by every layer from fastv_layer on.
+    selector: str = "router"
+    fastv_layer: int = 2
+    fastv_keep: float = 0.5
 
     def __post_init__(self):
         require_finite(self, "lfp.")
         _positive_int(self, "lfp.", "film_hidden")
         require(self.film_pool in FILM_POOLS, "lfp.film_pool", f"one of {FILM_POOLS}", self.film_pool)
+        require(self.selector in LFP_SELECTORS, "lfp.selector", f"one of {LFP_SELECTORS}", self.selector)
+        _positive_int(self, "lfp.", "fastv_layer")
+        require(0.0 < self.fastv_keep <= 1.0, "lfp.fastv_keep", "a kept fraction in (0, 1]", self.fastv_keep)
         require(0.0 < self.floor <= self.prune_threshold <= 1.0, "lfp.floor/lfp.prune_threshold",
                  "0 < floor <= prune_threshold <= 1", (self.floor, self.prune_threshold))
 

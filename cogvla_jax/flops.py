@@ -54,16 +54,20 @@ def breakdown(cfg: CogVLAConfig) -> dict[str, float]:
     layout = seq_layout(cfg)
     s, nv = layout.length, layout.num_visual
     llm = router = 0.0
-    for k in schedule_for(cfg):
+    ks = schedule_for(cfg)
+    for k in ks:
         n = s if k is None else s - nv + k
         llm += _llm_layer(n, w, cfg.llm.mlp_dim)
-        if k is not None:
+        if k is not None and cfg.lfp.selector == "router":
             router += 2 * 2 * s * w  # keep score on every token
             if cfg.lfp.task_guided:
                 router += 2 * 2 * 2 * w * cfg.lfp.film_hidden
     out["llm"] = llm
     if router:
         out["lfp_routers"] = router
+    if cfg.lfp.use_lfp and cfg.lfp.selector == "fastv":
+        # FastV's scores: the picking layer's q k^T once more, outside the fused attention
+        out["fastv_scores"] = 2 * s * s * w
     a = cfg.action
     hh = a.head_hidden or w
     out["action_head"] = 2 * a.chunk * (a.dim * w * hh + a.head_blocks * hh * hh + hh * a.dim)

@@ -112,7 +112,7 @@ def report(cfg: CogVLAConfig) -> dict:
         "flops_breakdown": fl,
         "switches": {
             "use_agg_tokens": cfg.efa.use_agg_tokens, "encoder_film": cfg.efa.encoder_film, "use_gate": cfg.efa.use_gate,
-            "use_lfp": cfg.lfp.use_lfp, "lfp_task_guided": cfg.lfp.task_guided, "attention": cfg.attention,
+            "use_lfp": cfg.lfp.use_lfp, "lfp_task_guided": cfg.lfp.task_guided, "lfp_selector": cfg.lfp.selector, "attention": cfg.attention,
             "dense_baseline": cfg.dense_baseline, "use_proprio": cfg.action.use_proprio,
         },
         "images": {"num_images": cfg.num_images, "image_size": cfg.image_size},

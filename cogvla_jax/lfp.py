@@ -48,6 +48,12 @@ def keep_counts(num_layers: int, num_visual: int, lfp: LFPConfig) -> tuple[int |
     """Static per-layer keep counts (None: dense layer) for ``num_visual`` visual tokens."""
     if not lfp.use_lfp:
         return (None,) * num_layers
+    if lfp.selector == "fastv":
+        if lfp.fastv_layer >= num_layers:
+            raise ConfigError(f"lfp.fastv_layer: expected 1..{num_layers - 1} (a layer after the first of "
+                              f"{num_layers}), got {lfp.fastv_layer}")
+        k = max(1, min(num_visual, int(num_visual * lfp.fastv_keep)))
+        return tuple(None if l < lfp.fastv_layer else k for l in range(num_layers))
     return tuple(None if r is None else max(1, min(num_visual, int(num_visual * r)))
                  for r in keep_ratios(num_layers, lfp))
 
@@ -141,22 +147,43 @@ def _splice(a, mid, start: int, stop: int):
     return jnp.concatenate([a[:, :start], mid, a[:, stop:]], axis=1)
 
 
-def pruned_layer(layer, x, h, key_valid, prompt_mask):
-    """Run ``layer`` (a DecoderLayer with ``keep`` set) on its kept tokens only; see module doc."""
+def fastv_scores(q, k, mask, layout, key_valid):
+    """FastV's visual scores (B, N_v) from one layer's RoPE'd queries and keys (B, S, H, Dh): the
+    softmax attention weights on each visual token, averaged over heads and over the valid query
+    tokens after the visual group (proprio, prompt, actions, stop). Only indices are taken from
+    them, so no gradient flows through."""
+    q, k = jax.lax.stop_gradient(q).astype(jnp.float32), jax.lax.stop_gradient(k).astype(jnp.float32)
+    logits = jnp.einsum("bqhd,bkhd->bhqk", q, k) / math.sqrt(q.shape[-1])
+    p = jax.nn.softmax(jnp.where(mask[:, None], logits, -jnp.inf), axis=-1)
+    vs = layout.span("visual")
+    w = key_valid[:, vs.stop:].astype(jnp.float32)                          # (B, S - vs.stop) query weights
+    pv = p[:, :, vs.stop:, vs].mean(axis=1)                                 # (B, queries, N_v)
+    return jnp.einsum("bq,bqv->bv", w, pv) / jnp.maximum(w.sum(axis=1, keepdims=True), 1.0)
+
+
+def pruned_layer(layer, x, h, key_valid, prompt_mask, idx=None):
+    """Run ``layer`` (a DecoderLayer with ``keep`` set) on its kept tokens only; see module doc.
+    ``idx`` (B, keep): FastV's kept visual tokens, chosen at an earlier layer (no router here)."""
     layout, k = layer.layout, layer.keep
     vs = layout.span("visual")
-    hv, s_vis, s_other = layer.route(h, prompt_mask)
-    idx = select(s_vis, k)
-    # for the trainer's logs (kept only when "intermediates" is mutable): the router's mean keep
-    # score over all visual tokens and over the k it kept
-    layer.sow("intermediates", "keep_score", jnp.stack([s_vis.mean(), jnp.take_along_axis(s_vis, idx, axis=1).mean()]))
+    if idx is None:
+        hv, s_vis, s_other = layer.route(h, prompt_mask)
+        idx = select(s_vis, k)
+        # for the trainer's logs (kept only when "intermediates" is mutable): the router's mean keep
+        # score over all visual tokens and over the k it kept
+        layer.sow("intermediates", "keep_score", jnp.stack([s_vis.mean(), jnp.take_along_axis(s_vis, idx, axis=1).mean()]))
     take = lambda a: jnp.take_along_axis(a, idx[..., None], axis=1)
 
     x_vis = x[:, vs]
     x_g = _splice(x, take(x_vis), vs.start, vs.stop)
-    # the kept visual tokens' layer input: FiLM'd (the paper) or the plain input norm (the released code)
-    h_g = _splice(h, take(hv if layer.lfp_cfg.film_into_layer else h[:, vs]), vs.start, vs.stop)
-    s_g = jnp.concatenate([s_other[:, : vs.start], jnp.take_along_axis(s_vis, idx, axis=1), s_other[:, vs.start:]], axis=1)
+    if layer.lfp_cfg.selector == "fastv":
+        # the kept tokens run on their plain input norm, at full weight: FastV has no FiLM and no scores
+        h_g, s_g = _splice(h, take(h[:, vs]), vs.start, vs.stop), None
+    else:
+        # the kept visual tokens' layer input: FiLM'd (the paper) or the plain input norm (the released code)
+        h_g = _splice(h, take(hv if layer.lfp_cfg.film_into_layer else h[:, vs]), vs.start, vs.stop)
+        s_g = jnp.concatenate([s_other[:, : vs.start], jnp.take_along_axis(s_vis, idx, axis=1), s_other[:, vs.start:]],
+                              axis=1)
     valid_g = _splice(key_valid, jnp.ones(idx.shape, bool), vs.start, vs.stop)
     positions_g = jnp.cumsum(valid_g.astype(jnp.int32), axis=1) - 1
     mask_g = build_mask(layout.with_visual(k).group_ids(), valid_g, layer.attention_mode)

@@ -51,7 +51,8 @@ class LlamaAttention(nn.Module):
     impl: str
 
     @nn.compact
-    def __call__(self, h, positions, mask):
+    def __call__(self, h, positions, mask, with_qk: bool = False):
+        """-> the attention's output; with ``with_qk`` also its RoPE'd (q, k) (FastV's scores)."""
         c = self.cfg
         b, s, _ = h.shape
         proj = lambda name: dense(c.width, name, self.dtype, self.param_dtype, use_bias=False)
@@ -60,7 +61,8 @@ class LlamaAttention(nn.Module):
         v = proj("v_proj")(h).reshape(b, s, c.num_heads, c.head_dim)
         q, k = rope(q, positions, c.rope_theta), rope(k, positions, c.rope_theta)
         out = attention(q, k, v, mask, self.impl).reshape(b, s, c.width)
-        return proj("o_proj")(out)
+        out = proj("o_proj")(out)
+        return (out, (q, k)) if with_qk else out
 
 
 class LlamaMLP(nn.Module):
@@ -78,7 +80,8 @@ class LlamaMLP(nn.Module):
 
 class DecoderLayer(nn.Module):
     """One Llama layer. ``keep`` is None for a dense layer, else the static number of visual
-    tokens this layer keeps (LFP-Routing)."""
+    tokens this layer keeps (LFP-Routing). ``fastv``: this dense layer picks that many visual
+    tokens from its attention for the FastV layers after it (``lfp.selector="fastv"``)."""
 
     cfg: LLMConfig
     lfp_cfg: LFPConfig
@@ -88,6 +91,7 @@ class DecoderLayer(nn.Module):
     dtype: object
     param_dtype: object
     impl: str
+    fastv: int | None = None
 
     def setup(self):
         c = self.cfg
@@ -95,27 +99,40 @@ class DecoderLayer(nn.Module):
         self.self_attn = LlamaAttention(c, self.dtype, self.param_dtype, self.impl)
         self.post_attention_layernorm = RMSNorm(c.rms_eps, self.dtype, self.param_dtype)
         self.mlp = LlamaMLP(c, self.dtype, self.param_dtype)
-        if self.keep is not None:
+        if self.keep is not None and self.lfp_cfg.selector == "router":
             self.router = lfp.LFPRouter(c.width, self.lfp_cfg.film_hidden, self.lfp_cfg.task_guided,
                                         self.dtype, self.param_dtype, self.lfp_cfg.film_pool)
 
-    def block(self, x, h, positions, mask, ffn_scale=None):
-        """The layer body on a (possibly gathered) sequence: x residual stream, h its input norm."""
-        x = x + self.self_attn(h, positions, mask)
+    def block(self, x, h, positions, mask, ffn_scale=None, with_qk: bool = False):
+        """The layer body on a (possibly gathered) sequence: x residual stream, h its input norm
+        (with ``with_qk``: and the attention's (q, k))."""
+        a = self.self_attn(h, positions, mask, with_qk)
+        a, qk = a if with_qk else (a, None)
+        x = x + a
         m = self.mlp(self.post_attention_layernorm(x))
         if ffn_scale is not None:
             m = m * ffn_scale[..., None].astype(m.dtype)
-        return x + m
+        return (x + m, qk) if with_qk else x + m
 
     def route(self, h, prompt_mask):
         """LFP router on the input-normed states: (FiLM'd visual states, visual scores, other scores)."""
         return self.router(h, self.layout, prompt_mask)
 
-    def __call__(self, x, key_valid, positions, mask, prompt_mask):
+    def __call__(self, x, key_valid, positions, mask, prompt_mask, kept=None):
+        """-> (x, kept): ``kept`` (B, k) is FastV's choice of visual tokens, made by the layer with
+        ``fastv`` set and passed on to the later layers (None where no FastV layer chose yet)."""
         h = self.input_layernorm(x)
+        if self.keep is None and self.fastv is None:
+            return self.block(x, h, positions, mask), kept
         if self.keep is None:
-            return self.block(x, h, positions, mask)
-        return lfp.pruned_layer(self, x, h, key_valid, prompt_mask)
+            x, (q, k) = self.block(x, h, positions, mask, with_qk=True)
+            return x, lfp.select(lfp.fastv_scores(q, k, mask, self.layout, key_valid), self.fastv)
+        if self.lfp_cfg.selector == "fastv":
+            if kept is None:
+                raise ValueError("a FastV pruning layer needs the kept visual tokens of an earlier layer "
+                                 "(lfp.fastv_layer's dense layer before it)")
+            return lfp.pruned_layer(self, x, h, key_valid, prompt_mask, kept), kept
+        return lfp.pruned_layer(self, x, h, key_valid, prompt_mask), kept
 
 
 class Llama(nn.Module):
@@ -142,8 +159,12 @@ class Llama(nn.Module):
         self.embed_tokens = nn.Embed(c.vocab_size, c.width, dtype=self.dtype, param_dtype=self.param_dtype,
                                      embedding_init=nn.initializers.normal(INIT_STD))
         layer_cls = nn.remat(DecoderLayer) if self.remat else DecoderLayer
+        # FastV: the dense layer before the first pruning one picks the tokens they all keep
+        ks, fastv = self.keep_schedule, self.lfp_cfg.use_lfp and self.lfp_cfg.selector == "fastv"
+        picks = [ks[i + 1] if fastv and i + 1 < len(ks) and k is None and ks[i + 1] is not None else None
+                 for i, k in enumerate(ks)]
         self.layers = [layer_cls(c, self.lfp_cfg, k, self.attention_mode, self.layout, self.dtype, self.param_dtype,
-                                 self.impl) for k in self.keep_schedule]
+                                 self.impl, p) for k, p in zip(ks, picks)]
         self.norm = RMSNorm(c.rms_eps, self.dtype, self.param_dtype)
         if self.with_lm_head:
             self.lm_head = dense(c.vocab_size, "lm_head", self.dtype, self.param_dtype, use_bias=False)
@@ -158,8 +179,9 @@ class Llama(nn.Module):
         """
         positions = jnp.cumsum(key_valid.astype(jnp.int32), axis=1) - 1
         mask = build_mask(self.layout.group_ids(), key_valid, self.attention_mode)
+        kept = None
         for layer in self.layers:
-            x = layer(x, key_valid, positions, mask, prompt_mask)
+            x, kept = layer(x, key_valid, positions, mask, prompt_mask, kept)
         h = self.norm(x)
         if self.with_lm_head:
             return h, self.lm_head(h)

@@ -223,7 +223,9 @@ def init_params(cfg: CogVLAConfig, rng, blockwise: bool | None = None, only=None
     llm = {k: v for k, v in params["llm"].items() if not k.startswith("layers_")}
     for i, keep in enumerate(schedule_for(cfg)):
         # a pruning layer's parameters do not depend on its k: one compiled init per kind of layer
-        init = _layer_init(cfg.llm, cfg.lfp, None if keep is None else 1, cfg.attention, layout, dt, pdt, cfg.attention_impl)
+        # (a FastV layer's are a dense layer's: it has no router)
+        router = keep is not None and cfg.lfp.selector == "router"
+        init = _layer_init(cfg.llm, cfg.lfp, 1 if router else None, cfg.attention, layout, dt, pdt, cfg.attention_impl)
         llm[f"layers_{i}"] = take(("llm", f"layers_{i}"), init(jax.random.fold_in(k_llm, i)))
     params["llm"] = llm
     if only is not None:

@@ -9,7 +9,7 @@ Base configs:
 Every base has the ablation and allocation variants, named ``<base>-<variant>``:
   no-stage1 (no aggregation tokens, no Encoder-FiLM, no gate), no-stage2 (no LFP),
   no-agg, no-film, no-gate, no-lfp, untargeted-pruning (LFP without FiLM),
-  causal, bidirectional, dense, aloha (K=25, D=14, 3 cameras, 14-D proprio),
+  causal, bidirectional, dense, fastv (FastV's attention-score pruning in place of Stage 1+2), aloha (K=25, D=14, 3 cameras, 14-D proprio),
   1img / 3img, and the sparsity allocations alloc1x8, alloc8x1, alloc2x4, alloc4x2, alloc2x2,
   alloc4x4 (Stage-1 factor s1 x Stage-2 factor s2; the paper's Tables 5 and 9).
 
@@ -119,6 +119,25 @@ def allocation(cfg: CogVLAConfig, s1: int, s2: int) -> CogVLAConfig:
     return dataclasses.replace(cfg, lfp=dataclasses.replace(lfp, eta=eta))
 
 
+def fastv_variant(cfg: CogVLAConfig, layer: int = 2) -> CogVLAConfig:
+    """The paper's Table 9 baseline: FastV in place of Stage 1+2. No aggregation tokens, no
+    Encoder-FiLM, no gate and no router: every patch token of both towers enters the decoder, layer
+    ``layer`` - 1 runs densely and picks the visual tokens that the tokens after them attend to
+    most, and every later layer keeps those. How many: the base's mean number of visual tokens per
+    layer (Stage 1's aggregation times Stage 2's mean kept fraction), so that both send the
+    decoder's later layers the same visual budget; FastV's first layers see all the patches."""
+    from cogvla_jax.lfp import mean_keep_fraction, schedule_for
+
+    budget = cfg.num_visual_tokens * mean_keep_fraction(schedule_for(cfg), cfg.num_visual_tokens)
+    out = _efa(use_agg_tokens=False, encoder_film=False, use_gate=False)(cfg)
+    keep = budget / out.num_visual_tokens
+    if not 0.0 < keep <= 1.0 or layer >= cfg.llm.depth:
+        raise ConfigError(f"fastv: keeping {budget:.1f} of {out.num_visual_tokens} visual tokens from layer {layer} "
+                          f"of {cfg.llm.depth} is not a budget")
+    return dataclasses.replace(out, lfp=dataclasses.replace(out.lfp, use_lfp=True, selector="fastv", fastv_layer=layer,
+                                                            fastv_keep=keep))
+
+
 def _efa(**kw):
     return lambda c: dataclasses.replace(c, efa=dataclasses.replace(c.efa, **kw))
 
@@ -142,6 +161,7 @@ VARIANTS: dict[str, Callable[[CogVLAConfig], CogVLAConfig]] = {
     "causal": lambda c: dataclasses.replace(c, attention="causal"),
     "bidirectional": lambda c: dataclasses.replace(c, attention="bidirectional"),
     "dense": dense_variant,
+    "fastv": fastv_variant,
     "aloha": _aloha,
     "1img": lambda c: dataclasses.replace(c, num_images=1),
     "3img": lambda c: dataclasses.replace(c, num_images=3),

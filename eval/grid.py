@@ -34,7 +34,7 @@ import numpy as np
 ALIASES = {"no-tg": "untargeted-pruning", "no-catten": "causal"}
 
 # The paper's LIBERO-Spatial success (%) for the rows it has: Table 4 (components, all at 8x), Table 5
-# and the appendix's Table 3 (allocations). Its full model is the 4x2 allocation. Table 4's "w/o Stage
+# and the appendix's Table 3 (allocations), Table 9 (FastV). Its full model is the 4x2 allocation. Table 4's "w/o Stage
 # 3" row (92.0) does not say which attention replaced CAtten; it stands beside both.
 PAPER_SPATIAL = {
     "base": (98.6, "Table 4, full model (4x2)"), "4x2": (98.6, "Table 5, 4x2 (the full model)"),
@@ -47,12 +47,14 @@ PAPER_SPATIAL = {
     "bidirectional": (92.0, "Table 4, w/o Stage 3 (which attention replaced it is not said)"),
     "1x8": (91.2, "Table 5"), "8x1": (92.0, "Table 5"), "2x4": (94.6, "Table 5"),
     "2x2": (96.4, "appendix Table 3"), "4x4": (93.2, "appendix Table 3"),
+    "fastv": (88.2, "Table 9, FastV in place of Stage 1+2"),
 }
 
-# Named grids (``--preset``): issue 25's small-scale reproduction of Tables 4 and 5 on one GPU.
+# Named grids (``--preset``): issue 25's small-scale reproduction of Tables 4, 5 and 9 on one GPU.
 PRESETS = {
     "paper-small": dict(base="small", variants=("base", "no-stage1", "no-film", "no-gate", "no-stage2", "no-tg",
-                                                "causal", "bidirectional", "1x8", "8x1", "2x4", "4x2", "2x2", "4x4"),
+                                                "causal", "bidirectional", "1x8", "8x1", "2x4", "4x2", "2x2", "4x4",
+                                                "fastv"),
                         seeds=(0, 1), steps=3500, eval_suites=("spatial",), eval_episodes_per_task=50,
                         data=dict(in_memory="spatial", episodes_per_task=50, resolution=128)),
 }

@@ -62,7 +62,7 @@ def test_towers_stop_at_the_feature_block():
         assert "norm" not in shapes[tower]
 
 
-@pytest.mark.parametrize("name", ["tiny", "tiny-dense"])
+@pytest.mark.parametrize("name", ["tiny", "tiny-dense", "tiny-fastv"])
 def test_analytic_flops_match_xla_within_10_percent(name):
     cfg = configs.get(name)
     ratio = flops_per_sample(cfg) / xla_flops(cfg)

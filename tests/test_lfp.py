@@ -78,7 +78,8 @@ def test_pruned_layer_equals_dense_masked_reference(task_guided, released):
     """``released``: the released code's LLM-FiLM (lfp.film_into_layer=false, lfp.film_pool=proprio+prompt):
     the FiLM picks the tokens, the layer reads them un-modulated."""
     cfg, layout, layer, params, x, valid, positions, mask, pm = _layer_setup(task_guided, released=released)
-    out = jax.jit(layer.apply)(params, x, valid, positions, mask, pm)
+    out, kept = jax.jit(layer.apply)(params, x, valid, positions, mask, pm)
+    assert kept is None                                        # a router layer passes no FastV choice on
 
     # Reference: the same layer run densely over the whole sequence, with an attention mask that
     # keeps exactly the selected visual tokens (plus every non-visual token), RoPE positions
@@ -110,7 +111,58 @@ def test_pruned_layer_equals_dense_masked_reference(task_guided, released):
                              cfg.attention, layout, jnp.float32, jnp.float32, "xla")
         _, s_paper, _ = jax.jit(lambda p, h, pm: paper.apply(p, h, pm, method=DecoderLayer.route))(params, h, pm)
         assert not np.allclose(np.asarray(s_paper), np.asarray(s_vis))
-        assert not np.allclose(np.asarray(jax.jit(paper.apply)(params, x, valid, positions, mask, pm)), np.asarray(out))
+        assert not np.allclose(np.asarray(jax.jit(paper.apply)(params, x, valid, positions, mask, pm)[0]), np.asarray(out))
+
+
+def test_fastv_keeps_what_its_layer_attends_to_and_prunes_like_the_masked_reference():
+    """lfp.selector="fastv": the dense layer before the first pruning layer picks the visual tokens
+    that the queries after the visual group weight most (softmax over its own q, k, averaged over
+    heads and valid queries, checked here in numpy); every later layer keeps exactly those, runs
+    as the dense layer on the masked sequence would, with no router and no FFN scaling."""
+    from cogvla_jax import lfp
+
+    cfg, small = configs.get("small-fastv"), configs.get("small")
+    # every patch of both towers in (no Stage 1), and from layer 2 on the base's mean visual tokens a layer
+    assert (cfg.num_visual_tokens, cfg.efa.use_agg_tokens, cfg.efa.encoder_film, cfg.efa.use_gate) == (512, False, False, False)
+    assert cfg.lfp.selector == "fastv" and lfp.schedule_for(cfg) == (None, None) + (68,) * 6
+    assert int(small.num_visual_tokens * lfp.mean_keep_fraction(lfp.schedule_for(small), 128)) == 68
+    tiny = configs.get("tiny")
+    cfg = dataclasses.replace(tiny, lfp=dataclasses.replace(tiny.lfp, selector="fastv", fastv_layer=1, fastv_keep=0.5))
+    layout, k = seq_layout(cfg), 4
+    pick = DecoderLayer(cfg.llm, cfg.lfp, None, cfg.attention, layout, jnp.float32, jnp.float32, "xla", k)
+    prune = DecoderLayer(cfg.llm, cfg.lfp, k, cfg.attention, layout, jnp.float32, jnp.float32, "xla")
+    _, _, _, _, x, valid, positions, mask, pm = _layer_setup()
+    params = jax.jit(prune.init)(jax.random.PRNGKey(1), x, valid, positions, mask, pm, jnp.zeros((2, k), jnp.int32))
+    assert "router" not in params["params"]
+    y, kept = jax.jit(pick.apply)(params, x, valid, positions, mask, pm)
+    # the reference: the layer's own RoPE'd q and k, in numpy
+    h = jax.jit(lambda p, x: pick.apply(p, x, method=lambda m, x: m.input_layernorm(x)))(params, x)
+    _, (q, kk) = jax.jit(lambda p, h: pick.apply(p, h, positions, mask, True, method=lambda m, *a: m.self_attn(*a)))(params, h)
+    q, kk, m, v = (np.asarray(a, np.float64) for a in (q, kk, mask, valid))
+    logits = np.einsum("bqhd,bkhd->bhqk", q, kk) / np.sqrt(q.shape[-1])
+    logits = np.where(m[:, None], logits, -np.inf)
+    p = np.exp(logits - logits.max(-1, keepdims=True))
+    p /= p.sum(-1, keepdims=True)
+    vs = layout.span("visual")
+    score = np.einsum("bq,bqv->bv", v[:, vs.stop:], p[:, :, vs.stop:, vs].mean(1)) / v[:, vs.stop:].sum(1, keepdims=True)
+    np.testing.assert_array_equal(np.asarray(kept), np.sort(np.argsort(-score, axis=1)[:, :k], axis=1))
+    np.testing.assert_allclose(np.asarray(y), np.asarray(jax.jit(pick.apply)(params, x, valid, positions, mask, pm)[0]))
+    # a later layer on that choice equals the dense layer on the sequence with the rest masked out
+    out, passed = jax.jit(prune.apply)(params, x, valid, positions, mask, pm, kept)
+    np.testing.assert_array_equal(np.asarray(passed), np.asarray(kept))
+    keep = np.ones(x.shape[:2], bool)
+    keep[:, vs] = False
+    for b in range(x.shape[0]):
+        keep[b, vs.start + np.asarray(kept)[b]] = True
+    keep = jnp.asarray(keep)
+    ref = jax.jit(lambda *a: prune.apply(*a, method=DecoderLayer.block))(
+        params, x, h, jnp.cumsum(keep & valid, axis=1) - 1, build_mask(layout.group_ids(), valid & keep, cfg.attention))
+    ref = jnp.where(keep[..., None], ref, x)
+    np.testing.assert_allclose(np.asarray(out), np.asarray(ref), rtol=1e-5, atol=1e-5)
+    with pytest.raises(ValueError, match="a FastV pruning layer needs the kept visual tokens"):
+        prune.apply(params, x, valid, positions, mask, pm)
+    with pytest.raises(ConfigError, match="lfp.fastv_layer: expected 1..3"):
+        lfp.schedule_for(dataclasses.replace(cfg, lfp=dataclasses.replace(cfg.lfp, fastv_layer=4)))
 
 
 @pytest.fixture(scope="module")

@@ -53,7 +53,7 @@ def test_samples_do_not_interact(tiny):
 
 
 @pytest.mark.parametrize("name", ["tiny-causal", "tiny-bidirectional", "tiny-no-agg", "tiny-no-gate", "tiny-no-lfp",
-                                  "tiny-untargeted-pruning", "tiny-no-stage1", "tiny-dense"])
+                                  "tiny-untargeted-pruning", "tiny-no-stage1", "tiny-dense", "tiny-fastv"])
 def test_ablations_build_run_and_change_the_output(tiny, name):
     cfg, params, apply = model_bundle(name)
     obs = make_obs(cfg, batch=2, seed=7)
