@@ -1,7 +1,9 @@
 """The Llama-2 decoder (RMSNorm, RoPE with rotate-half, SwiGLU), with HF parameter names.
 
 ``DecoderLayer`` is one layer. Layers listed in the LFP schedule carry a router and run on a
-gathered, shorter sequence (see ``lfp.py``); the others run densely over the whole sequence.
+gathered, shorter sequence (see ``lfp.py``); the others run densely over the whole sequence. With
+``lfp.selector="fastv"`` the pruning layers have no router: the dense layer before them picks the
+visual tokens from its attention weights, and the choice is passed down the stack.
 Parameter names follow HF's ``LlamaForCausalLM`` (``layers_N/self_attn/q_proj`` ...) so that
 imported weights map one to one.
 """
