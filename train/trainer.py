@@ -327,12 +327,12 @@ class _TimeBudget:
     had. The horizon is the last step that fits in the time left, less ``RESERVE_S`` for the last
     checkpoint, at ``SAFETY`` of the measured pace and ``CKPT_COST_S`` per periodic checkpoint, at
     most ``train.steps``. The first steps run slower than the rest (run 8, an H100: 118 ms over
-    the 40 timed, a median of 106 over the run, which left about 85 s of its budget unused), so where the
-    warm-up is long enough the pace is timed again over ``REFINE_STEPS`` more and the horizon set
-    anew, longer or shorter: no step has yet run at a rate that depends on it. At each checkpoint at least ``MEASURE_STEPS`` after the last measurement,
-    the pace since then is measured again and the horizon only ever shortened (the cosine then
-    steps down a little); where the time left
-    falls below ``RESERVE_S`` the run stops and checkpoints, as on SIGINT. A resumed run keeps the
+    the 40 timed, a median of 106 over the run, which left about 85 s of its budget unused), so
+    where the warm-up is long enough the pace is timed again over ``REFINE_STEPS`` more and the
+    horizon set anew, longer or shorter: no step has yet run at a rate that depends on it. At
+    each checkpoint at least ``MEASURE_STEPS`` after the last measurement, the pace since then is
+    measured again and the horizon only ever shortened (the cosine then steps down a little);
+    where the time left falls below ``RESERVE_S`` the run stops and checkpoints, as on SIGINT. A resumed run keeps the
     horizon its run.json records."""
 
     MEASURE_FROM = 3        # the first steps of a call run slower (allocations, autotuned kernels' first calls)
