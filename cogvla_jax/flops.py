@@ -54,8 +54,7 @@ def breakdown(cfg: CogVLAConfig) -> dict[str, float]:
     layout = seq_layout(cfg)
     s, nv = layout.length, layout.num_visual
     llm = router = 0.0
-    ks = schedule_for(cfg)
-    for k in ks:
+    for k in schedule_for(cfg):
         n = s if k is None else s - nv + k
         llm += _llm_layer(n, w, cfg.llm.mlp_dim)
         if k is not None and cfg.lfp.selector == "router":

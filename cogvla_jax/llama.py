@@ -161,12 +161,11 @@ class Llama(nn.Module):
         self.embed_tokens = nn.Embed(c.vocab_size, c.width, dtype=self.dtype, param_dtype=self.param_dtype,
                                      embedding_init=nn.initializers.normal(INIT_STD))
         layer_cls = nn.remat(DecoderLayer) if self.remat else DecoderLayer
-        # FastV: the dense layer before the first pruning one picks the tokens they all keep
-        ks, fastv = self.keep_schedule, self.lfp_cfg.use_lfp and self.lfp_cfg.selector == "fastv"
-        picks = [ks[i + 1] if fastv and i + 1 < len(ks) and k is None and ks[i + 1] is not None else None
-                 for i, k in enumerate(ks)]
-        self.layers = [layer_cls(c, self.lfp_cfg, k, self.attention_mode, self.layout, self.dtype, self.param_dtype,
-                                 self.impl, p) for k, p in zip(ks, picks)]
+        # FastV: the dense layer before lfp.fastv_layer picks the tokens that every later layer keeps
+        ks, lc = self.keep_schedule, self.lfp_cfg
+        pick = lc.fastv_layer - 1 if lc.use_lfp and lc.selector == "fastv" else None
+        self.layers = [layer_cls(c, lc, k, self.attention_mode, self.layout, self.dtype, self.param_dtype, self.impl,
+                                 ks[i + 1] if i == pick else None) for i, k in enumerate(ks)]
         self.norm = RMSNorm(c.rms_eps, self.dtype, self.param_dtype)
         if self.with_lm_head:
             self.lm_head = dense(c.vocab_size, "lm_head", self.dtype, self.param_dtype, use_bias=False)

@@ -24,7 +24,7 @@ from typing import Callable
 
 from cogvla_jax.config import (IMAGENET_MEAN, IMAGENET_STD, ActionConfig, CogVLAConfig, ConfigError, EFAConfig,
                                LFPConfig, LLMConfig, VisionTowerConfig, override)
-from cogvla_jax.lfp import solve_eta
+from cogvla_jax.lfp import mean_keep_fraction, schedule_for, solve_eta
 from cogvla_jax.statemlp import StateMLPConfig
 from cogvla_jax.tokenizer import ByteTokenizer
 
@@ -126,8 +126,6 @@ def fastv_variant(cfg: CogVLAConfig, layer: int = 2) -> CogVLAConfig:
     most, and every later layer keeps those. How many: the base's mean number of visual tokens per
     layer (Stage 1's aggregation times Stage 2's mean kept fraction), so that both send the
     decoder's later layers the same visual budget; FastV's first layers see all the patches."""
-    from cogvla_jax.lfp import mean_keep_fraction, schedule_for
-
     budget = cfg.num_visual_tokens * mean_keep_fraction(schedule_for(cfg), cfg.num_visual_tokens)
     out = _efa(use_agg_tokens=False, encoder_film=False, use_gate=False)(cfg)
     keep = budget / out.num_visual_tokens

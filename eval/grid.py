@@ -35,15 +35,15 @@ ALIASES = {"no-tg": "untargeted-pruning", "no-catten": "causal"}
 
 # The paper's LIBERO-Spatial success (%) for the rows it has: Table 4 (components, all at 8x), Table 5
 # and the appendix's Table 3 (allocations), Table 9 (FastV). Its full model is the 4x2 allocation. Table 4's "w/o Stage
-# 3" row (92.0) does not say which attention replaced CAtten; it stands beside both.
+# 3" row (92.0) does not say which attention replaced CAtten; it stands beside both. An alias
+# (``ALIASES``) takes its variant's number.
 PAPER_SPATIAL = {
     "base": (98.6, "Table 4, full model (4x2)"), "4x2": (98.6, "Table 5, 4x2 (the full model)"),
     "no-stage1": (91.2, "Table 4, w/o Stage 1"), "no-film": (96.0, "Table 4, w/o Stage 1 step 1 (Encoder-FiLM)"),
     "no-gate": (95.2, "Table 4, w/o Stage 1 step 2 (the cross-encoder gate)"),
-    "no-stage2": (92.0, "Table 4, w/o Stage 2"), "no-tg": (96.2, "Table 4, pruning w/o instruction guidance"),
+    "no-stage2": (92.0, "Table 4, w/o Stage 2"),
     "untargeted-pruning": (96.2, "Table 4, pruning w/o instruction guidance"),
     "causal": (92.0, "Table 4, w/o Stage 3 (which attention replaced it is not said)"),
-    "no-catten": (92.0, "Table 4, w/o Stage 3 (which attention replaced it is not said)"),
     "bidirectional": (92.0, "Table 4, w/o Stage 3 (which attention replaced it is not said)"),
     "1x8": (91.2, "Table 5"), "8x1": (92.0, "Table 5"), "2x4": (94.6, "Table 5"),
     "2x2": (96.4, "appendix Table 3"), "4x4": (93.2, "appendix Table 3"),
@@ -255,7 +255,7 @@ def pool(cells: list[dict], variants) -> list[dict]:
         cs = sorted((c for c in cells if c["variant"] == v), key=lambda c: c["seed"])
         k, n = sum(c["successes"] for c in cs), sum(c["episodes"] for c in cs)
         per_seed = [c["successes"] / c["episodes"] for c in cs]
-        paper = PAPER_SPATIAL.get(v)
+        paper = PAPER_SPATIAL.get(ALIASES.get(v, v))
         rows.append({"variant": v, "config": cs[0]["config"], "seeds": [c["seed"] for c in cs],
                      "flops_per_sample": cs[0]["flops_per_sample"], "visual_tokens": cs[0].get("visual_tokens"),
                      "mean_kept_fraction": cs[0].get("mean_kept_fraction"),
