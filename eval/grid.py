@@ -121,6 +121,8 @@ def run_grid(cfg: GridConfig, sources_fn, data_info: dict, *, log=print, progres
     if not cfg.seeds or len(set(cfg.seeds)) != len(cfg.seeds) or any(isinstance(k, bool) or not isinstance(k, int)
                                                                     or k < 0 for k in cfg.seeds):
         raise ValueError(f"--seeds: expected distinct ints >= 0 like 0,1, got {list(cfg.seeds)}")
+    suites = cfg.eval_suites or (data_info.get("in_memory", {}).get("suite") and (data_info["in_memory"]["suite"],)) \
+        or ("spatial",)
     plan = []
     for v in cfg.variants:                       # every check before any training
         name = config_name(cfg.base, v)
@@ -137,8 +139,6 @@ def run_grid(cfg: GridConfig, sources_fn, data_info: dict, *, log=print, progres
             evaluated = os.path.exists(os.path.join(eval_dir, "results.json"))
             if not done and not evaluated and not _finished(run_dir, cfg.steps):
                 train_preflight(run, run_dir, resume)
-            suites = cfg.eval_suites or (data_info.get("in_memory", {}).get("suite") and (data_info["in_memory"]["suite"],)) \
-                or ("spatial",)
             ecfg = EvalConfig(policy="ckpt", ckpt=run_dir, suites=tuple(suites), tasks=cfg.eval_tasks,
                               episodes_per_task=cfg.eval_episodes_per_task, max_steps=cfg.eval_max_steps, seed=0,
                               out=eval_dir, overwrite=True)
