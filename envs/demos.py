@@ -31,6 +31,7 @@ import numpy as np
 
 from envs import tasks as tasks_lib
 from envs.env import PRIVILEGED_DIM, Env, padded_batches, settle
+from envs.experts import ARM_STEP_MAX
 
 NOOP_THRESHOLD = 1e-4
 
@@ -80,12 +81,20 @@ def noop_mask(action: np.ndarray) -> np.ndarray:
     return small & same_grip
 
 
+def dart_noise(key, noise, batch: int, dtype=jnp.float32):
+    """(batch, 6) Gaussian noise for the executed arm actions: std ``noise`` times the experts'
+    largest step in each dimension (``experts.ARM_STEP_MAX``), in action units."""
+    return noise * jnp.asarray(ARM_STEP_MAX, dtype) * jax.random.normal(key, (batch, 6), dtype)
+
+
 @functools.lru_cache(maxsize=None)
 def _record_fn(env: Env, T: int, wait_steps: int):
     """jit: (State, key, noise) -> per-step (T, B, ...) arrays of the closed-loop expert, after the
-    wait steps. With ``noise`` > 0 the executed arm actions get Gaussian noise of that standard
-    deviation (in action units, clipped to [-1, 1]) while the expert's own actions are recorded
-    (DART: the data show how the expert recovers from the states the noise leads to)."""
+    wait steps. With ``noise`` > 0 the executed arm actions get Gaussian noise whose standard
+    deviation is ``noise`` times the experts' largest step in each dimension
+    (``experts.ARM_STEP_MAX``: 0.1 is 2.5 mm of translation, 0.5 mrad of tilt and 15 mrad of turn
+    a step; the sum clipped to [-1, 1]) while the expert's own actions are recorded (DART: the
+    data show how the expert recovers from the states the noise leads to)."""
     sc = env.scene
 
     def run(state, key, noise):
@@ -96,7 +105,7 @@ def _record_fn(env: Env, T: int, wait_steps: int):
             obs = dict(qpos=d.qpos, mocap_pos=d.mocap_pos, mocap_quat=d.mocap_quat, state=env.proprio(s),
                        joint_state=d.qpos[:, sc.arm_qpos_adr], privileged=env._privileged_impl(s))
             a, s = env._expert_impl(s)
-            eps = noise * jax.random.normal(k, a[:, :6].shape, a.dtype)
+            eps = dart_noise(k, noise, a.shape[0], a.dtype)
             executed = a.at[:, :6].set(jnp.clip(a[:, :6] + eps, -1.0, 1.0))
             s = env._step_impl(s, executed)          # also latches ``solved`` (goals held, not diverged)
             return s, dict(obs, action=a, solved=s.solved)

@@ -18,6 +18,7 @@ import numpy as np
 from flax import struct
 
 from envs import tasks as tasks_lib
+from envs.controller import POS_SCALE, ROT_SCALE
 from envs.objects import get as get_spec
 from envs.predicates import THRESHOLDS, region_ref
 from envs.scene import TABLE_Z, Scene, instance_kind
@@ -40,6 +41,12 @@ OPEN_G, CLOSE_G = -1.0, 1.0
 # -0.011), which BOUNDS_Q99 clips out of the training targets: no policy could then reproduce it.
 # Pick-and-place primitives only (expert_step says why).
 MAX_TILT_RATE = 0.005
+MAX_TURN = 0.15            # rad: the most the experts turn the hand per step (the norm of the whole rotation)
+# The largest step the experts take in each arm dimension, in action units: translation at FAST,
+# tilt at MAX_TILT_RATE (pick-and-place), turn at MAX_TURN. DART noise is scaled by it
+# (envs.demos._record_fn), so that a noise level means the same share of the experts' own step in
+# every dimension: an isotropic std of 0.05 is 5 times the tilt a pick-and-place expert corrects in a step.
+ARM_STEP_MAX = (FAST / POS_SCALE,) * 3 + (MAX_TILT_RATE / ROT_SCALE,) * 2 + (MAX_TURN / ROT_SCALE,)
 HAND_CLEARANCE = 0.028     # TCP to the bottom of the hand's collision box is 0.033 m
 
 
@@ -307,13 +314,13 @@ def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anc
     dp = dp * jnp.minimum(1.0, speed / jnp.maximum(jnp.linalg.norm(dp), 1e-9))
     psi = _nearest_mod_pi(yaw, jnp.arctan2(R[1, 1], R[0, 1]))
     w = _rot_error(_down_frame(psi), R) - view["w_cmd"]
-    w = w * jnp.minimum(1.0, 0.15 / jnp.maximum(jnp.linalg.norm(w), 1e-9))
+    w = w * jnp.minimum(1.0, MAX_TURN / jnp.maximum(jnp.linalg.norm(w), 1e-9))
     # pick-and-place only: with the rate on every primitive the push of goal 5 failed on 23 of 50
     # states (on 48 with the rate off during the stroke), and the joint primitives need no change
     tilt = jnp.linalg.norm(w[:2])
     limit = jnp.where(P["kind"] == PICK_PLACE, jnp.minimum(1.0, MAX_TILT_RATE / jnp.maximum(tilt, 1e-9)), 1.0)
     w = w.at[:2].multiply(limit)
-    act = jnp.concatenate([dp / 0.05, w / 0.5, grip[None]])
+    act = jnp.concatenate([dp / POS_SCALE, w / ROT_SCALE, grip[None]])
     act = jnp.clip(act, -1.0, 1.0)
     aligned = (jnp.linalg.norm(_rot_error(_down_frame(psi), R)) < 0.12) | (ph != 0)
     # the servos can trail the command by a centimetre and more at the workspace's edge (the stove,

@@ -229,7 +229,7 @@ def test_experts_tilt_the_hand_no_faster_than_their_rate_limit():
     both experts still succeed."""
     from envs.demos import collect_demos
     from envs.env import make_env
-    from envs.experts import MAX_TILT_RATE
+    from envs.experts import ARM_STEP_MAX, MAX_TILT_RATE
 
     env = make_env("spatial", resolution=32)
     demos = collect_demos(env, [0, 4], [0, 0], split="train", progress=False, render=False)
@@ -237,6 +237,24 @@ def test_experts_tilt_the_hand_no_faster_than_their_rate_limit():
     tilt = np.linalg.norm(demos.action[:, 3:5], axis=-1)
     assert tilt.max() <= MAX_TILT_RATE / 0.5 + 1e-5, tilt.max()
     assert np.abs(demos.action[:, 5]).max() > 0.05             # the yaw is not limited by it
+    # ARM_STEP_MAX, the scale of DART's noise, is the experts' own largest step in each dimension
+    peak = np.abs(demos.action[:, :6]).max(0)
+    assert (peak <= np.asarray(ARM_STEP_MAX) + 1e-5).all(), (peak, ARM_STEP_MAX)
+    for dims in (slice(0, 3), slice(3, 5)):       # and they take it: translation and tilt reach their bound
+        assert peak[dims].max() >= 0.9 * np.asarray(ARM_STEP_MAX)[dims].max(), (peak, ARM_STEP_MAX)
+
+
+def test_dart_noise_is_a_share_of_the_experts_step_in_each_dimension():
+    """--demo-noise 0.2 perturbs each arm dimension by 0.2 of the experts' largest step in it: an
+    isotropic std would tilt the hand 25 times faster than a pick-and-place expert does."""
+    import jax
+
+    from envs.demos import dart_noise
+    from envs.experts import ARM_STEP_MAX
+
+    eps = np.asarray(dart_noise(jax.random.PRNGKey(0), 0.2, 20000))
+    np.testing.assert_allclose(eps.std(0), 0.2 * np.asarray(ARM_STEP_MAX), rtol=0.03)
+    assert np.abs(eps.mean(0)).max() < 0.01 and not np.asarray(dart_noise(jax.random.PRNGKey(0), 0.0, 4)).any()
 
 
 def test_one_model_for_several_suites_trains_and_evaluates_each_with_its_own_statistics(tmp_path, capsys):

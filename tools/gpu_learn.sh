@@ -78,9 +78,12 @@ train|resume)
   # TRACE=FIRST:N: the loop's steps FIRST+1..FIRST+N traced (cogvla train --trace-steps), returned as
   # train-trace.tar (python -m bench.profile --from its trace/ folder)
   tracing=(); [[ -n ${TRACE:-} ]] && tracing=(--trace-steps "$TRACE")
+  # DEMO_NOISE=0.2: DART noise on the experts' executed actions (cogvla train --demo-noise: that share
+  # of the experts' largest step in each arm dimension); the labels stay the experts' own actions
+  noise=(); [[ -n ${DEMO_NOISE:-} ]] && noise=(--demo-noise "$DEMO_NOISE")
   timeout -s INT "${2:-500}" python3 -m cli train --config "$config" --in-memory "$suite" \
     --episodes-per-task "${5:-50}" --resolution 128 --steps "${6:-4500}" --batch-size "${7:-256}" --out $LEARN/run \
-    --set train.keep="${KEEP:-1}" --set train.ckpt_every="${CKPT_EVERY:-500}" "${budget[@]}" "${tracing[@]}" "${sets[@]}" "${resume[@]}" \
+    --set train.keep="${KEEP:-1}" --set train.ckpt_every="${CKPT_EVERY:-500}" "${budget[@]}" "${tracing[@]}" "${noise[@]}" "${sets[@]}" "${resume[@]}" \
     --json > "$OUT/train-summary.json" 2> "$OUT/train.log"
   rc=$?; t1=$(date +%s.%N)
   tr '\r' '\n' < "$OUT/train.log" | grep -E "expert rollouts|rendering|train:" | awk 'NR%25==1' > "$OUT/train-progress.txt"

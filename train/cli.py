@@ -228,8 +228,9 @@ def add_train(sub) -> None:
     ptr.add_argument("--resolution", type=int, default=None, help="with --in-memory: frame size (default: the model's)")
     ptr.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"], help="with --in-memory")
     ptr.add_argument("--demo-noise", type=float, default=0.0, metavar="STD",
-                     help="with --in-memory: Gaussian noise (std, action units) on the experts' executed arm actions; "
-                          "the expert's own actions are the labels (DART recovery data)")
+                     help="with --in-memory: Gaussian noise on the experts' executed arm actions, its std this share of "
+                          "the experts' largest step in each dimension (0.2: 5 mm of translation a step); the expert's "
+                          "own actions are the labels (DART recovery data)")
     ptr.add_argument("--steps", type=int, default=None)
     ptr.add_argument("--batch-size", type=int, default=None)
     ptr.add_argument("--out", default=None, help="run directory (default runs/<config>)")
