@@ -51,9 +51,10 @@
 set -u
 # LEARN=/tmp/learn-b: a second run beside the first on the same card, its run, reports and background
 # stage under $LEARN and $LEARN-out (default /tmp/learn). Two at once, each started with
-# XLA_PYTHON_CLIENT_MEM_FRACTION=0.4 so that both fit, share a card that one small run keeps a tenth
-# busy (docs/training.md, *Measured*); `wait` then returns a named run's stage files as one
-# $OUT/<name>-stage.tar, and each run's `curve` goes to OUT=$OUT/<name> (8 files a call in all).
+# XLA_PYTHON_CLIENT_MEM_FRACTION=0.4 so that both fit, take turns on the card: on an H100 (run 9,
+# 2026-12-25) each ran at 239 ms a step, together 8.4 steps/s against 9.4 for one run alone, so
+# each gets about half the steps of a run alone in the same time. `wait` returns a named run's
+# stage files as one $OUT/<name>-stage.tar, and each run's `curve` goes to OUT=$OUT/<name> (8 files a call in all).
 export LEARN=${LEARN:-/tmp/learn}
 [[ $LEARN == /tmp/?* && $LEARN != *[[:space:]]* ]] || { echo "gpu_learn.sh: LEARN must be a folder under /tmp, got '$LEARN'" >&2; exit 2; }
 [[ -n ${OUT:-} ]] && mkdir -p "$OUT"
