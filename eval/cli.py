@@ -72,7 +72,9 @@ def cmd_experts_libero(args) -> int:
     if not args.json:
         for s, sr in r["suites"].items():
             rate = "n/a" if sr["success"] is None else f"{sr['successes']}/{sr['episodes']} = {sr['success']:.3f}"
-            print(f"{s} in LIBERO: {rate} on LIBERO's init states ({r['wall_s']} s in all)")
+            bp = sr["buffer_peaks"]
+            print(f"{s} in LIBERO: {rate} on LIBERO's init states ({r['wall_s']} s in all); at most {bp['ncon']} "
+                  f"contacts and {bp['nefc']} constraint rows in a physics step")
             for t in sr["tasks"]:
                 if t["success"] is None:
                     print(f"  {t['index']}  not implemented ({', '.join(t['not_implemented'])})  {t['instruction']}")

@@ -155,6 +155,7 @@ class Worker:
         self.resolution, self.render_every_step, self.debug, self.jpeg = int(resolution), render_every_step, debug, jpeg
         self.env = self.key = self.states = self.last_state = None
         self.render_now = False
+        self.peaks = [0, 0]        # _watch_buffers: the most contacts and constraint rows of a physics step
         self.t = self.max_steps = 0
         self.tm = dict(build=0.0, reset=0.0, step=0.0, render=0.0, steps=0, renders=0)
 
@@ -178,6 +179,25 @@ class Worker:
         self.env.seed(0)
         self.key = (suite, task)
         self.tm["build"] += time.perf_counter() - t0
+
+    def _watch_buffers(self):
+        """Track in ``self.peaks`` the most contacts and constraint rows any physics step of the
+        env's sim had: what MJX-Warp's per-world buffers must hold for the same scene
+        (``MjxStepper(contacts_per_env=, constraints_per_env=)``). robosuite's hard reset builds a
+        new sim, so this runs after every ``env.reset()``."""
+        sim = self.env.env.sim
+        if getattr(sim.step, "_cogvla_watched", False):
+            return
+        real = sim.step
+
+        def step(*args, **kw):
+            out = real(*args, **kw)
+            d = sim.data._data
+            self.peaks[0], self.peaks[1] = max(self.peaks[0], int(d.ncon)), max(self.peaks[1], int(d.nefc))
+            return out
+
+        step._cogvla_watched = True
+        sim.step = step
 
     def _gate_cameras(self):
         """Render a camera only while ``render_now``; robosuite's sampling schedule is untouched
@@ -234,6 +254,7 @@ class Worker:
         obs = self.env.reset()
         rng_after = np.random.get_state()
         self._gate_cameras()
+        self._watch_buffers()
         if init is not None:
             obs = self.env.set_init_state(self.states[init])
         start_state = np.asarray(self.env.get_sim_state(), np.float64)
@@ -289,6 +310,7 @@ class Worker:
         action (both frames upright, the 8-D state, the 7 arm joints) and the action."""
         from eval.libero_expert import LiberoExpert
 
+        self.peaks[:] = [0, 0]         # this episode's physics, its wait steps included
         obs, rng_after, start_state = self._reset(suite, task, init, rng, record, wait_steps)
         ex = LiberoExpert(self.env, suite, task)
         ex.reset()
@@ -311,7 +333,7 @@ class Worker:
                 success = True
                 break
         info = {"prim": ex.phase[0], "phase": ex.phase[1], "rng_after": rng_after, "error": error,
-                "start_state": start_state}
+                "start_state": start_state, "ncon_peak": self.peaks[0], "nefc_peak": self.peaks[1]}
         if record:
             info["record"] = {k: np.stack(v) if v else np.zeros((0,), np.float32) for k, v in rec.items()}
         return ("expert", success, t, info)

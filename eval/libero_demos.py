@@ -116,13 +116,16 @@ def expert_success_libero(suites=("spatial",), tasks=None, episodes_per_task: in
             row.update(success=k / len(eps), successes=k, episodes=len(eps), ci95=list(wilson(k, len(eps))),
                        mean_steps=round(float(np.mean([e[1] for e in eps])), 1),
                        failed=[{"init": i, "prim": e[2]["prim"], "phase": e[2]["phase"], "error": e[2]["error"]}
-                               for i, e in enumerate(eps) if not e[0]])
+                               for i, e in enumerate(eps) if not e[0]],
+                       # the most contacts and constraint rows a physics step of these episodes had
+                       buffer_peaks={"ncon": max(e[2]["ncon_peak"] for e in eps), "nefc": max(e[2]["nefc_peak"] for e in eps)})
         result["suites"].setdefault(s, {"tasks": []})["tasks"].append(row)
     for s, r in result["suites"].items():
         done = [x for x in r["tasks"] if x["success"] is not None]
         k, n = sum(x["successes"] for x in done), sum(x["episodes"] for x in done)
         r.update(successes=k, episodes=n, success=(k / n if n else None), ci95=(list(wilson(k, n)) if n else None),
-                 tasks_not_implemented=[x["index"] for x in r["tasks"] if x["success"] is None])
+                 tasks_not_implemented=[x["index"] for x in r["tasks"] if x["success"] is None],
+                 buffer_peaks={key: max((x["buffer_peaks"][key] for x in done), default=None) for key in ("ncon", "nefc")})
     return result
 
 
