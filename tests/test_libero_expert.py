@@ -215,6 +215,10 @@ def test_the_expert_solves_a_libero_init_state(pool):
     assert t["successes"] == 1 and t["episodes"] == 1, t
     assert t["mean_steps"] < lib.MAX_STEPS["object"]
     assert r["suites"]["object"]["ci95"][1] == 1.0
+    # the physics' peak buffers, read from the sim that robosuite's hard reset built anew: a grasp
+    # and a place touch, and every frictional contact is several constraint rows
+    bp = t["buffer_peaks"]
+    assert 0 < bp["ncon"] < bp["nefc"] and r["suites"]["object"]["buffer_peaks"] == bp, bp
 
 
 @pytest.mark.parametrize("suite, task, prims", [("goal", 7, ["turn_on"]), ("long", 3, ["pick_place", "close"]),
