@@ -82,11 +82,21 @@ def run(suite: str, nenvs: list[int], steps: int, render_every: int, resolution:
             "steps_timed": steps, "rows": rows}
 
 
-def _peak_gib() -> float | None:
-    """The device's peak allocation so far, GiB (the process's: rows run in order of nenv, so a row's
-    is its own where the batches grow); None where the backend keeps no statistics (the CPU)."""
+def _peak_gib() -> dict:
+    """The peaks so far, GiB, of the device memory that XLA allocated (``xla``) and of Warp's own
+    memory pool (``warp``: MJX-Warp's and its renderer's allocations outside XLA's), the process's
+    (rows run in order of nenv, so a row's is its own where the batches grow); None where a backend
+    keeps no statistics (the CPU)."""
     stats = jax.devices()[0].memory_stats() or {}
-    return round(stats["peak_bytes_in_use"] / 2**30, 2) if "peak_bytes_in_use" in stats else None
+    out = {"xla": round(stats["peak_bytes_in_use"] / 2**30, 2) if "peak_bytes_in_use" in stats else None, "warp": None}
+    if jax.devices()[0].platform == "gpu":
+        try:
+            import warp as wp
+
+            out["warp"] = round(wp.get_mempool_used_mem_high("cuda:0") / 2**30, 2)
+        except Exception:      # noqa: BLE001 - no Warp, or no mempool on this device: no number
+            pass
+    return out
 
 
 # --suite -> our suite name (envs.libero.real.LIBERO_SUITES gives LIBERO's, as an export records it)
@@ -152,7 +162,7 @@ def run_libero(suite: str, nenvs: list[int], steps: int, render_every: int, reso
         state, _ = timed(state, key, False)
         row["steps_per_s"] = round(n * steps / (time.perf_counter() - t0), 1)
         row["peak_gib_physics"] = _peak_gib()
-        print(f"nenv {n}: physics {row['steps_per_s']} steps/s, peak {row['peak_gib_physics']} GiB"
+        print(f"nenv {n}: physics {row['steps_per_s']} steps/s, peak GiB {row['peak_gib_physics']}"
               + (" (rendering next)" if render else ""), file=sys.stderr, flush=True)
         if render:
             t0 = time.perf_counter()
@@ -231,8 +241,8 @@ def _fmt_row(r: dict) -> str:
     s = f"nenv {r['nenv']:>6}  compile {r['compile_s']:>7.1f} s  {r['steps_per_s']:>11.1f} steps/s"
     if "steps_per_s_render" in r:
         s += f"  | with rendering: {r['steps_per_s_render']:>11.1f} steps/s (first render {r['render_compile_s']:.1f} s)"
-    if r.get("peak_gib") or r.get("peak_gib_physics"):
-        s += f"  | peak {r.get('peak_gib_physics')} GiB physics, {r.get('peak_gib')} GiB with rendering"
+    if any(v is not None for v in (r.get("peak_gib_physics") or {}).values()):
+        s += f"  | peak GiB: physics {r['peak_gib_physics']}, with rendering {r.get('peak_gib')}"
     if r.get("overflowed"):
         s += f"  | OVERFLOWED MJX-Warp's buffers in {r['overflowed']} of {r['nenv']} episodes: contacts dropped, not a valid time"
     return s
