@@ -52,6 +52,10 @@ class Demos:
     frames: np.ndarray | None  # (N, 2, H, W, 3) uint8: agentview, wrist; upright (None: not rendered)
     summary: dict             # per task: attempted, succeeded, steps kept and dropped
     privileged: np.ndarray | None = None  # (N, PRIVILEGED_DIM) float32: ``Env.privileged`` before each action
+    # (N,) int32, with noise every M > 1 steps only: the kicks (noisy steps) of the episode before each
+    # kept step, so that a chunk of K steps from kept step t saw none where kick_count[t + K - 1] ==
+    # kick_count[t] (``train.data.transforms.clean_chunk_starts``)
+    kick_count: np.ndarray | None = None
 
     @property
     def num_episodes(self) -> int:
@@ -88,43 +92,54 @@ def dart_noise(key, noise, batch: int, dtype=jnp.float32):
 
 
 @functools.lru_cache(maxsize=None)
-def _record_fn(env: Env, T: int, wait_steps: int):
+def _record_fn(env: Env, T: int, wait_steps: int, every: int = 1):
     """jit: (State, key, noise) -> per-step (T, B, ...) arrays of the closed-loop expert, after the
     wait steps. With ``noise`` > 0 the executed arm actions get Gaussian noise whose standard
     deviation is ``noise`` times the experts' largest step in each dimension
     (``experts.ARM_STEP_MAX``: 0.1 is 2.5 mm of translation, 0.5 mrad of tilt and 15 mrad of turn
     a step; the sum clipped to [-1, 1]) while the expert's own actions are recorded (DART: the
-    data show how the expert recovers from the states the noise leads to)."""
+    data show how the expert recovers from the states the noise leads to). ``every`` = M > 1: the
+    noise only on every M-th step (from a random phase per episode), recorded as ``kicked``, so
+    that the chunks that see no kick keep clean labels: an expert's action after a kick corrects
+    it, which no state before the kick shows."""
     sc = env.scene
 
     def run(state, key, noise):
         state = settle(env, state, wait_steps)
+        phase = jnp.zeros(state.t.shape, jnp.int32)
+        if every > 1:          # (every step's noise keeps the key stream it had before kicks existed)
+            key, kp = jax.random.split(key)
+            phase = jax.random.randint(kp, state.t.shape, 0, every)     # each episode's first kick
 
-        def body(s, k):
+        def body(s, kt):
+            k, t = kt
             d = s.data
             obs = dict(qpos=d.qpos, mocap_pos=d.mocap_pos, mocap_quat=d.mocap_quat, state=env.proprio(s),
                        joint_state=d.qpos[:, sc.arm_qpos_adr], privileged=env._privileged_impl(s))
             a, s = env._expert_impl(s)
-            eps = dart_noise(k, noise, a.shape[0], a.dtype)
+            kicked = (noise > 0) & ((t - phase) % every == 0)
+            eps = dart_noise(k, noise, a.shape[0], a.dtype) * kicked[:, None]
             executed = a.at[:, :6].set(jnp.clip(a[:, :6] + eps, -1.0, 1.0))
             s = env._step_impl(s, executed)          # also latches ``solved`` (goals held, not diverged)
-            return s, dict(obs, action=a, solved=s.solved)
+            return s, dict(obs, action=a, solved=s.solved, kicked=kicked)
 
-        return jax.lax.scan(body, state, jax.random.split(key, T))
+        return jax.lax.scan(body, state, (jax.random.split(key, T), jnp.arange(T)))
 
     return jax.jit(run)
 
 
 def record_expert(env: Env, task_ids, init_ids, num_steps: int | None = None,
                   wait_steps: int = tasks_lib.NUM_WAIT_STEPS, split: str = "train", noise: float = 0.0,
-                  seed: int = 0) -> dict:
+                  seed: int = 0, noise_every: int = 1) -> dict:
     """Roll the expert out on a batch from initial states ``init_ids`` of ``split`` and return host
     arrays, time-major (T, B, ...). ``noise``: see ``_record_fn`` (0: the expert's actions are run)."""
     if not (isinstance(noise, (int, float)) and 0.0 <= noise <= 1.0):
         raise ValueError(f"noise: expected a standard deviation in [0, 1] (action units); got {noise!r}")
     state = env.reset(jax.random.PRNGKey(0), task_ids, init_ids, split=split)
     T = env.max_steps if num_steps is None else num_steps
-    _, rec = _record_fn(env, T, wait_steps)(state, jax.random.PRNGKey(seed), jnp.float32(noise))
+    if not (isinstance(noise_every, int) and not isinstance(noise_every, bool) and noise_every >= 1):
+        raise ValueError(f"noise_every: expected an int >= 1 (noise on every step: 1); got {noise_every!r}")
+    _, rec = _record_fn(env, T, wait_steps, noise_every)(state, jax.random.PRNGKey(seed), jnp.float32(noise))
     return jax.tree.map(np.asarray, rec)
 
 
@@ -148,11 +163,12 @@ class _Progress:
 
 def collect_demos(env: Env, task_ids, init_ids, *, split: str = "train", batch_size: int | None = None,
                   render_batch: int = 64, progress: bool | None = None, render: bool = True,
-                  noise: float = 0.0) -> Demos:
+                  noise: float = 0.0, noise_every: int = 1) -> Demos:
     """Roll the expert out on every (task, init) pair of ``split``'s initial states, keep the
     successes, drop no-ops, render (unless ``render=False``: ``frames`` is None, for uses that
     need only the actions and states). ``noise`` > 0: DART-style noise on the executed arm
-    actions (``_record_fn``); the recorded actions stay the expert's, so they do not replay."""
+    actions (``_record_fn``); the recorded actions stay the expert's, so they do not replay.
+    ``noise_every`` = M > 1: on every M-th step only, counted in ``Demos.kick_count``."""
     tid, iid = np.asarray(task_ids, np.int32), np.asarray(init_ids, np.int32)
     n = len(tid)
     bs = n if batch_size is None else min(batch_size, n)
@@ -162,7 +178,7 @@ def collect_demos(env: Env, task_ids, init_ids, *, split: str = "train", batch_s
     succeeded = np.zeros(len(env.tasks), np.int64)
     dropped = np.zeros(len(env.tasks), np.int64)
     for b, (_, k, t_ids, i_ids) in enumerate(padded_batches(tid, iid, bs)):
-        rec = record_expert(env, t_ids, i_ids, split=split, noise=noise, seed=b)
+        rec = record_expert(env, t_ids, i_ids, split=split, noise=noise, seed=b, noise_every=noise_every)
         for b in range(k):
             ok = rec["solved"][:, b]
             if not ok.any():
@@ -172,11 +188,14 @@ def collect_demos(env: Env, task_ids, init_ids, *, split: str = "train", batch_s
             idx = np.flatnonzero(keep)
             succeeded[t_ids[b]] += 1
             dropped[t_ids[b]] += L - len(idx)
-            eps.append((int(t_ids[b]), int(i_ids[b]), {key: v[idx, b] for key, v in rec.items() if key != "solved"}))
+            ep = {key: v[idx, b] for key, v in rec.items() if key not in ("solved", "kicked")}
+            # the kicks before each kept step (raw steps, the dropped no-ops' included)
+            ep["kick_count"] = np.concatenate([[0], np.cumsum(rec["kicked"][:L, b])])[idx].astype(np.int32)
+            eps.append((int(t_ids[b]), int(i_ids[b]), ep))
         bar.update(k)
     lengths = np.asarray([len(e[2]["action"]) for e in eps], np.int64)
     cat = {key: (np.concatenate([e[2][key] for e in eps]) if eps else None)
-           for key in ("qpos", "mocap_pos", "mocap_quat", "state", "joint_state", "action", "privileged")}
+           for key in ("qpos", "mocap_pos", "mocap_quat", "state", "joint_state", "action", "privileged", "kick_count")}
     N = int(lengths.sum())
     res = env.cfg.resolution
     frames = None
@@ -186,7 +205,7 @@ def collect_demos(env: Env, task_ids, init_ids, *, split: str = "train", batch_s
                   if N else np.zeros((0, 2, res, res, 3), np.uint8))
     kept = np.bincount(np.asarray([e[0] for e in eps], np.int64), weights=lengths, minlength=len(env.tasks))
     summary = {"suite": env.cfg.suite, "split": split, "physics": env.physics, "render": env.render_backend,
-               "resolution": res, "noise": float(noise),
+               "resolution": res, "noise": float(noise), "noise_every": int(noise_every),
                "episodes_attempted": int(n), "episodes_kept": len(eps), "steps": N,
                "expert_success": float(len(eps) / max(n, 1)),
                "tasks": [{"index": t, "instruction": env.tasks[t].instruction, "attempted": int(attempted[t]),
@@ -198,7 +217,8 @@ def collect_demos(env: Env, task_ids, init_ids, *, split: str = "train", batch_s
                  instruction=[env.tasks[e[0]].instruction for e in eps], lengths=lengths,
                  state=f32("state"), joint_state=f32("joint_state"), action=f32("action"), frames=frames,
                  privileged=(cat["privileged"] if N else np.zeros((0, PRIVILEGED_DIM))).astype(np.float32),
-                 summary=summary)
+                 summary=summary,
+                 kick_count=(cat["kick_count"] if N else np.zeros((0,), np.int32)) if noise > 0 and noise_every > 1 else None)
 
 
 def init_ids_for(episodes_per_task: int, seed: int = 0, split: str = "eval", flag: str = "episodes_per_task") -> np.ndarray:

@@ -259,6 +259,8 @@ def cmd_ladder(args) -> int:
             raise ValueError("--tasks needs one --suite, not 'all'")
         if args.rung == "state" and args.seed:
             raise ValueError("the state rung trains from the first training states of each task (no --seed)")
+        if args.demo_noise_every < 1:
+            raise ValueError(f"--demo-noise-every expects an int >= 1 (1: noise on every step); got {args.demo_noise_every}")
         results = []
         log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
         for s in suites:
@@ -275,7 +277,8 @@ def cmd_ladder(args) -> int:
                     run_dir = os.path.join(args.run_dir, s)
                 results.append(ladder.state(s, run_dir, 50 if episodes is None else episodes, args.eval_episodes_per_task,
                                             sets=sets, physics=args.physics, resume=args.resume,
-                                            noise=args.demo_noise, log=log, tasks=tasks))
+                                            noise=args.demo_noise, noise_every=args.demo_noise_every, log=log,
+                                            tasks=tasks))
     except (ValueError, ConfigError, DataError, RunDirError, CheckpointError) as e:
         print(f"cogvla ladder: {e}", file=sys.stderr)
         return 2
@@ -520,6 +523,9 @@ def add_ladder(sub) -> None:
     pl.add_argument("--resume", action="store_true", help="state: continue the run in --run-dir")
     pl.add_argument("--demo-noise", type=float, default=0.0, metavar="STD",
                     help="state: DART noise on the experts' executed arm actions (cogvla train --demo-noise)")
+    pl.add_argument("--demo-noise-every", type=int, default=1, metavar="M",
+                    help="state: the DART noise on every M-th step only, and only the chunks that saw none trained on "
+                         "(cogvla train --demo-noise-every)")
     pl.add_argument("--seed", type=int, default=0, help="which training states: 0 takes the first N, others draw N")
     pl.add_argument("--physics", default="auto", choices=["auto", "jax", "warp", "mujoco"])
     pl.add_argument("--out", default=None, help="also write the result as JSON (atomically)")

@@ -76,7 +76,7 @@ def replay(suite: str, episodes_per_task: int = 10, tasks=None, physics: str = "
 
 def state(suite: str, run_dir: str, episodes_per_task: int = 50, eval_episodes_per_task: int = 50,
           sets: dict | None = None, physics: str = "auto", resume: bool = False, batch_size: int | None = None,
-          noise: float = 0.0, progress: bool = False, log=None, tasks=None) -> dict:
+          noise: float = 0.0, progress: bool = False, log=None, tasks=None, noise_every: int = 1) -> dict:
     """Rung 2: train ``state-mlp`` (its preset, then ``sets``: ``{"train.steps": "4000"}``) on
     ``episodes_per_task`` expert demonstrations per task from training states into ``run_dir``,
     then score its newest checkpoint on ``eval_episodes_per_task`` evaluation states per task
@@ -102,12 +102,14 @@ def state(suite: str, run_dir: str, episodes_per_task: int = 50, eval_episodes_p
     eval_ids = init_ids_for(eval_episodes_per_task, 0, split="eval", flag="--eval-episodes-per-task")
     t0 = time.perf_counter()
     src = memory.from_rollouts(suite, episodes_per_task, physics=physics, render=False, split="train",
-                               batch_size=batch_size, progress=progress, noise=noise, tasks=tasks)
+                               batch_size=batch_size, progress=progress, noise=noise, tasks=tasks,
+                               noise_every=noise_every)
     t_demos = time.perf_counter() - t0
     log(f"ladder state: {suite}: {src.num_episodes} expert episodes ({src.num_steps} steps) from training states "
         f"in {t_demos:.1f} s; training {run.train.steps} steps at batch {run.train.batch_size}")
     info = {"in_memory": {"suite": suite, "split": "train", "episodes_per_task": episodes_per_task, "tasks": tasks,
-                          "episodes": src.num_episodes, "steps": src.num_steps, "privileged": True, "noise": noise}}
+                          "episodes": src.num_episodes, "steps": src.num_steps, "privileged": True, "noise": noise,
+                          "noise_every": noise_every}}
     summary = train(run, src, run_dir, resume=resume, progress=progress, data_info=info, log=log)
     loaded = ckpt_lib.load(run_dir)
     policy = CheckpointPolicy(loaded)
@@ -125,7 +127,7 @@ def state(suite: str, run_dir: str, episodes_per_task: int = 50, eval_episodes_p
                       "hidden": run.model.hidden, "depth": run.model.depth, "chunk": run.model.action.chunk},
            "task_ids": task_ids,
            "demonstrations": {"split": "train", "episodes_per_task": episodes_per_task, "episodes": src.num_episodes,
-                              "steps": src.num_steps, "noise": noise},
+                              "steps": src.num_steps, "noise": noise, "noise_every": noise_every},
            "eval_episodes_per_task": eval_episodes_per_task,
            **{k: res[k] for k in ("success_rate", "ci95", "successes", "episodes", "diverged", "tasks")},
            "target": STATE_TARGET, "met": bool(res["success_rate"] >= STATE_TARGET),

@@ -228,6 +228,22 @@ def test_chunks_stay_inside_their_trajectory():
     assert chunk_starts(np.array([3]), 8).size == 0
 
 
+def test_chunks_that_saw_a_dart_kick_are_dropped():
+    """Kicks (DART noise on one step) at raw steps 3 and 11 of a 16-step episode whose step 6 was
+    a dropped no-op: a chunk of K=4 kept steps is clean only where no kick falls in its first K-1
+    raw steps (a kick at its last step changes only later labels)."""
+    from train.data.transforms import clean_chunk_starts
+
+    raw_kicks = np.zeros(16, bool)
+    raw_kicks[[3, 11]] = True
+    kept = np.array([i for i in range(16) if i != 6])                  # 15 kept steps
+    kick_count = np.concatenate([[0], np.cumsum(raw_kicks)])[kept]
+    st = clean_chunk_starts(chunk_starts(np.array([15]), 4), kick_count, 4)
+    want = [p for p in range(15 - 4 + 1) if not raw_kicks[kept[p]:kept[p + 3]].any()]
+    assert st.tolist() == want == [0, 4, 5, 6, 7, 11]
+    assert clean_chunk_starts(chunk_starts(np.array([15]), 4), np.zeros(15, int), 4).tolist() == list(range(12))
+
+
 def test_chunk_boundaries_through_the_loader():
     L = (10, 8)
     N = sum(L)

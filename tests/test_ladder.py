@@ -219,6 +219,20 @@ def test_eval_loop_gives_the_state_policy_the_privileged_state_its_demonstration
     assert np.abs(noisy.privileged[1:n, :3] - demos.privileged[1:n, :3]).max() > 1e-3
     with pytest.raises(ValueError, match="noise: expected a standard deviation in"):
         collect_demos(env, [0], [0], progress=False, render=False, noise=-0.1)
+    assert noisy.kick_count is None                      # noise on every step: no chunk is clean, none dropped
+    # kicks: the noise on every 8th step only, counted before each kept step
+    kicks = collect_demos(env, [0], [0], split="train", progress=False, render=False, noise=0.5, noise_every=8)
+    kc = kicks.kick_count
+    assert kc is not None and kc.shape == (len(kicks.action),) and kc[0] == 0 and (np.diff(kc) >= 0).all()
+    assert kicks.summary["noise_every"] == 8 and abs(int(kc[-1]) - len(kc) / 8) <= 2, (kc[-1], len(kc))
+    from train.data import memory
+    from train.data.transforms import chunk_starts, clean_chunk_starts
+
+    ep = memory.from_demos(kicks, device=False)
+    kept = clean_chunk_starts(chunk_starts(ep.lengths, 8), ep.kick_count, 8)
+    assert 0 < len(kept) < len(chunk_starts(ep.lengths, 8))    # about 1 in 8 chunk starts is clean
+    with pytest.raises(ValueError, match="noise_every: expected an int >= 1"):
+        collect_demos(env, [0], [0], progress=False, render=False, noise=0.1, noise_every=0)
 
 
 def test_experts_tilt_the_hand_no_faster_than_their_rate_limit():

@@ -81,7 +81,9 @@ train|resume)
   tracing=(); [[ -n ${TRACE:-} ]] && tracing=(--trace-steps "$TRACE")
   # DEMO_NOISE=0.2: DART noise on the experts' executed actions (cogvla train --demo-noise: that share
   # of the experts' largest step in each arm dimension); the labels stay the experts' own actions
+  # DEMO_NOISE_EVERY=16: that noise on every 16th step only, and only the chunks that saw none trained on
   noise=(); [[ -n ${DEMO_NOISE:-} ]] && noise=(--demo-noise "$DEMO_NOISE")
+  [[ -n ${DEMO_NOISE_EVERY:-} ]] && noise+=(--demo-noise-every "$DEMO_NOISE_EVERY")
   timeout -s INT "${2:-500}" python3 -m cli train --config "$config" --in-memory "$suite" \
     --episodes-per-task "${5:-50}" --resolution 128 --steps "${6:-4500}" --batch-size "${7:-256}" --out $LEARN/run \
     --set train.keep="${KEEP:-1}" --set train.ckpt_every="${CKPT_EVERY:-500}" "${budget[@]}" "${tracing[@]}" "${noise[@]}" "${sets[@]}" "${resume[@]}" \

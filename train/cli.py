@@ -88,15 +88,18 @@ def train_sources(args, cfg, lazy: bool = False):
     noise = getattr(args, "demo_noise", 0.0)       # cogvla grid has no --demo-noise
     if not (math.isfinite(noise) and noise >= 0):
         raise UsageError(f"--demo-noise expects a finite std >= 0 (action units); got {noise!r}")
+    every = getattr(args, "demo_noise_every", 1)
+    if every < 1:
+        raise UsageError(f"--demo-noise-every expects an int >= 1 (1: noise on every step); got {every}")
     from cogvla_jax.models import is_state_policy
 
     state_only = is_state_policy(cfg)      # a state policy reads the privileged state: nothing to render
     res = None if state_only else (args.resolution or cfg.image_size)
-    roll = functools.partial(_roll_out, args, names, tasks, res, state_only, noise)
+    roll = functools.partial(_roll_out, args, names, tasks, res, state_only, noise, every)
     return roll if lazy else roll()
 
 
-def _roll_out(args, names, tasks, res, state_only, noise):
+def _roll_out(args, names, tasks, res, state_only, noise, every=1):
     """The in-memory dataset of ``train_sources``: the experts rolled out on each suite."""
     from train.data import memory
 
@@ -107,9 +110,10 @@ def _roll_out(args, names, tasks, res, state_only, noise):
               f"for the in-memory dataset ...", file=sys.stderr)
         with stdout_to_stderr():
             stores.append(memory.from_rollouts(suite, args.episodes_per_task, resolution=res or 32, tasks=tasks,
-                                               physics=args.physics, render=not state_only, noise=noise))
+                                               physics=args.physics, render=not state_only, noise=noise,
+                                               noise_every=every))
     info = {"split": "train", "episodes_per_task": args.episodes_per_task, "tasks": tasks, "resolution": res,
-            "privileged": state_only, "noise": noise}
+            "privileged": state_only, "noise": noise, "noise_every": every}
     if len(stores) == 1:
         src = stores[0]
         return src, {"in_memory": {"suite": names[0], **info, "episodes": int(len(src.lengths)), "steps": int(src.num_steps)}}
@@ -231,6 +235,10 @@ def add_train(sub) -> None:
                      help="with --in-memory: Gaussian noise on the experts' executed arm actions, its std this share of "
                           "the experts' largest step in each dimension (0.2: 5 mm of translation a step); the expert's "
                           "own actions are the labels (DART recovery data)")
+    ptr.add_argument("--demo-noise-every", type=int, default=1, metavar="M",
+                     help="with --demo-noise: the noise on every M-th step only (from a random phase per episode), "
+                          "and only the action chunks that saw none trained on: an expert's action after a kick "
+                          "corrects it, which the chunk's first state does not show (M >= the chunk's K)")
     ptr.add_argument("--steps", type=int, default=None)
     ptr.add_argument("--batch-size", type=int, default=None)
     ptr.add_argument("--out", default=None, help="run directory (default runs/<config>)")

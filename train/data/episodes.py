@@ -88,6 +88,9 @@ class Episodes:
     # lead, arm velocities, padded qpos),
     # for state policies; in-memory rollouts only. A store with it may hold no frames (images={}).
     privileged: np.ndarray | None = None
+    # (N,) int, DART noise on every M-th step only (``envs.demos.Demos.kick_count``): the kicks of the
+    # episode before each step; the loader keeps only the chunks that saw none
+    kick_count: np.ndarray | None = None
 
     def __post_init__(self):
         self.lengths = np.asarray(self.lengths, np.int64)
@@ -103,6 +106,11 @@ class Episodes:
             if self.privileged.ndim != 2 or len(self.privileged) != N:
                 raise DataError(f"dataset {self.name!r} ({self.where}): 'privileged' has shape {self.privileged.shape}; "
                                 f"expected ({N}, P) for {E} episodes of {N} steps")
+        if self.kick_count is not None:
+            self.kick_count = np.asarray(self.kick_count)
+            if self.kick_count.shape != (N,) or not np.issubdtype(self.kick_count.dtype, np.integer):
+                raise DataError(f"dataset {self.name!r} ({self.where}): 'kick_count' has shape {self.kick_count.shape} "
+                                f"and dtype {self.kick_count.dtype}; expected ({N},) int for {E} episodes of {N} steps")
         for key in CAMERAS if (self.images or self.privileged is None) else ():
             if key not in self.images:
                 raise DataError(f"dataset {self.name!r} ({self.where}): missing image key 'observation/{key}'")

@@ -33,7 +33,8 @@ from cogvla_jax.types import Actions, Observation
 from train.data import stats as stats_lib
 from train.data.episodes import Episodes
 from train.data.spec import CAMERAS, DataError
-from train.data.transforms import TransformConfig, chunk_starts, make_batch_transform, make_state_transform, stat_table
+from train.data.transforms import (TransformConfig, chunk_starts, clean_chunk_starts, make_batch_transform,
+                                   make_state_transform, stat_table)
 
 
 @struct.dataclass
@@ -125,6 +126,11 @@ class Loader:
         self.starts = []
         for e in self.sources:
             st = chunk_starts(e.lengths, K)
+            if e.kick_count is not None:      # DART noise on every M-th step: only the chunks it spared
+                n_all, st = len(st), clean_chunk_starts(st, e.kick_count, K)
+                if n_all and not len(st):
+                    raise DataError(f"dataset {e.name!r} ({e.where}): every one of its {n_all} chunks of K={K} steps "
+                                    f"saw a DART kick: kick every M >= {K} steps (--demo-noise-every)")
             if len(st) == 0:
                 raise DataError(f"dataset {e.name!r} ({e.where}): no episode has {K} steps for a K={K} action "
                                 f"chunk (an empty dataset for this chunk size)")

@@ -31,17 +31,19 @@ def from_demos(demos, name: str | None = None, device: bool = True) -> Episodes:
     return Episodes(name=name or f"cogvla_{demos.suite}", lengths=demos.lengths, action=demos.action,
                     state=demos.state, joint_state=demos.joint_state, instruction=list(demos.instruction),
                     file_path=[demos.file_path(e) for e in range(demos.num_episodes)], images=images,
-                    where=f"<memory: {demos.suite} expert rollouts>", privileged=demos.privileged)
+                    where=f"<memory: {demos.suite} expert rollouts>", privileged=demos.privileged,
+                    kick_count=demos.kick_count)
 
 
 def from_rollouts(suite: str, episodes_per_task: int, resolution: int = 128, tasks=None, seed: int = 0,
                   physics: str = "auto", batch_size: int | None = None, name: str | None = None,
                   progress: bool | None = None, split: str = "train", render: bool = True,
-                  noise: float = 0.0) -> Episodes:
+                  noise: float = 0.0, noise_every: int = 1) -> Episodes:
     """Roll the experts out on ``episodes_per_task`` initial states of each task (of the training
     split unless told otherwise: never the states ``cogvla eval`` scores) and keep the result
     (``render=False``: no frames, the privileged state only, for state policies; ``noise``: the
-    experts' executed arm actions perturbed, DART-style, ``envs.demos.collect_demos``)."""
+    experts' executed arm actions perturbed, DART-style, on every ``noise_every``-th step,
+    ``envs.demos.collect_demos``)."""
     from envs.demos import collect_demos, init_ids_for
     from envs.env import episode_grid, make_env
 
@@ -49,7 +51,7 @@ def from_rollouts(suite: str, episodes_per_task: int, resolution: int = 128, tas
     tid, iid = episode_grid(range(len(env.tasks)) if tasks is None else list(tasks),
                             init_ids_for(episodes_per_task, seed, split=split))
     return from_demos(collect_demos(env, tid, iid, split=split, batch_size=batch_size, progress=progress,
-                                    render=render, noise=noise), name=name)
+                                    render=render, noise=noise, noise_every=noise_every), name=name)
 
 
 def from_arrays(name: str, lengths, action, state, joint_state, instruction, file_path, image, wrist_image,

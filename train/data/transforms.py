@@ -58,6 +58,15 @@ def chunk_starts(lengths: np.ndarray, K: int) -> np.ndarray:
                           + [np.zeros(0, np.int64)]).astype(np.int64)
 
 
+def clean_chunk_starts(starts: np.ndarray, kick_count: np.ndarray, K: int) -> np.ndarray:
+    """The chunk starts whose K steps saw no DART kick: ``kick_count`` (N,) counts an episode's
+    kicks before each step, so a kick at steps t .. t+K-2 (whose corrections are the chunk's later
+    labels, unpredictable at step t) makes kick_count[t + K - 1] exceed kick_count[t]. A kick at
+    step t+K-1 is not counted: it changes only the steps after the chunk."""
+    starts = np.asarray(starts, np.int64)
+    return starts[kick_count[starts + K - 1] == kick_count[starts]]
+
+
 @dataclasses.dataclass(frozen=True)
 class TransformConfig:
     image_size: int
