@@ -177,6 +177,7 @@ def collect_demos(env: Env, task_ids, init_ids, *, split: str = "train", batch_s
     attempted = np.bincount(tid, minlength=len(env.tasks))
     succeeded = np.zeros(len(env.tasks), np.int64)
     dropped = np.zeros(len(env.tasks), np.int64)
+    kicks = noise > 0 and noise_every > 1        # noise on some steps only: count them (Demos.kick_count)
     for b, (_, k, t_ids, i_ids) in enumerate(padded_batches(tid, iid, bs)):
         rec = record_expert(env, t_ids, i_ids, split=split, noise=noise, seed=b, noise_every=noise_every)
         for b in range(k):
@@ -189,13 +190,14 @@ def collect_demos(env: Env, task_ids, init_ids, *, split: str = "train", batch_s
             succeeded[t_ids[b]] += 1
             dropped[t_ids[b]] += L - len(idx)
             ep = {key: v[idx, b] for key, v in rec.items() if key not in ("solved", "kicked")}
-            # the kicks before each kept step (raw steps, the dropped no-ops' included)
-            ep["kick_count"] = np.concatenate([[0], np.cumsum(rec["kicked"][:L, b])])[idx].astype(np.int32)
+            if kicks:             # the kicks before each kept step (raw steps, the dropped no-ops' included)
+                ep["kick_count"] = np.concatenate([[0], np.cumsum(rec["kicked"][:L, b])])[idx].astype(np.int32)
             eps.append((int(t_ids[b]), int(i_ids[b]), ep))
         bar.update(k)
     lengths = np.asarray([len(e[2]["action"]) for e in eps], np.int64)
     cat = {key: (np.concatenate([e[2][key] for e in eps]) if eps else None)
-           for key in ("qpos", "mocap_pos", "mocap_quat", "state", "joint_state", "action", "privileged", "kick_count")}
+           for key in ("qpos", "mocap_pos", "mocap_quat", "state", "joint_state", "action", "privileged")
+           + (("kick_count",) if kicks else ())}
     N = int(lengths.sum())
     res = env.cfg.resolution
     frames = None
@@ -218,7 +220,7 @@ def collect_demos(env: Env, task_ids, init_ids, *, split: str = "train", batch_s
                  state=f32("state"), joint_state=f32("joint_state"), action=f32("action"), frames=frames,
                  privileged=(cat["privileged"] if N else np.zeros((0, PRIVILEGED_DIM))).astype(np.float32),
                  summary=summary,
-                 kick_count=(cat["kick_count"] if N else np.zeros((0,), np.int32)) if noise > 0 and noise_every > 1 else None)
+                 kick_count=(cat["kick_count"] if N else np.zeros((0,), np.int32)) if kicks else None)
 
 
 def init_ids_for(episodes_per_task: int, seed: int = 0, split: str = "eval", flag: str = "episodes_per_task") -> np.ndarray:

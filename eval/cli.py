@@ -13,7 +13,7 @@ import sys
 
 from runtime.compile_cache import use_compile_cache
 from runtime.console import UsageError, check_out_file, parse_sets, parse_tasks, stdout_to_stderr
-from train.cli import train_sources
+from train.cli import demo_noise_of, train_sources
 
 
 def _check_positive(flag: str, value) -> None:
@@ -259,8 +259,7 @@ def cmd_ladder(args) -> int:
             raise ValueError("--tasks needs one --suite, not 'all'")
         if args.rung == "state" and args.seed:
             raise ValueError("the state rung trains from the first training states of each task (no --seed)")
-        if args.demo_noise_every < 1:
-            raise ValueError(f"--demo-noise-every expects an int >= 1 (1: noise on every step); got {args.demo_noise_every}")
+        noise, noise_every = demo_noise_of(args)
         results = []
         log = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
         for s in suites:
@@ -277,8 +276,7 @@ def cmd_ladder(args) -> int:
                     run_dir = os.path.join(args.run_dir, s)
                 results.append(ladder.state(s, run_dir, 50 if episodes is None else episodes, args.eval_episodes_per_task,
                                             sets=sets, physics=args.physics, resume=args.resume,
-                                            noise=args.demo_noise, noise_every=args.demo_noise_every, log=log,
-                                            tasks=tasks))
+                                            noise=noise, noise_every=noise_every, log=log, tasks=tasks))
     except (ValueError, ConfigError, DataError, RunDirError, CheckpointError) as e:
         print(f"cogvla ladder: {e}", file=sys.stderr)
         return 2

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import os
 import sys
 
@@ -74,7 +75,6 @@ def train_sources(args, cfg, lazy: bool = False):
     if bad or len(set(names)) != len(names):
         raise UsageError(f"--in-memory expects a suite, a comma-separated list of distinct suites or 'all' "
                          f"(suites: {list(SUITES)}); got {args.in_memory!r}")
-    import math
 
     from envs.demos import init_ids_for
 
@@ -85,18 +85,24 @@ def train_sources(args, cfg, lazy: bool = False):
         raise UsageError(str(e)) from None
     if args.resolution is not None and args.resolution < 8:
         raise UsageError(f"--resolution expects a frame size >= 8; got {args.resolution}")
-    noise = getattr(args, "demo_noise", 0.0)       # cogvla grid has no --demo-noise
-    if not (math.isfinite(noise) and noise >= 0):
-        raise UsageError(f"--demo-noise expects a finite std >= 0 (action units); got {noise!r}")
-    every = getattr(args, "demo_noise_every", 1)
-    if every < 1:
-        raise UsageError(f"--demo-noise-every expects an int >= 1 (1: noise on every step); got {every}")
+    noise, every = demo_noise_of(args)
     from cogvla_jax.models import is_state_policy
 
     state_only = is_state_policy(cfg)      # a state policy reads the privileged state: nothing to render
     res = None if state_only else (args.resolution or cfg.image_size)
     roll = functools.partial(_roll_out, args, names, tasks, res, state_only, noise, every)
     return roll if lazy else roll()
+
+
+def demo_noise_of(args) -> tuple[float, int]:
+    """(--demo-noise, --demo-noise-every) of a command that rolls the experts out (cogvla train,
+    cogvla ladder; cogvla grid has neither: no noise), checked."""
+    noise, every = getattr(args, "demo_noise", 0.0), getattr(args, "demo_noise_every", 1)
+    if not (math.isfinite(noise) and noise >= 0):
+        raise UsageError(f"--demo-noise expects a finite std >= 0 (a share of the experts' largest step); got {noise!r}")
+    if every < 1:
+        raise UsageError(f"--demo-noise-every expects an int >= 1 (1: noise on every step); got {every}")
+    return noise, every
 
 
 def _roll_out(args, names, tasks, res, state_only, noise, every=1):
