@@ -35,7 +35,9 @@ def test_shipped_checkpoint_fits_the_repository_and_names_its_training():
     assert "cogvla_spatial" in _json("dataset_statistics.json")
     with open(os.path.join(SHIPPED, "TRAINED.md")) as f:
         prov = f.read()
-    assert "tools/gpu_learn.sh train" in prov and "NVIDIA H200" in prov, "TRAINED.md must give the command and card"
+    # the card the run recorded (run.json's device), named as such
+    assert "tools/gpu_learn.sh train" in prov and run["device"] in prov, \
+        f"TRAINED.md must give the command and the card ({run['device']!r}, from training/run.json)"
 
 
 def test_shipped_checkpoint_loads_within_the_parameter_limit():
