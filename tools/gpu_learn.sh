@@ -24,9 +24,13 @@
 #   SETS="train.log_every=10 train.attention=cudnn" KEEP=4 CKPT_EVERY=1500 TRACE=1000:5 WAIT=560 \
 #     tools/gpu_learn.sh bg 875 small spatial 50 30000 256
 # with Warp's cache (.gpu/s4/warp-cache.tar.xz) staged into /tmp/gpu-stage in a call before the install.
-# Run 7 (H200, 2026-12-24, shipped: 81.8% on spatial) was that with `bg 700` and KEEP=3 CKPT_EVERY=2000, then
+# Run 7 (H200, 2026-12-24, 81.8% on spatial) was that with `bg 700` and KEEP=3 CKPT_EVERY=2000, then
 #   WAIT=150 tools/gpu_learn.sh wait; SELECT=val WEIGHTS="ema raw" EXPORT=best tools/gpu_learn.sh curve spatial
 # (it ran WEIGHTS=ema and scored the raw weights by hand: they won on the validation split).
+# Run 10 (H100, 2026-12-25, shipped: 85.4% on spatial; a fresh machine, no cache staged, 1,192 s of device time in all):
+#   SETS="train.log_every=10 train.attention=cudnn" KEEP=3 CKPT_EVERY=1500 DEMO_NOISE=0.5 DEMO_NOISE_EVERY=16 WAIT=520 \
+#     tools/gpu_learn.sh bg 880 small spatial 50 30000 256
+#   WAIT=420 tools/gpu_learn.sh wait; SELECT=val WEIGHTS="ema raw" EXPORT=best tools/gpu_learn.sh curve spatial
 # Usage (after the install of tools/gpu_install.sh):
 #   source tools/gpu_install.sh && tools/gpu_learn.sh train [SECONDS [CONFIG [SUITE [EPISODES [STEPS [BATCH]]]]]]
 #   source tools/gpu_install.sh && tools/gpu_learn.sh eval [SUITE]
