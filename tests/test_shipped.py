@@ -61,7 +61,7 @@ def test_shipped_checkpoint_succeeds_on_held_out_states_on_the_cpu(eval_report):
     assert r is not None, "cogvla demo's step 4 found no shipped checkpoint"
     assert r["config"] == "small" and r["suite"] == "spatial"
     assert r["episodes"] == 20 and sorted(t["index"] for t in r["tasks"]) == list(range(10))
-    # 15 of 20 for both checkpoints shipped on 2026-12-24, runs 5 and 7 (README; 7 for run 2); a random
+    # 16 of 20 for run 10 (shipped 2026-12-25), 15 for runs 5 and 7 (README; 7 for run 2); a random
     # policy gets none. Eight leave room for floating point between CPUs and for a checkpoint
     # replaced by a weaker one, without letting a broken loop pass.
     assert r["successes"] >= 8, f"the shipped checkpoint succeeded on {r['successes']} of 20 held-out episodes"
