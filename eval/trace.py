@@ -11,7 +11,9 @@ how high it went, and how close it came to where the goal wants it. Side by side
 the policy misses is where to look (docs/eval.md, *What the vision rung found*).
 
 The JSON (``--out``) holds every query's row for both runs; the table prints the two summaries
-and, with ``--rows``, the per-query rows.
+and, with ``--rows``, the per-query rows. ``--steps`` records every control step as well (the
+finger opening, and each free body's position and tilt from upright): an object that tips in the
+grasp or catches a wall between two queries shows there.
 """
 
 from __future__ import annotations
@@ -40,9 +42,37 @@ def _goal_bodies(task) -> list[str]:
     return out
 
 
-def run_one(env, policy, task: int, init: int, bodies: list[str], replan: int | None = None) -> list[dict]:
+def step_rows(env, qpos: np.ndarray, bodies: list[str]) -> list[dict]:
+    """Per-step rows from an episode's recorded (T + 1, nq) qpos: t, the finger opening (m) and, for
+    each body of ``bodies`` that has a free joint, its position and its tilt (degrees between its z
+    axis and the world's). Bodies without a free joint (fixtures) are left out."""
+    m = env.model
+    q = np.asarray(qpos, np.float64)
+    if q.ndim != 2 or q.shape[1] != m.nq:
+        raise TraceError(f"qpos: expected shape (T, {m.nq}); got {q.shape}")
+    adr = {}
+    for b in bodies:
+        bid = env.scene.body(b)
+        j = int(m.body_jntadr[bid])
+        if j >= 0 and int(m.jnt_type[j]) == 0:          # mjJNT_FREE
+            adr[b] = int(m.jnt_qposadr[j])
+    fingers = np.abs(q[:, np.asarray(env.scene.finger_qpos_adr)]).sum(-1)
+    rows = []
+    for t in range(len(q)):
+        row = {"t": t, "fingers": round(float(fingers[t]), 4), "bodies": {}}
+        for b, a in adr.items():
+            w, x, y, z = q[t, a + 3:a + 7] / max(np.linalg.norm(q[t, a + 3:a + 7]), 1e-12)
+            tilt = np.degrees(np.arccos(np.clip(1.0 - 2.0 * (x * x + y * y), -1.0, 1.0)))
+            row["bodies"][b] = {"pos": q[t, a:a + 3].round(4).tolist(), "tilt_deg": round(float(tilt), 1)}
+        rows.append(row)
+    return rows
+
+
+def run_one(env, policy, task: int, init: int, bodies: list[str], replan: int | None = None,
+            steps: list | None = None) -> list[dict]:
     """Per-query rows of one episode: t, hand (3), fingers (opening, m), each body's position, solved,
-    and the chunk the policy returned (K, 7)."""
+    and the chunk the policy returned (K, 7). ``steps``, a list, receives the per-step rows of
+    ``step_rows`` too (the episode's every pose is then recorded, as for a video)."""
     from eval.rollout import run_batch
 
     ids = {b: env.scene.body(b) for b in bodies}
@@ -57,8 +87,12 @@ def run_one(env, policy, task: int, init: int, bodies: list[str], replan: int | 
                      "solved": bool(np.asarray(state.solved)[0]),
                      "chunk": np.asarray(chunk, np.float32)[0].round(3).tolist()})
 
+    rec = steps is not None
     out = run_batch(env, policy, np.asarray([task], np.int32), np.asarray([init], np.int32),
-                    replan=replan or policy.chunk, max_steps=env.max_steps, on_query=on_query)
+                    replan=replan or policy.chunk, max_steps=env.max_steps, on_query=on_query,
+                    video=[0] if rec else (), video_slots=1 if rec else 0)
+    if rec:
+        steps.extend(step_rows(env, out["poses"][0][0], bodies))
     rows.append({"q": len(rows), "t": int(out["length"][0]) if out["success"][0] else env.max_steps,
                  "final": True, "success": bool(out["success"][0])})
     return rows
@@ -100,7 +134,7 @@ def summarize(rows: list[dict], obj: str, target: str | None) -> dict:
 
 
 def trace(ckpt: str, suite: str, task: int, init: int, *, physics: str = "mujoco", bodies: list[str] | None = None,
-          resolution: int | None = None, replan: int | None = None) -> dict:
+          resolution: int | None = None, replan: int | None = None, steps: bool = False) -> dict:
     from envs import tasks as tasks_lib
     from envs.env import make_env
     from eval import policy as policy_lib
@@ -121,12 +155,16 @@ def trace(ckpt: str, suite: str, task: int, init: int, *, physics: str = "mujoco
     names = bodies or _goal_bodies(spec)
     for b in names:
         env.scene.body(b)        # a SceneError naming the body and the suite
-    runs = {"policy": run_one(env, policy_lib.CheckpointPolicy(loaded), task, init, names, replan),
-            "expert": run_one(env, policy_lib.ExpertPolicy(env), task, init, names)}
+    per = {"policy": [], "expert": []} if steps else {"policy": None, "expert": None}
+    runs = {"policy": run_one(env, policy_lib.CheckpointPolicy(loaded), task, init, names, replan, per["policy"]),
+            "expert": run_one(env, policy_lib.ExpertPolicy(env), task, init, names, steps=per["expert"])}
     obj, target = names[0], (names[1] if len(names) > 1 else None)
-    return {"ckpt": os.path.abspath(ckpt), "suite": suite, "task": task, "init": init, "split": "eval",
-            "instruction": spec.instruction, "physics": env.physics, "resolution": res, "bodies": names,
-            "summary": {k: summarize(v, obj, target) for k, v in runs.items()}, "rows": runs}
+    out = {"ckpt": os.path.abspath(ckpt), "suite": suite, "task": task, "init": init, "split": "eval",
+           "instruction": spec.instruction, "physics": env.physics, "resolution": res, "bodies": names,
+           "summary": {k: summarize(v, obj, target) for k, v in runs.items()}, "rows": runs}
+    if steps:
+        out["steps"] = per
+    return out
 
 
 def format_table(r: dict, rows: bool = False) -> str:
@@ -141,6 +179,10 @@ def format_table(r: dict, rows: bool = False) -> str:
             lines.append(f"\n{name}: t, hand, fingers, {r['bodies'][0]}, first action")
             lines += [f"  {x['t']:4d} {x['hand']} {x['fingers']:.3f} {x['bodies'][r['bodies'][0]]} {x['chunk'][0]}"
                       for x in r["rows"][name] if "hand" in x]
+    for name, per in (r.get("steps") or {}).items() if rows else ():
+        lines.append(f"\n{name}, every step: t, fingers, then per body: position, tilt (degrees)")
+        lines += [f"  {x['t']:4d} {x['fingers']:.4f} " + "  ".join(f"{b} {v['pos']} {v['tilt_deg']:5.1f}" for b, v in x["bodies"].items())
+                  for x in per]
     return "\n".join(lines)
 
 
@@ -154,7 +196,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--bodies", default=None, help="comma-separated body names (default: the goals' instances)")
     ap.add_argument("--resolution", type=int, default=None)
     ap.add_argument("--replan", type=int, default=None)
-    ap.add_argument("--rows", action="store_true", help="print every query's row too")
+    ap.add_argument("--rows", action="store_true", help="print every query's row too (and every step's, with --steps)")
+    ap.add_argument("--steps", action="store_true",
+                    help="record every control step too: the finger opening and each free body's position and tilt")
     ap.add_argument("--out", default=None, help="write the JSON here (atomically)")
 
 
@@ -167,7 +211,8 @@ def run(args) -> int:
         if args.out and os.path.isdir(args.out):
             raise TraceError(f"--out {args.out} is a directory; expected a JSON file path")
         r = trace(args.ckpt, args.suite, args.task, args.init, physics=args.physics,
-                  bodies=args.bodies.split(",") if args.bodies else None, resolution=args.resolution, replan=args.replan)
+                  bodies=args.bodies.split(",") if args.bodies else None, resolution=args.resolution, replan=args.replan,
+                  steps=args.steps)
     except (TraceError, EnvInputError, SceneError, CheckpointError) as e:
         print(f"cogvla trace: {e}", file=sys.stderr)
         return 2

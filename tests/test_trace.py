@@ -41,12 +41,27 @@ def test_expert_trace_of_the_drawer_pick():
     from eval.policy import ExpertPolicy
 
     env = make_env("spatial", physics="mujoco", resolution=32)
-    rows = run_one(env, ExpertPolicy(env), 4, 0, [BOWL, PLATE])
+    steps: list = []
+    rows = run_one(env, ExpertPolicy(env), 4, 0, [BOWL, PLATE, "wooden_cabinet_1/top_drawer"], steps=steps)
     s = summarize(rows, BOWL, PLATE)
     assert s["success"] and s["steps"] < env.max_steps
     assert s["gripper_closed_at_t"] < s["lifted_at_t"] < s["opened_after_lift_at_t"]
     assert s["max_lift_command_while_held"] >= 0.45 and s["max_object_rise_m"] > 0.05
     assert s["final_object_to_target_xy_m"] < 0.03
+    # every step, from the State each query saw to the one that solved it; the free bodies only
+    assert [x["t"] for x in steps] == list(range(s["steps"] + 1))
+    assert set(steps[0]["bodies"]) == {BOWL, PLATE}          # the drawer slides: no free joint
+    # a query row's xpos is the kinematics MuJoCo computed before the last substep integrated, up
+    # to a few mm behind the qpos the step rows read while the bowl rises; a row off by one step
+    # would be off by centimetres there, so each query's row must be the nearest of its neighbours
+    pos = np.array([x["bodies"][BOWL]["pos"] for x in steps])
+    for r in rows[:-1]:
+        d = np.linalg.norm(pos - np.asarray(r["bodies"][BOWL]), axis=1)
+        near = d[max(r["t"] - 1, 0):r["t"] + 2]
+        assert d[r["t"]] < 5e-3 and (d[r["t"]] == near.min() or d[r["t"]] < 1e-3)
+        assert abs(steps[r["t"]]["fingers"] - r["fingers"]) < 2e-4
+    assert steps[0]["bodies"][BOWL]["tilt_deg"] < 5.0
+    assert steps[-1]["bodies"][BOWL]["pos"][2] < max(x["bodies"][BOWL]["pos"][2] for x in steps) - 0.1
 
 
 @pytest.mark.parametrize("args, needle", [
