@@ -50,11 +50,11 @@ def step_rows(env, qpos: np.ndarray, bodies: list[str]) -> list[dict]:
     q = np.asarray(qpos, np.float64)
     if q.ndim != 2 or q.shape[1] != m.nq:
         raise TraceError(f"qpos: expected shape (T, {m.nq}); got {q.shape}")
+    free = {int(a) for a in env.scene.free_qpos_adr}
     adr = {}
     for b in bodies:
-        bid = env.scene.body(b)
-        j = int(m.body_jntadr[bid])
-        if j >= 0 and int(m.jnt_type[j]) == 0:          # mjJNT_FREE
+        j = int(m.body_jntadr[env.scene.body(b)])
+        if j >= 0 and int(m.jnt_qposadr[j]) in free:
             adr[b] = int(m.jnt_qposadr[j])
     fingers = np.abs(q[:, np.asarray(env.scene.finger_qpos_adr)]).sum(-1)
     rows = []
