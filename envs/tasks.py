@@ -166,7 +166,12 @@ def _spatial() -> list[Task]:
     # the bowl (15/30 training states moved it more than 1 cm): demonstrations a state policy could
     # not follow (0-2/50). At 3 cm the finger clears the wall: 100/100 training and 50/50 evaluation
     # states succeed and the drawer moves at most 3 mm (C MuJoCo; docs/eval.md, the state rung).
-    from_drawer = (Step("pick_place", BOWL, PLATE, grasp_turn=0.55 * math.pi, lift=0.10),)
+    # The lift is 0.14, not the 0.10 that is enough for the expert (0.07 is too: 50/50): the camera
+    # policies lift less than their demonstrations and start the carry while still rising, so that
+    # the bowl reached the drawer's side wall (its top 6 cm above the floor) with its bottom 0-2 cm
+    # above the wall's top where the expert's is 3 cm above it, caught it, tipped in the grasp and
+    # fell beside the plate (run 10: 20/50; `cogvla trace`, docs/eval.md, run 10's failures).
+    from_drawer = (Step("pick_place", BOWL, PLATE, grasp_turn=0.55 * math.pi, lift=0.14),)
     for i, (instr, lay, joints) in enumerate(rows):
         layout = {CABINET: CAB_POS, STOVE: STOVE_POS, **lay}
         out.append(Task("spatial", i, instr, on_plate, layout, from_drawer if i == 4 else prog, joints))
