@@ -274,6 +274,36 @@ def test_damaged_checkpoints_are_one_line_errors(lora_run, tmp_path, capsys):
         assert sorted((f, os.path.getsize(os.path.join(r, f))) for r, _, fs in os.walk(d) for f in fs) == before, name
 
 
+def test_unretrieved_reads_of_a_failed_restore_are_dropped(tmp_path, caplog):
+    """A failed restore can leave tensorstore's reads of other arrays as futures whose exceptions
+    nobody retrieves; asyncio logs each ("Future exception was never retrieved", 60 lines) when it is
+    collected, after the one-line error (CI stop 47). Those that name the damaged checkpoint are
+    dropped; one that names any other path is still reported."""
+    import asyncio
+    import gc
+    import logging
+
+    damaged = str(tmp_path / "damaged")
+    os.makedirs(damaged)
+    with pytest.raises(ck.CheckpointError, match="cannot be restored"):
+        ck.restore_tree(damaged)
+
+    def unretrieved(path):
+        loop = asyncio.new_event_loop()
+        f = loop.create_future()
+        f.set_exception(ValueError(f'DATA_LOSS: Error reading "a/.zarray" in OCDBT database at local file "{path}/"'))
+        del f
+        gc.collect()
+        loop.close()
+
+    with caplog.at_level(logging.ERROR, logger="asyncio"):
+        unretrieved(damaged)
+        assert not [r for r in caplog.records if r.name == "asyncio"], caplog.text
+        unretrieved(str(tmp_path / "elsewhere"))
+    reported = [r for r in caplog.records if r.name == "asyncio"]
+    assert len(reported) == 1 and "Future exception was never retrieved" in reported[0].getMessage(), caplog.text
+
+
 def test_plot_train(lora_run, tmp_path):
     _, out, _ = lora_run
     png = str(tmp_path / "loss.png")

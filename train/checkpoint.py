@@ -91,6 +91,12 @@ def _damaged(path: str, what: str, e: Exception) -> CheckpointError:
                            f"({one_line(e)})")
 
 
+# the checkpoint directories whose restore is under way or has failed in this process (see
+# _unretrieved_restore_task): a restore adds its directory first, since asyncio may collect and report
+# a failed read while the restore's exception is still on its way up; a restore that succeeds takes it out
+_UNSETTLED_RESTORES: set[str] = set()
+
+
 def _drop_closed_loop_callbacks() -> None:
     """orbax restores through an asyncio event loop. When an array of a damaged checkpoint fails to
     read, the loop is closed while tensorstore still completes the other reads, and every completion
@@ -124,9 +130,22 @@ def _drop_closed_loop_callbacks() -> None:
     sys.unraisablehook = hook
 
 
+_NEVER_RETRIEVED = ("Task exception was never retrieved", "Future exception was never retrieved")
+
+
 def _unretrieved_restore_task(record: logging.LogRecord) -> bool:
+    """False (drop) for asyncio's report of a read that the failed restore left unretrieved: a task of
+    orbax's ``async_deserialize``, or a bare future (tensorstore's read of one array, CI stop 47) whose
+    exception names a checkpoint directory whose restore is under way or has failed (its one-line error).
+    Every other record passes, including unretrieved exceptions that name no failed checkpoint."""
     msg = record.getMessage()
-    return not (msg.startswith("Task exception was never retrieved") and "coro=<async_deserialize()" in msg)
+    if not msg.startswith(_NEVER_RETRIEVED):
+        return True
+    if msg.startswith(_NEVER_RETRIEVED[0]) and "coro=<async_deserialize()" in msg:
+        return False
+    exc = record.exc_info[1] if record.exc_info else None
+    text = msg + ("" if exc is None else " " + str(exc))
+    return not any(path in text for path in _UNSETTLED_RESTORES)
 
 
 def restore_step(mngr: ocp.CheckpointManager, step: int, abstract_state, state_cls):
@@ -139,6 +158,7 @@ def restore_step(mngr: ocp.CheckpointManager, step: int, abstract_state, state_c
             raise CheckpointError(f"{where}: the run has train.ema_decay > 0 but this checkpoint holds no ema/ "
                                   f"(its moving average); an incomplete checkpoint")
         ema = {"ema": ocp.args.StandardRestore(abstract_state.ema)}
+    _UNSETTLED_RESTORES.add(os.path.abspath(where))
     try:
         r = mngr.restore(step, args=ocp.args.Composite(
             params=ocp.args.StandardRestore(abstract_state.trainable),
@@ -147,6 +167,7 @@ def restore_step(mngr: ocp.CheckpointManager, step: int, abstract_state, state_c
             loader=ocp.args.JsonRestore(), **ema))
     except Exception as e:  # noqa: BLE001 - every damaged-file error of orbax's stack, named in one line
         raise _damaged(where, f"the checkpoint of step {step}", e) from None
+    _UNSETTLED_RESTORES.discard(os.path.abspath(where))
     o = r["opt"]
     state = state_cls(step=o["step"], trainable=r["params"], opt_state=o["opt_state"], rng=o["rng"],
                       ema=r["ema"] if ema else None)
@@ -169,10 +190,13 @@ def restore_tree(path: str, abstract=None):
         raise CheckpointError(f"{path} is missing: the checkpoint is incomplete (expected an orbax directory there)")
     ckptr = ocp.StandardCheckpointer()
     _drop_closed_loop_callbacks()
+    _UNSETTLED_RESTORES.add(path)
     try:
-        return ckptr.restore(path, abstract) if abstract is not None else ckptr.restore(path)
+        tree = ckptr.restore(path, abstract) if abstract is not None else ckptr.restore(path)
     except Exception as e:  # noqa: BLE001 - every damaged-file error of orbax's stack, named in one line
         raise _damaged(path, "the arrays", e) from None
+    _UNSETTLED_RESTORES.discard(path)
+    return tree
 
 
 def read_json(path: str, what: str) -> dict:
