@@ -296,7 +296,8 @@ def test_grasp_contacts_survive_the_mjx_broadphase_cull(suite):
             g = d.xpos[ob] + Ro @ prog.grasp[t, k]
             psi = np.arctan2(Ro[1, 0], Ro[0, 0]) + prog.grasp_yaw[t, k]
             q0 = d.qpos.copy()
-            for turn in (0.0, np.pi):   # the grasp is symmetric under a half turn
+            # the grasp is the same under turns of its period (pi; pi/2 for the square boxes of cans)
+            for turn in np.arange(0.0, 2 * np.pi - 1e-6, float(prog.yaw_period[t, k])):
                 d.qpos[:] = q0
                 R_des = experts.down_frame_np(psi + turn)
                 _ik_to(sc, d, g + np.array([0.0, 0.0, 0.15]), R_des)   # from above, as the expert comes
@@ -309,6 +310,32 @@ def test_grasp_contacts_survive_the_mjx_broadphase_cull(suite):
                 if other in obj_geoms and sphere_gap < 0 and rank >= cap:
                     bad.append((task.name, step.obj, mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, other), rank))
     assert not bad, f"pad pairs culled (task, object, geom, rank): {bad}"
+
+
+def test_square_boxes_are_grasped_at_the_nearest_quarter_turn():
+    """Cans and bottles collide as square boxes (drawn as cylinders): their grasp is the same under a
+    quarter turn, and the expert turns the hand at most 45 degrees to reach it. With the half-turn
+    period of a general grasp it turned up to 90 degrees before each descent, to a box yaw that no
+    frame shows. Bowls (grasped at the rim) and mugs (not square) keep the half turn."""
+    import jax.numpy as jnp
+    from envs import experts
+    from envs.objects import get
+
+    for kind in ("tomato_sauce", "alphabet_soup", "orange_juice", "milk", "wine_bottle"):
+        assert experts.grasp_yaw_period(get(kind)) == pytest.approx(np.pi / 2), kind
+    for kind in ("akita_black_bowl", "plate", "white_mug", "cream_cheese", "book", "moka_pot"):
+        assert experts.grasp_yaw_period(get(kind)) == pytest.approx(np.pi), kind
+    rng = np.random.default_rng(0)
+    for period in (np.pi, np.pi / 2):
+        target, current = rng.uniform(-7, 7, 200), rng.uniform(-7, 7, 200)
+        psi = np.asarray(experts._nearest_mod(jnp.asarray(target), jnp.asarray(current), period))
+        assert np.all(np.abs(psi - current) <= period / 2 + 1e-5)
+        n = (psi - target) / period
+        assert np.allclose(n, np.round(n), atol=1e-4)
+    from envs.env import make_env
+    prog = make_env("object").programs
+    tomato = [t for t, task in enumerate(tasks.suite_tasks("object")) if "tomato sauce" in task.instruction]
+    assert tomato and all(prog.yaw_period[t, 0] == pytest.approx(np.pi / 2) for t in tomato)
 
 
 def test_gripper_for_finger_inverts_finger_command():
