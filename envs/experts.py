@@ -148,10 +148,11 @@ def compile_programs(scene: Scene) -> ProgramTable:
 def grasp_yaw_period(spec) -> float:
     """The turn (rad) under which an object's top-down grasp is unchanged: pi for a two-finger grasp in
     general, pi/2 where the grasp is at the centre of a collision box with a square cross-section
-    (the cans and bottles, which collide as square boxes and are drawn as
-    cylinders). The expert takes the nearest of the equivalent yaws: with pi for a can it turned the
-    hand up to 90 degrees before every descent (to a box yaw no frame shows), and the policies that
-    learned it came down 10-30 degrees off, the box's corner on a finger (docs/eval.md)."""
+    (the cans and bottles, which collide as square boxes and are drawn as cylinders). Of a square
+    box's two grasps the expert takes, on its way to the object, the one that closes across the line
+    of approach, and from above it the nearest: with the half-turn period alone it took whichever
+    the box's yaw gave, closing along the approach on some tasks, where the approach's overshoot
+    and the kicks of noisy demonstrations put a finger on the box (docs/eval.md, the state rung)."""
     hx, hy, _ = spec.half_extents
     gx, gy, _ = spec.grasp.pos
     square = abs(hx - hy) < 1e-9 and abs(gx) < 1e-9 and abs(gy) < 1e-9
@@ -330,7 +331,15 @@ def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anc
     dp = tgt - view["tcp_cmd"]
     dp = dp * jnp.minimum(1.0, speed / jnp.maximum(jnp.linalg.norm(dp), 1e-9))
     period = jnp.where(P["kind"] == PICK_PLACE, P["yaw_period"], jnp.pi)
-    psi = _nearest_mod(yaw, jnp.arctan2(R[1, 1], R[0, 1]), period)
+    current = jnp.arctan2(R[1, 1], R[0, 1])
+    psi = _nearest_mod(yaw, current, period)
+    # a square box's two grasps (a quarter turn apart): on the way to it, the one whose closing axis
+    # is across the line of approach, so that the approach's overshoot falls along the pads
+    # (closing along the approach, the kicked experts lost a quarter of the alphabet soup's picks)
+    to_obj = view["xpos"][P["obj"]][:2] - tcp[:2]
+    across = jnp.arctan2(to_obj[1], to_obj[0]) + jnp.pi / 2
+    far = (P["kind"] == PICK_PLACE) & (P["yaw_period"] < 0.75 * jnp.pi) & (ph == 0) & (jnp.linalg.norm(to_obj) > 0.04)
+    psi = jnp.where(far, _nearest_mod(_nearest_mod(yaw, across, period), current, jnp.pi), psi)
     w = _rot_error(_down_frame(psi), R) - view["w_cmd"]
     w = w * jnp.minimum(1.0, MAX_TURN / jnp.maximum(jnp.linalg.norm(w), 1e-9))
     # pick-and-place only: with the rate on every primitive the push of goal 5 failed on 23 of 50

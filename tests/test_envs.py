@@ -312,11 +312,10 @@ def test_grasp_contacts_survive_the_mjx_broadphase_cull(suite):
     assert not bad, f"pad pairs culled (task, object, geom, rank): {bad}"
 
 
-def test_square_boxes_are_grasped_at_the_nearest_quarter_turn():
+def test_square_boxes_are_grasped_across_the_approach():
     """Cans and bottles collide as square boxes (drawn as cylinders): their grasp is the same under a
-    quarter turn, and the expert turns the hand at most 45 degrees to reach it. With the half-turn
-    period of a general grasp it turned up to 90 degrees before each descent, to a box yaw that no
-    frame shows. Bowls (grasped at the rim) and mugs (not square) keep the half turn."""
+    quarter turn, and of the two the expert takes the one that closes across its approach. Bowls
+    (grasped at the rim) and mugs (not square) keep the half turn."""
     import jax.numpy as jnp
     from envs import experts
     from envs.objects import get
@@ -332,10 +331,27 @@ def test_square_boxes_are_grasped_at_the_nearest_quarter_turn():
         assert np.all(np.abs(psi - current) <= period / 2 + 1e-5)
         n = (psi - target) / period
         assert np.allclose(n, np.round(n), atol=1e-4)
+    import jax
+    from scipy.spatial.transform import Rotation
     from envs.env import make_env
-    prog = make_env("object").programs
-    tomato = [t for t, task in enumerate(tasks.suite_tasks("object")) if "tomato sauce" in task.instruction]
-    assert tomato and all(prog.yaw_period[t, 0] == pytest.approx(np.pi / 2) for t in tomato)
+
+    env = make_env("object", physics="mujoco")
+    soup = [t for t, task in enumerate(env.tasks) if "alphabet soup" in task.instruction]
+    assert soup and env.programs.yaw_period[soup[0], 0] == pytest.approx(np.pi / 2)
+    # the soup lies far to the side of the home pose, where the grasp nearest the home yaw closes
+    # along the approach: the expert turns to the other, the closing (site y) axis across the approach
+    st = env.reset(jax.random.PRNGKey(0), np.full(3, soup[0], np.int32), np.arange(3, dtype=np.int32))
+    b = env.scene.body("alphabet_soup_1")
+    line = np.asarray(st.data.xpos)[:, b, :2] - np.asarray(env.proprio(st))[:, :2]
+    line /= np.linalg.norm(line, axis=1, keepdims=True)
+    for _ in range(20):
+        a, st = env.expert_action(st)
+        st = env.step(st, a)
+    R = Rotation.from_rotvec(np.asarray(env.proprio(st))[:, 3:6]).as_matrix()
+    closing = R[:, :2, 1] / np.linalg.norm(R[:, :2, 1], axis=1, keepdims=True)
+    # the two grasps are box-aligned: the one taken is the more across of the two (here 0.57 and 0.32
+    # of the way along; the other grasp, which the home yaw is nearest, would close at 0.82 and 0.95)
+    assert np.all(np.abs(np.sum(closing * line, axis=1)) < np.cos(np.pi / 4)), np.sum(closing * line, axis=1)
 
 
 def test_gripper_for_finger_inverts_finger_command():
