@@ -71,7 +71,6 @@ class ProgramTable:
     obj: np.ndarray
     grasp: np.ndarray       # (T, K, 3) grasp point in the object frame
     grasp_yaw: np.ndarray
-    yaw_period: np.ndarray  # rad: the grasp is the same under turns of this (pi, or pi/2 for a square box)
     radius: np.ndarray      # object half extent in x (push standoff)
     height: np.ndarray      # object height (pre-grasp clearance)
     root: np.ndarray        # the target's root body (a fixture the target region belongs to)
@@ -92,8 +91,7 @@ def zero_table(T: int) -> dict:
     K = MAX_PRIMS
     i32 = lambda *s: np.zeros((T, K, *s), np.int32)  # noqa: E731
     f32 = lambda *s: np.zeros((T, K, *s), np.float32)  # noqa: E731
-    return dict(kind=i32(), obj=i32(), grasp=f32(3), grasp_yaw=f32(), yaw_period=np.full((T, K), np.pi, np.float32),
-                radius=f32(), height=f32(), root=i32(), root_h=f32(), tgt=i32(), tgt_local=f32(3),
+    return dict(kind=i32(), obj=i32(), grasp=f32(3), grasp_yaw=f32(), radius=f32(), height=f32(), root=i32(), root_h=f32(), tgt=i32(), tgt_local=f32(3),
                 offset=f32(2), lift=f32(), front=np.zeros((T, K), bool), site=i32(), fix=i32(), qadr=i32())
 
 
@@ -123,7 +121,6 @@ def compile_programs(scene: Scene) -> ProgramTable:
                     tab["grasp"][t, k] = (c * gx - s_ * gy, s_ * gx + c * gy,
                                           max(gz, spec.half_extents[2] - HAND_CLEARANCE))
                     tab["grasp_yaw"][t, k] = spec.grasp.yaw + st.grasp_turn
-                    tab["yaw_period"][t, k] = grasp_yaw_period(spec)
                 root = st.target.partition("/")[0]
                 if root != "main_table":
                     tab["root"][t, k] = scene.body(root)
@@ -145,20 +142,6 @@ def compile_programs(scene: Scene) -> ProgramTable:
     return ProgramTable(n_prims=n_prims, **tab)
 
 
-def grasp_yaw_period(spec) -> float:
-    """The turn (rad) under which an object's top-down grasp is unchanged: pi for a two-finger grasp in
-    general, pi/2 where the grasp is at the centre of a collision box with a square cross-section
-    (the cans and bottles, which collide as square boxes and are drawn as cylinders). Of a square
-    box's two grasps the expert takes, on its way to the object, the one that closes across the line
-    of approach, and from above it the nearest: with the half-turn period alone it took whichever
-    the box's yaw gave, closing along the approach on some tasks, where the approach's overshoot
-    and the kicks of noisy demonstrations put a finger on the box (docs/eval.md, the state rung)."""
-    hx, hy, _ = spec.half_extents
-    gx, gy, _ = spec.grasp.pos
-    square = abs(hx - hy) < 1e-9 and abs(gx) < 1e-9 and abs(gy) < 1e-9
-    return float(np.pi / 2 if square else np.pi)
-
-
 def get_region_is_container(ref: str) -> bool:
     """In-regions (drawer interiors, basket, caddy, microwave) are filled from their floor."""
     region = ref.partition("/")[2]
@@ -170,9 +153,8 @@ def _yaw_of(R):
     return jnp.arctan2(R[1, 0], R[0, 0])
 
 
-def _nearest_mod(target, current, period):
-    """The yaw nearest ``current`` among target + n * period."""
-    d = (target - current + period / 2) % period - period / 2
+def _nearest_mod_pi(target, current):
+    d = (target - current + jnp.pi / 2) % jnp.pi - jnp.pi / 2
     return current + d
 
 
@@ -317,7 +299,7 @@ def _phases(k, p, view):
 def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anchor, view):
     """One environment: (action (7,), prim, phase, timer, anchor)."""
     P = {f: jnp.asarray(getattr(prog, f))[task_id, jnp.minimum(es_prim, MAX_PRIMS - 1)]
-         for f in ("kind", "obj", "grasp", "grasp_yaw", "yaw_period", "radius", "height", "root", "root_h", "tgt", "tgt_local", "offset", "lift", "front", "site",
+         for f in ("kind", "obj", "grasp", "grasp_yaw", "radius", "height", "root", "root_h", "tgt", "tgt_local", "offset", "lift", "front", "site",
                    "fix", "qadr")}
     n_prims = jnp.asarray(prog.n_prims)[task_id]
     active = es_prim < n_prims
@@ -330,16 +312,7 @@ def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anc
     # steer the commanded pose (where the servos are headed), not the lagging measured one
     dp = tgt - view["tcp_cmd"]
     dp = dp * jnp.minimum(1.0, speed / jnp.maximum(jnp.linalg.norm(dp), 1e-9))
-    period = jnp.where(P["kind"] == PICK_PLACE, P["yaw_period"], jnp.pi)
-    current = jnp.arctan2(R[1, 1], R[0, 1])
-    psi = _nearest_mod(yaw, current, period)
-    # a square box's two grasps (a quarter turn apart): on the way to it, the one whose closing axis
-    # is across the line of approach, so that the approach's overshoot falls along the pads
-    # (closing along the approach, the kicked experts lost a quarter of the alphabet soup's picks)
-    to_obj = view["xpos"][P["obj"]][:2] - tcp[:2]
-    across = jnp.arctan2(to_obj[1], to_obj[0]) + jnp.pi / 2
-    far = (P["kind"] == PICK_PLACE) & (P["yaw_period"] < 0.75 * jnp.pi) & (ph == 0) & (jnp.linalg.norm(to_obj) > 0.04)
-    psi = jnp.where(far, _nearest_mod(_nearest_mod(yaw, across, period), current, jnp.pi), psi)
+    psi = _nearest_mod_pi(yaw, jnp.arctan2(R[1, 1], R[0, 1]))
     w = _rot_error(_down_frame(psi), R) - view["w_cmd"]
     w = w * jnp.minimum(1.0, MAX_TURN / jnp.maximum(jnp.linalg.norm(w), 1e-9))
     # pick-and-place only: with the rate on every primitive the push of goal 5 failed on 23 of 50

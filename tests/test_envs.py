@@ -296,8 +296,7 @@ def test_grasp_contacts_survive_the_mjx_broadphase_cull(suite):
             g = d.xpos[ob] + Ro @ prog.grasp[t, k]
             psi = np.arctan2(Ro[1, 0], Ro[0, 0]) + prog.grasp_yaw[t, k]
             q0 = d.qpos.copy()
-            # the grasp is the same under turns of its period (pi; pi/2 for the square boxes of cans)
-            for turn in np.arange(0.0, 2 * np.pi - 1e-6, float(prog.yaw_period[t, k])):
+            for turn in (0.0, np.pi):   # the grasp is symmetric under a half turn
                 d.qpos[:] = q0
                 R_des = experts.down_frame_np(psi + turn)
                 _ik_to(sc, d, g + np.array([0.0, 0.0, 0.15]), R_des)   # from above, as the expert comes
@@ -310,48 +309,6 @@ def test_grasp_contacts_survive_the_mjx_broadphase_cull(suite):
                 if other in obj_geoms and sphere_gap < 0 and rank >= cap:
                     bad.append((task.name, step.obj, mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, other), rank))
     assert not bad, f"pad pairs culled (task, object, geom, rank): {bad}"
-
-
-def test_square_boxes_are_grasped_across_the_approach():
-    """Cans and bottles collide as square boxes (drawn as cylinders): their grasp is the same under a
-    quarter turn, and of the two the expert takes the one that closes across its approach. Bowls
-    (grasped at the rim) and mugs (not square) keep the half turn."""
-    import jax.numpy as jnp
-    from envs import experts
-    from envs.objects import get
-
-    for kind in ("tomato_sauce", "alphabet_soup", "orange_juice", "milk", "wine_bottle"):
-        assert experts.grasp_yaw_period(get(kind)) == pytest.approx(np.pi / 2), kind
-    for kind in ("akita_black_bowl", "plate", "white_mug", "cream_cheese", "book", "moka_pot"):
-        assert experts.grasp_yaw_period(get(kind)) == pytest.approx(np.pi), kind
-    rng = np.random.default_rng(0)
-    for period in (np.pi, np.pi / 2):
-        target, current = rng.uniform(-7, 7, 200), rng.uniform(-7, 7, 200)
-        psi = np.asarray(experts._nearest_mod(jnp.asarray(target), jnp.asarray(current), period))
-        assert np.all(np.abs(psi - current) <= period / 2 + 1e-5)
-        n = (psi - target) / period
-        assert np.allclose(n, np.round(n), atol=1e-4)
-    import jax
-    from scipy.spatial.transform import Rotation
-    from envs.env import make_env
-
-    env = make_env("object", physics="mujoco")
-    soup = [t for t, task in enumerate(env.tasks) if "alphabet soup" in task.instruction]
-    assert soup and env.programs.yaw_period[soup[0], 0] == pytest.approx(np.pi / 2)
-    # the soup lies far to the side of the home pose, where the grasp nearest the home yaw closes
-    # along the approach: the expert turns to the other, the closing (site y) axis across the approach
-    st = env.reset(jax.random.PRNGKey(0), np.full(3, soup[0], np.int32), np.arange(3, dtype=np.int32))
-    b = env.scene.body("alphabet_soup_1")
-    line = np.asarray(st.data.xpos)[:, b, :2] - np.asarray(env.proprio(st))[:, :2]
-    line /= np.linalg.norm(line, axis=1, keepdims=True)
-    for _ in range(20):
-        a, st = env.expert_action(st)
-        st = env.step(st, a)
-    R = Rotation.from_rotvec(np.asarray(env.proprio(st))[:, 3:6]).as_matrix()
-    closing = R[:, :2, 1] / np.linalg.norm(R[:, :2, 1], axis=1, keepdims=True)
-    # the two grasps are box-aligned: the one taken is the more across of the two (here 0.57 and 0.32
-    # of the way along; the other grasp, which the home yaw is nearest, would close at 0.82 and 0.95)
-    assert np.all(np.abs(np.sum(closing * line, axis=1)) < np.cos(np.pi / 4)), np.sum(closing * line, axis=1)
 
 
 def test_gripper_for_finger_inverts_finger_command():
