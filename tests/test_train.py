@@ -300,8 +300,10 @@ def test_unretrieved_reads_of_a_failed_restore_are_dropped(tmp_path, caplog):
         unretrieved(damaged)
         assert not [r for r in caplog.records if r.name == "asyncio"], caplog.text
         unretrieved(str(tmp_path / "elsewhere"))
+        unretrieved(damaged + "-sibling")
     reported = [r for r in caplog.records if r.name == "asyncio"]
-    assert len(reported) == 1 and "Future exception was never retrieved" in reported[0].getMessage(), caplog.text
+    assert len(reported) == 2, caplog.text
+    assert all("Future exception was never retrieved" in r.getMessage() for r in reported), caplog.text
 
 
 def test_plot_train(lora_run, tmp_path):

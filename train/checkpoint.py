@@ -145,7 +145,8 @@ def _unretrieved_restore_task(record: logging.LogRecord) -> bool:
         return False
     exc = record.exc_info[1] if record.exc_info else None
     text = msg + ("" if exc is None else " " + str(exc))
-    return not any(path in text for path in _UNSETTLED_RESTORES)
+    # the directory itself or a file in it, not a sibling that shares its name's start
+    return not any(path + end in text for path in _UNSETTLED_RESTORES for end in ("/", '"', "'"))
 
 
 def restore_step(mngr: ocp.CheckpointManager, step: int, abstract_state, state_cls):
