@@ -47,8 +47,7 @@ MAX_TURN = 0.15            # rad: the most the experts turn the hand per step (t
 # (envs.demos._record_fn), so that a noise level means the same share of the experts' own step in
 # every dimension: an isotropic std of 0.05 is 5 times the tilt a pick-and-place expert corrects in a step.
 ARM_STEP_MAX = (FAST / POS_SCALE,) * 3 + (MAX_TILT_RATE / ROT_SCALE,) * 2 + (MAX_TURN / ROT_SCALE,)
-HAND_CLEARANCE = 0.028
-XY_GATE = 0.01             # m: a pick's descent holds its height while the command is this far off the axis     # TCP to the bottom of the hand's collision box is 0.033 m
+HAND_CLEARANCE = 0.028     # TCP to the bottom of the hand's collision box is 0.033 m
 
 
 @struct.dataclass
@@ -312,16 +311,7 @@ def expert_step(prog: ProgramTable, task_id, es_prim, es_phase, es_timer, es_anc
     dn = jnp.linalg.norm(tgt - tcp)
     # steer the commanded pose (where the servos are headed), not the lagging measured one
     dp = tgt - view["tcp_cmd"]
-    e = dp
     dp = dp * jnp.minimum(1.0, speed / jnp.maximum(jnp.linalg.norm(dp), 1e-9))
-    # the descent to a grasp centres first: xy at full speed, z slowed as the xy error grows and held
-    # from XY_GATE on, so a hand off the object's axis (a kick, an approach's overshoot) does not come
-    # down on it
-    exy = jnp.linalg.norm(e[:2])
-    gate = jnp.clip(1.0 - exy / XY_GATE, 0.0, 1.0)
-    centred = jnp.concatenate([e[:2] * jnp.minimum(1.0, speed / jnp.maximum(exy, 1e-9)),
-                               e[2:] * jnp.minimum(1.0, speed / jnp.maximum(jnp.abs(e[2:]), 1e-9)) * gate])
-    dp = jnp.where((P["kind"] == PICK_PLACE) & (ph == 1), centred, dp)
     psi = _nearest_mod_pi(yaw, jnp.arctan2(R[1, 1], R[0, 1]))
     w = _rot_error(_down_frame(psi), R) - view["w_cmd"]
     w = w * jnp.minimum(1.0, MAX_TURN / jnp.maximum(jnp.linalg.norm(w), 1e-9))
