@@ -28,6 +28,7 @@ export is built beside its destination and renamed into place.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import logging
@@ -130,6 +131,21 @@ def _drop_closed_loop_callbacks() -> None:
     sys.unraisablehook = hook
 
 
+@contextlib.contextmanager
+def _restoring(path: str, what: str):
+    """Around one orbax restore of ``path``: the hooks that keep a damaged checkpoint's stray reports
+    off stderr, ``path`` registered for them while the restore is under way (and after it fails), and
+    every error of the restore turned into one CheckpointError line naming ``what``."""
+    _drop_closed_loop_callbacks()
+    path = os.path.abspath(path)
+    _UNSETTLED_RESTORES.add(path)
+    try:
+        yield
+    except Exception as e:  # noqa: BLE001 - every damaged-file error of orbax's stack, named in one line
+        raise _damaged(path, what, e) from None
+    _UNSETTLED_RESTORES.discard(path)
+
+
 _NEVER_RETRIEVED = ("Task exception was never retrieved", "Future exception was never retrieved")
 
 
@@ -151,7 +167,6 @@ def _unretrieved_restore_task(record: logging.LogRecord) -> bool:
 
 def restore_step(mngr: ocp.CheckpointManager, step: int, abstract_state, state_cls):
     """-> (TrainState with the abstract state's shardings, loader state dict)."""
-    _drop_closed_loop_callbacks()
     where = os.path.join(str(mngr.directory), str(step))
     ema = {}
     if getattr(abstract_state, "ema", None) is not None:
@@ -159,16 +174,12 @@ def restore_step(mngr: ocp.CheckpointManager, step: int, abstract_state, state_c
             raise CheckpointError(f"{where}: the run has train.ema_decay > 0 but this checkpoint holds no ema/ "
                                   f"(its moving average); an incomplete checkpoint")
         ema = {"ema": ocp.args.StandardRestore(abstract_state.ema)}
-    _UNSETTLED_RESTORES.add(os.path.abspath(where))
-    try:
+    with _restoring(where, f"the checkpoint of step {step}"):
         r = mngr.restore(step, args=ocp.args.Composite(
             params=ocp.args.StandardRestore(abstract_state.trainable),
             opt=ocp.args.StandardRestore({"opt_state": abstract_state.opt_state, "step": abstract_state.step,
                                           "rng": abstract_state.rng}),
             loader=ocp.args.JsonRestore(), **ema))
-    except Exception as e:  # noqa: BLE001 - every damaged-file error of orbax's stack, named in one line
-        raise _damaged(where, f"the checkpoint of step {step}", e) from None
-    _UNSETTLED_RESTORES.discard(os.path.abspath(where))
     o = r["opt"]
     state = state_cls(step=o["step"], trainable=r["params"], opt_state=o["opt_state"], rng=o["rng"],
                       ema=r["ema"] if ema else None)
@@ -190,14 +201,8 @@ def restore_tree(path: str, abstract=None):
     if not os.path.isdir(path):
         raise CheckpointError(f"{path} is missing: the checkpoint is incomplete (expected an orbax directory there)")
     ckptr = ocp.StandardCheckpointer()
-    _drop_closed_loop_callbacks()
-    _UNSETTLED_RESTORES.add(path)
-    try:
-        tree = ckptr.restore(path, abstract) if abstract is not None else ckptr.restore(path)
-    except Exception as e:  # noqa: BLE001 - every damaged-file error of orbax's stack, named in one line
-        raise _damaged(path, "the arrays", e) from None
-    _UNSETTLED_RESTORES.discard(path)
-    return tree
+    with _restoring(path, "the arrays"):
+        return ckptr.restore(path, abstract) if abstract is not None else ckptr.restore(path)
 
 
 def read_json(path: str, what: str) -> dict:
